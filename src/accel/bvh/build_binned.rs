@@ -1,0 +1,344 @@
+//! Binned SAH build (reference section 6.4.2, after Wald 2007 and Shevtsov et al. 2007):
+//! primitives are represented by their centroids, the centroid bounds are split into `BINS`
+//! equal bins along their longest axis, each bin records its primitive count and the real
+//! bounds of its primitives, and the SAH is evaluated at the `BINS - 1` bin boundaries. The
+//! chosen split partitions the primitive references in place, quicksort-style, so a build is
+//! O(N log N). Large nodes bin in parallel and the two subtrees of a split are built in
+//! parallel (rayon, on the context's pool).
+
+use rayon::prelude::*;
+
+use super::node::Node;
+use crate::accel::SAH;
+use crate::math::{Aabb, Vec3};
+
+/// Number of bins; the reference reports 8-16 bins give near full-SAH quality.
+const BINS: usize = 16;
+/// Leaves hold at most this many primitives: larger sets are always split (by index when their
+/// centroids coincide).
+pub(crate) const MAX_LEAF: usize = 8;
+/// Below this size a subtree is built sequentially (task overhead outweighs the gain).
+const PAR_SUBTREE: usize = 4096;
+/// Above this size a node bins its primitives in parallel.
+const PAR_BINNING: usize = 64 * 1024;
+/// Past this depth only median splits are made, bounding the depth (and so the traversal
+/// stack) by `MAX_SAH_DEPTH + 32` whatever the geometry.
+const MAX_SAH_DEPTH: usize = 64;
+pub(crate) const MAX_DEPTH: usize = MAX_SAH_DEPTH + 33;
+
+/// A primitive reference: its bounds and index in the input.
+#[derive(Clone, Copy, Debug)]
+pub struct PrimRef {
+    pub bounds: Aabb,
+    pub prim: u32,
+}
+
+impl PrimRef {
+    #[inline]
+    fn centroid(&self) -> Vec3 {
+        self.bounds.center()
+    }
+}
+
+/// Bounds of a set of primitives and of their centroids.
+#[derive(Clone, Copy, Debug)]
+struct SetBounds {
+    geom: Aabb,
+    cent: Aabb,
+}
+
+impl SetBounds {
+    const EMPTY: SetBounds = SetBounds {
+        geom: Aabb::EMPTY,
+        cent: Aabb::EMPTY,
+    };
+
+    fn of(refs: &[PrimRef]) -> Self {
+        let grow = |s: SetBounds, r: &PrimRef| SetBounds {
+            geom: s.geom.union(r.bounds),
+            cent: s.cent.grow(r.centroid()),
+        };
+        if refs.len() >= PAR_BINNING {
+            refs.par_chunks(8192)
+                .map(|c| c.iter().fold(Self::EMPTY, grow))
+                .reduce(|| Self::EMPTY, Self::union)
+        } else {
+            refs.iter().fold(Self::EMPTY, grow)
+        }
+    }
+
+    fn union(self, o: Self) -> Self {
+        Self {
+            geom: self.geom.union(o.geom),
+            cent: self.cent.union(o.cent),
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Bins {
+    count: [u32; BINS],
+    bounds: [SetBounds; BINS],
+}
+
+impl Bins {
+    const EMPTY: Bins = Bins {
+        count: [0; BINS],
+        bounds: [SetBounds::EMPTY; BINS],
+    };
+
+    fn merge(mut self, o: Bins) -> Bins {
+        for i in 0..BINS {
+            self.count[i] += o.count[i];
+            self.bounds[i] = self.bounds[i].union(o.bounds[i]);
+        }
+        self
+    }
+}
+
+/// Maps a centroid coordinate to its bin.
+#[derive(Clone, Copy)]
+struct BinMap {
+    axis: usize,
+    lo: f32,
+    scale: f32,
+}
+
+impl BinMap {
+    #[inline]
+    fn bin(&self, r: &PrimRef) -> usize {
+        let c = r.centroid()[self.axis];
+        (((c - self.lo) * self.scale) as usize).min(BINS - 1)
+    }
+}
+
+/// Output of a build: nodes (root at 0, children after their parent) and the primitive
+/// indices in leaf order.
+pub struct Built {
+    pub nodes: Vec<Node>,
+    pub prims: Vec<u32>,
+}
+
+/// Builds a BVH over primitives with the given bounds. Runs on the current rayon pool (the
+/// caller installs the context's pool).
+pub fn build(prim_bounds: &[Aabb]) -> Built {
+    let mut refs: Vec<PrimRef> = prim_bounds
+        .par_iter()
+        .enumerate()
+        .map(|(i, &b)| PrimRef {
+            bounds: b,
+            prim: i as u32,
+        })
+        .collect();
+    if refs.is_empty() {
+        return Built {
+            nodes: vec![Node::leaf(Aabb::EMPTY, 0, 0)],
+            prims: Vec::new(),
+        };
+    }
+    let set = SetBounds::of(&refs);
+    let nodes = build_subtree(&mut refs, 0, set, 0);
+    let prims = refs.iter().map(|r| r.prim).collect();
+    Built { nodes, prims }
+}
+
+enum Decision {
+    Leaf,
+    Split {
+        axis: usize,
+        mid: usize,
+        left: SetBounds,
+        right: SetBounds,
+    },
+}
+
+/// Chooses how to treat a node: leaf, SAH split between bins, or median split by index when the
+/// centroids cannot be separated (or the depth limit is reached). Partitions `refs` for splits.
+fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Decision {
+    let n = refs.len();
+    if n <= 1 {
+        return Decision::Leaf;
+    }
+    let axis = set.cent.largest_axis();
+    let extent = set.cent.extent()[axis];
+    if extent <= 0.0 || depth >= MAX_SAH_DEPTH {
+        if n <= MAX_LEAF {
+            return Decision::Leaf;
+        }
+        return median_split(refs, axis);
+    }
+    let map = BinMap {
+        axis,
+        lo: set.cent.min[axis],
+        scale: BINS as f32 * (1.0 - 1e-6) / extent,
+    };
+    let bin_one = |mut b: Bins, r: &PrimRef| {
+        let i = map.bin(r);
+        b.count[i] += 1;
+        b.bounds[i].geom = b.bounds[i].geom.union(r.bounds);
+        b.bounds[i].cent = b.bounds[i].cent.grow(r.centroid());
+        b
+    };
+    let bins = if n >= PAR_BINNING {
+        refs.par_chunks(8192)
+            .map(|c| c.iter().fold(Bins::EMPTY, bin_one))
+            .reduce(|| Bins::EMPTY, Bins::merge)
+    } else {
+        refs.iter().fold(Bins::EMPTY, bin_one)
+    };
+
+    // Sweep from the right to get the right-hand side of every boundary, then from the left.
+    let mut right_acc = [SetBounds::EMPTY; BINS];
+    let mut right_cnt = [0u32; BINS];
+    let (mut acc, mut cnt) = (SetBounds::EMPTY, 0u32);
+    for i in (1..BINS).rev() {
+        acc = acc.union(bins.bounds[i]);
+        cnt += bins.count[i];
+        right_acc[i] = acc;
+        right_cnt[i] = cnt;
+    }
+    let parent_area = set.geom.area().max(f32::MIN_POSITIVE);
+    let (mut best, mut best_cost) = (0usize, f32::INFINITY);
+    let (mut acc, mut cnt) = (SetBounds::EMPTY, 0u32);
+    for i in 1..BINS {
+        acc = acc.union(bins.bounds[i - 1]);
+        cnt += bins.count[i - 1];
+        if cnt == 0 || right_cnt[i] == 0 {
+            continue;
+        }
+        let cost = SAH.inner(1.0)
+            + SAH.leaf(acc.geom.area() / parent_area, cnt as usize)
+            + SAH.leaf(
+                right_acc[i].geom.area() / parent_area,
+                right_cnt[i] as usize,
+            );
+        if cost < best_cost {
+            best_cost = cost;
+            best = i;
+        }
+    }
+    if best == 0 {
+        // All centroids fell into one bin (extremely clustered): split by index.
+        return if n <= MAX_LEAF {
+            Decision::Leaf
+        } else {
+            median_split(refs, axis)
+        };
+    }
+    if n <= MAX_LEAF && SAH.leaf(1.0, n) <= best_cost {
+        return Decision::Leaf;
+    }
+    let left = bins.bounds[..best]
+        .iter()
+        .fold(SetBounds::EMPTY, |a, &b| a.union(b));
+    let mid = partition(refs, |r| map.bin(r) < best);
+    debug_assert!(mid > 0 && mid < n);
+    Decision::Split {
+        axis,
+        mid,
+        left,
+        right: right_acc[best],
+    }
+}
+
+/// In-place two-pointer partition; returns the number of elements satisfying `pred`.
+fn partition(refs: &mut [PrimRef], pred: impl Fn(&PrimRef) -> bool) -> usize {
+    let (mut i, mut j) = (0, refs.len());
+    while i < j {
+        if pred(&refs[i]) {
+            i += 1;
+        } else {
+            j -= 1;
+            refs.swap(i, j);
+        }
+    }
+    i
+}
+
+/// Object-median split along `axis` (O(n) selection), used when the SAH cannot separate.
+fn median_split(refs: &mut [PrimRef], axis: usize) -> Decision {
+    let mid = refs.len() / 2;
+    refs.select_nth_unstable_by(mid, |a, b| {
+        a.centroid()[axis].total_cmp(&b.centroid()[axis])
+    });
+    let (l, r) = refs.split_at(mid);
+    Decision::Split {
+        axis,
+        mid,
+        left: SetBounds::of(l),
+        right: SetBounds::of(r),
+    }
+}
+
+/// Builds the subtree over `refs` (which start at `offset` in the full reference array) and
+/// returns its nodes with the subtree root at index 0.
+fn build_subtree(refs: &mut [PrimRef], offset: usize, set: SetBounds, depth: usize) -> Vec<Node> {
+    if refs.len() < PAR_SUBTREE {
+        let mut out = Vec::with_capacity(refs.len());
+        out.push(Node::leaf(set.geom, 0, 0));
+        build_sequential(&mut out, 0, refs, offset, set, depth);
+        return out;
+    }
+    match decide(refs, set, depth) {
+        Decision::Leaf => vec![Node::leaf(set.geom, offset as u32, refs.len() as u32)],
+        Decision::Split {
+            axis,
+            mid,
+            left,
+            right,
+        } => {
+            let (lrefs, rrefs) = refs.split_at_mut(mid);
+            let (l, r) = rayon::join(
+                || build_subtree(lrefs, offset, left, depth + 1),
+                || build_subtree(rrefs, offset + mid, right, depth + 1),
+            );
+            // Stitch: [root, left root, right root, rest of left, rest of right]. Child links
+            // inside each subtree shift by where its nodes land.
+            let mut out = Vec::with_capacity(l.len() + r.len() + 1);
+            out.push(Node::inner(set.geom, 1, axis));
+            let shift = |n: &Node, by: u32| {
+                if n.is_leaf() {
+                    *n
+                } else {
+                    Node {
+                        offset: n.offset + by,
+                        ..*n
+                    }
+                }
+            };
+            let (lshift, rshift) = (2, l.len() as u32 + 1);
+            out.push(shift(&l[0], lshift));
+            out.push(shift(&r[0], rshift));
+            out.extend(l[1..].iter().map(|n| shift(n, lshift)));
+            out.extend(r[1..].iter().map(|n| shift(n, rshift)));
+            out
+        }
+    }
+}
+
+fn build_sequential(
+    out: &mut Vec<Node>,
+    at: usize,
+    refs: &mut [PrimRef],
+    offset: usize,
+    set: SetBounds,
+    depth: usize,
+) {
+    match decide(refs, set, depth) {
+        Decision::Leaf => out[at] = Node::leaf(set.geom, offset as u32, refs.len() as u32),
+        Decision::Split {
+            axis,
+            mid,
+            left,
+            right,
+        } => {
+            let child = out.len();
+            out[at] = Node::inner(set.geom, child as u32, axis);
+            out.push(Node::leaf(left.geom, 0, 0));
+            out.push(Node::leaf(right.geom, 0, 0));
+            let (lrefs, rrefs) = refs.split_at_mut(mid);
+            build_sequential(out, child, lrefs, offset, left, depth + 1);
+            build_sequential(out, child + 1, rrefs, offset + mid, right, depth + 1);
+        }
+    }
+}

@@ -1,0 +1,142 @@
+use super::*;
+use crate::accel::BuildCtx;
+use crate::geometry::TriangleMesh;
+use crate::math::Vec3;
+
+/// Small deterministic generator (xorshift) so tests need no dependency and repeat exactly.
+pub(crate) struct Rng(u64);
+impl Rng {
+    pub fn next_f32(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+    pub fn vec(&mut self) -> Vec3 {
+        Vec3::new(self.next_f32(), self.next_f32(), self.next_f32())
+    }
+}
+
+fn random_mesh(n: usize, seed: u64) -> TriangleMesh {
+    let mut rng = Rng(seed);
+    let mut v = Vec::new();
+    let mut t = Vec::new();
+    for i in 0..n {
+        let c = rng.vec() * 10.0;
+        for _ in 0..3 {
+            v.push(c + (rng.vec() - 0.5) * 0.8);
+        }
+        let b = 3 * i as u32;
+        t.push([b, b + 1, b + 2]);
+    }
+    TriangleMesh::new(v, t.into())
+}
+
+fn pool() -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap()
+}
+
+/// Every primitive referenced exactly once; children inside parents; leaves bound their
+/// triangles and respect the size limit; depth bounded.
+fn check_invariants(bvh: &Bvh, mesh: &TriangleMesh) {
+    let mut seen = vec![0u32; mesh.len()];
+    for &p in &bvh.prims {
+        seen[p as usize] += 1;
+    }
+    assert!(seen.iter().all(|&c| c == 1), "each triangle exactly once");
+    let mut reached = vec![false; bvh.nodes.len()];
+    let mut stack = vec![0usize];
+    while let Some(i) = stack.pop() {
+        assert!(!reached[i], "node {i} reached twice");
+        reached[i] = true;
+        let n = &bvh.nodes[i];
+        if n.is_leaf() {
+            assert!(n.count() as usize <= MAX_LEAF && n.count() > 0);
+            for &p in &bvh.prims[n.offset as usize..(n.offset + n.count()) as usize] {
+                assert!(n.bounds().contains(&mesh.triangle_bounds(p)));
+            }
+        } else {
+            for c in [n.offset as usize, n.offset as usize + 1] {
+                assert!(c > i, "children follow parents");
+                assert!(n.bounds().contains(&bvh.nodes[c].bounds()));
+                stack.push(c);
+            }
+        }
+    }
+    assert!(reached.iter().all(|&r| r), "no orphan nodes");
+    assert!(bvh.depth() <= build_binned::MAX_DEPTH);
+}
+
+fn brute(mesh: &TriangleMesh, r: &RayPre) -> Option<(f32, u32)> {
+    let mut best: Option<(f32, u32)> = None;
+    for p in 0..mesh.len() as u32 {
+        let [a, b, c] = mesh.triangle(p);
+        let tfar = best.map_or(f32::INFINITY, |b| b.0);
+        if let Some(h) = intersect_triangle(r, a, b, c, 0.0, tfar) {
+            best = Some((h.t, p));
+        }
+    }
+    best
+}
+
+#[test]
+fn build_invariants_on_several_sizes() {
+    let pool = pool();
+    let ctx = BuildCtx { pool: &pool };
+    // Sizes straddle the sequential and parallel build paths.
+    for (n, seed) in [(1, 1), (2, 2), (7, 3), (100, 4), (5000, 5), (20000, 6)] {
+        let mesh = random_mesh(n, seed);
+        let bvh = Bvh::build(&mesh, &ctx);
+        check_invariants(&bvh, &mesh);
+        assert!(bvh.sah_cost() > 0.0);
+    }
+}
+
+#[test]
+fn coincident_centroids_still_split() {
+    // 1000 identical triangles: SAH cannot separate them, the median fallback must.
+    let v = vec![Vec3::ZERO, Vec3::X, Vec3::Y];
+    let t: Vec<[u32; 3]> = (0..1000).map(|_| [0, 1, 2]).collect();
+    let mesh = TriangleMesh::new(v, t.into());
+    let pool = pool();
+    let bvh = Bvh::build(&mesh, &BuildCtx { pool: &pool });
+    check_invariants(&bvh, &mesh);
+}
+
+#[test]
+fn traversal_matches_brute_force_and_refit_tracks_motion() {
+    let pool = pool();
+    let ctx = BuildCtx { pool: &pool };
+    let mut mesh = random_mesh(3000, 42);
+    let bvh = Bvh::build(&mesh, &ctx);
+    let mut rng = Rng(7);
+    let check = |bvh: &dyn Accel, mesh: &TriangleMesh, rng: &mut Rng| {
+        for _ in 0..500 {
+            let o = rng.vec() * 14.0 - 2.0;
+            let d = rng.vec() - 0.5;
+            let r = RayPre::new(o, d);
+            let mut h = ObjHit::miss(f32::INFINITY);
+            let found = bvh.intersect(mesh, &r, 0.0, &mut h);
+            let b = brute(mesh, &r);
+            assert_eq!(found, b.is_some());
+            if let Some((t, p)) = b {
+                assert!(p == h.prim || (t - h.t).abs() <= 1e-4 * t.abs());
+            }
+            assert_eq!(bvh.occluded(mesh, &r, 0.0, f32::INFINITY), b.is_some());
+        }
+    };
+    check(&bvh, &mesh, &mut rng);
+    // Move every vertex, refit, and check again.
+    for v in mesh.vertices.iter_mut() {
+        *v = Vec3::new(
+            v.x * 0.5 + v.y.sin(),
+            v.y + 2.0 * (v.x * 0.3).cos(),
+            v.z * 1.5,
+        );
+    }
+    let refit = bvh.updated(&mesh, &ctx);
+    check(refit.as_ref(), &mesh, &mut rng);
+}

@@ -1,0 +1,75 @@
+//! Acceleration structures. Every engine implements [`Accel`]; objects hold one behind a trait
+//! object, and the top level of a frame is a BVH over instances (see `scene::frame`).
+
+pub mod bvh;
+mod packet;
+mod sah;
+
+pub use packet::{PacketQuery, PACKET_MAX};
+pub use sah::{SahCosts, SAH};
+
+use crate::geometry::TriangleMesh;
+use crate::math::{Aabb, RayPre};
+
+/// Closest hit found so far inside one object. `t` doubles as the ray's current `tfar`.
+#[derive(Clone, Copy, Debug)]
+pub struct ObjHit {
+    pub t: f32,
+    pub u: f32,
+    pub v: f32,
+    pub prim: u32,
+}
+
+/// `prim` of a ray that has no hit yet.
+pub(crate) const NO_PRIM: u32 = u32::MAX;
+
+impl ObjHit {
+    pub fn miss(tfar: f32) -> Self {
+        Self {
+            t: tfar,
+            u: 0.0,
+            v: 0.0,
+            prim: NO_PRIM,
+        }
+    }
+}
+
+/// What a build may use: the context's thread pool (never the host's global one).
+pub struct BuildCtx<'a> {
+    pub pool: &'a rayon::ThreadPool,
+}
+
+/// The internal engine interface. Engines are immutable once built: an update returns a new
+/// structure, because frames still being traced keep the old one (frame pipelining).
+pub trait Accel: Send + Sync {
+    /// Builds the structure over all triangles of `mesh`.
+    fn build(mesh: &TriangleMesh, ctx: &BuildCtx) -> Self
+    where
+        Self: Sized;
+
+    /// A structure for `mesh`, which has the connectivity this one was built for and moved
+    /// vertices (refit for a BVH).
+    fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Box<dyn Accel>;
+
+    /// Bounds of everything the structure holds (empty for an empty mesh).
+    fn bounds(&self) -> Aabb;
+
+    /// Closest hit with `tnear < t < hit.t`; updates `hit` and returns true when one is found.
+    fn intersect(&self, mesh: &TriangleMesh, ray: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool;
+
+    /// Whether anything lies in `(tnear, tfar)`; stops at the first hit.
+    fn occluded(&self, mesh: &TriangleMesh, ray: &RayPre, tnear: f32, tfar: f32) -> bool;
+
+    /// Closest hits for the packet's rays `first..len` (rays with `t = -inf` are inactive).
+    fn intersect_packet(&self, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize);
+
+    /// Occlusion for the packet's rays `first..len`: an occluded ray gets `t = -inf` and
+    /// `prim` set to the occluder.
+    fn occluded_packet(&self, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize);
+
+    /// SAH cost under the shared cost model ([`SAH`]), comparable across engines.
+    fn sah_cost(&self) -> f32;
+
+    /// Heap bytes held by the structure (not counting the mesh).
+    fn memory_bytes(&self) -> usize;
+}

@@ -1,0 +1,56 @@
+//! Errors of the safe API. Each carries the status the C API returns and a readable message.
+
+use std::fmt;
+
+/// Outcome class of a failed call; the numbering is the C API's `RtaStatus`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Status {
+    InvalidArgument = 1,
+    InvalidOperation = 2,
+    OutOfMemory = 3,
+    UnknownId = 4,
+    Internal = 5,
+}
+
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Error {
+    pub status: Status,
+    pub message: String,
+}
+
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl Error {
+    pub fn new(status: Status, message: impl Into<String>) -> Self {
+        Self {
+            status,
+            message: message.into(),
+        }
+    }
+    pub fn invalid_argument(message: impl Into<String>) -> Self {
+        Self::new(Status::InvalidArgument, message)
+    }
+    pub fn invalid_operation(message: impl Into<String>) -> Self {
+        Self::new(Status::InvalidOperation, message)
+    }
+    pub fn out_of_memory(message: impl Into<String>) -> Self {
+        Self::new(Status::OutOfMemory, message)
+    }
+    pub fn unknown_id(message: impl Into<String>) -> Self {
+        Self::new(Status::UnknownId, message)
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{:?}: {}", self.status, self.message)
+    }
+}
+
+impl std::error::Error for Error {}
+
+impl From<std::collections::TryReserveError> for Error {
+    fn from(e: std::collections::TryReserveError) -> Self {
+        Self::out_of_memory(format!("allocation failed: {e}"))
+    }
+}

@@ -1,0 +1,154 @@
+//! The panic boundary and error reporting shared by every entry point.
+
+use std::cell::RefCell;
+use std::ffi::CString;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use super::context::RtaContext;
+use crate::error::{Error, Result, Status};
+
+/// Outcome of a C API call.
+#[allow(non_camel_case_types)]
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RtaStatus {
+    RTA_OK = 0,
+    RTA_ERROR_INVALID_ARGUMENT = 1,
+    RTA_ERROR_INVALID_OPERATION = 2,
+    RTA_ERROR_OUT_OF_MEMORY = 3,
+    RTA_ERROR_UNKNOWN_ID = 4,
+    RTA_ERROR_INTERNAL = 5,
+}
+
+impl From<Status> for RtaStatus {
+    fn from(s: Status) -> Self {
+        match s {
+            Status::InvalidArgument => RtaStatus::RTA_ERROR_INVALID_ARGUMENT,
+            Status::InvalidOperation => RtaStatus::RTA_ERROR_INVALID_OPERATION,
+            Status::OutOfMemory => RtaStatus::RTA_ERROR_OUT_OF_MEMORY,
+            Status::UnknownId => RtaStatus::RTA_ERROR_UNKNOWN_ID,
+            Status::Internal => RtaStatus::RTA_ERROR_INTERNAL,
+        }
+    }
+}
+
+thread_local! {
+    /// Last failure of a call made without a usable context, per thread (like errno).
+    static CONTEXTLESS_ERROR: RefCell<CString> = RefCell::new(CString::default());
+}
+
+pub(crate) fn to_cstring(msg: &str) -> CString {
+    CString::new(msg.replace('\0', " ")).unwrap_or_default()
+}
+
+/// Records `e` for `rta_last_error(NULL)` on this thread.
+pub(crate) fn set_contextless_error(e: &Error) {
+    CONTEXTLESS_ERROR.with(|c| *c.borrow_mut() = to_cstring(&e.message));
+}
+
+/// Pointer to this thread's last context-less message; valid until the next such failure on
+/// this thread.
+pub(crate) fn contextless_error_ptr() -> *const std::ffi::c_char {
+    CONTEXTLESS_ERROR.with(|c| c.borrow().as_ptr())
+}
+
+fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
+    let what = p
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into());
+    format!("internal error (please report): {what}")
+}
+
+/// Runs an entry point's body: resolves `ctx` (NULL is an error), catches panics, and records
+/// the message of any failure where `rta_last_error` finds it.
+pub(crate) fn with_context(
+    ctx: *const RtaContext,
+    body: impl FnOnce(&RtaContext) -> Result<()>,
+) -> RtaStatus {
+    // SAFETY: a non-null `ctx` must come from `rta_context_new` and not be freed yet (the C
+    // API's contract); that cannot be checked, only NULL can.
+    let Some(c) = (unsafe { ctx.as_ref() }) else {
+        set_contextless_error(&Error::invalid_argument("context is NULL"));
+        return RtaStatus::RTA_ERROR_INVALID_ARGUMENT;
+    };
+    let outcome = catch_unwind(AssertUnwindSafe(|| body(c)))
+        .unwrap_or_else(|p| Err(Error::new(Status::Internal, panic_message(p))));
+    match outcome {
+        Ok(()) => RtaStatus::RTA_OK,
+        Err(e) => {
+            c.set_error(&e);
+            e.status.into()
+        }
+    }
+}
+
+/// Runs a body that has no context (context creation), with the same panic boundary.
+pub(crate) fn without_context<T>(body: impl FnOnce() -> Result<T>) -> Option<T> {
+    let outcome = catch_unwind(AssertUnwindSafe(body))
+        .unwrap_or_else(|p| Err(Error::new(Status::Internal, panic_message(p))));
+    outcome.map_err(|e| set_contextless_error(&e)).ok()
+}
+
+/// Fails with a message naming `what` when `p` is NULL.
+pub(crate) fn non_null<T>(p: *const T, what: &str) -> Result<()> {
+    if p.is_null() {
+        Err(Error::invalid_argument(format!("{what} is NULL")))
+    } else {
+        Ok(())
+    }
+}
+
+/// A slice of `count` elements from C, after checking the pointer and that the byte size is
+/// representable. `count == 0` gives an empty slice whatever the pointer.
+///
+/// # Safety
+/// A non-null `p` must point to `count` readable, initialised elements that stay valid and
+/// unmodified for the returned lifetime.
+pub(crate) unsafe fn c_slice<'a, T>(p: *const T, count: usize, what: &str) -> Result<&'a [T]> {
+    if count == 0 {
+        return Ok(&[]);
+    }
+    non_null(p, what)?;
+    check_size::<T>(count, what)?;
+    if !(p as usize).is_multiple_of(std::mem::align_of::<T>()) {
+        return Err(Error::invalid_argument(format!(
+            "{what} is not aligned for its element type"
+        )));
+    }
+    // SAFETY: non-null, aligned, size representable; validity is the caller's contract.
+    Ok(unsafe { std::slice::from_raw_parts(p, count) })
+}
+
+/// Mutable counterpart of [`c_slice`].
+///
+/// # Safety
+/// As [`c_slice`], and the memory must be writable and not aliased during the call.
+pub(crate) unsafe fn c_slice_mut<'a, T>(
+    p: *mut T,
+    count: usize,
+    what: &str,
+) -> Result<&'a mut [T]> {
+    if count == 0 {
+        return Ok(&mut []);
+    }
+    non_null(p, what)?;
+    check_size::<T>(count, what)?;
+    if !(p as usize).is_multiple_of(std::mem::align_of::<T>()) {
+        return Err(Error::invalid_argument(format!(
+            "{what} is not aligned for its element type"
+        )));
+    }
+    // SAFETY: as above.
+    Ok(unsafe { std::slice::from_raw_parts_mut(p, count) })
+}
+
+fn check_size<T>(count: usize, what: &str) -> Result<()> {
+    match count.checked_mul(std::mem::size_of::<T>()) {
+        Some(b) if b <= isize::MAX as usize => Ok(()),
+        _ => Err(Error::invalid_argument(format!(
+            "{what}: count {count} overflows the address space"
+        ))),
+    }
+}

@@ -1,0 +1,103 @@
+//! Object definition and update: `rta_begin_object` ... `rta_end_object`, vertex updates.
+
+use super::context::RtaContext;
+use super::guard::{c_slice, non_null, with_context, RtaStatus};
+use super::types::{accel_from_c, motion_from_c, RtaAccel, RtaMotion, RtaObjectId};
+use crate::error::Result;
+
+/// Vertices as `[f32; 3]` from a C array of `3 * vertex_count` floats.
+///
+/// # Safety
+/// `xyz` is NULL or points to `3 * vertex_count` floats.
+unsafe fn vertices<'a>(xyz: *const f32, vertex_count: u32) -> Result<&'a [[f32; 3]]> {
+    // SAFETY: `[f32; 3]` has the layout and alignment of three floats.
+    unsafe { c_slice(xyz as *const [f32; 3], vertex_count as usize, "xyz") }
+}
+
+/// Opens a new object using the given structure and motion; its id is written to `out_object`.
+///
+/// # Safety
+/// `ctx` is a live context; `out_object` is NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn rta_begin_object(
+    ctx: *mut RtaContext,
+    accel: RtaAccel,
+    motion: RtaMotion,
+    out_object: *mut RtaObjectId,
+) -> RtaStatus {
+    with_context(ctx, |c| {
+        non_null(out_object, "out_object")?;
+        let (accel, motion) = (accel_from_c(accel)?, motion_from_c(motion)?);
+        let id = c.scene().begin_object(accel, motion)?;
+        // SAFETY: checked non-null; writable per the contract.
+        unsafe { out_object.write_unaligned(id) };
+        Ok(())
+    })
+}
+
+/// Appends `triangle_count` triangles (3 indices each, into this call's `vertex_count`
+/// vertices of 3 floats each) to the open object. Triangles are numbered in push order.
+///
+/// # Safety
+/// `ctx` is a live context; the arrays hold the given counts (or are NULL with count 0).
+#[no_mangle]
+pub unsafe extern "C" fn rta_push_triangles(
+    ctx: *mut RtaContext,
+    xyz: *const f32,
+    vertex_count: u32,
+    indices: *const u32,
+    triangle_count: u32,
+) -> RtaStatus {
+    with_context(ctx, |c| {
+        // SAFETY: the arrays' sizes are the caller's contract.
+        let v = unsafe { vertices(xyz, vertex_count)? };
+        let t = unsafe {
+            c_slice(
+                indices as *const [u32; 3],
+                triangle_count as usize,
+                "indices",
+            )?
+        };
+        c.scene().push_triangles(v, t)
+    })
+}
+
+/// Closes the open object and builds its acceleration structure on the context's threads.
+///
+/// # Safety
+/// `ctx` is a live context.
+#[no_mangle]
+pub unsafe extern "C" fn rta_end_object(ctx: *mut RtaContext) -> RtaStatus {
+    with_context(ctx, |c| c.scene().end_object().map(|_| ()))
+}
+
+/// Gives a deformable or dynamic object new positions for all its vertices (in push order),
+/// applied at the next `rta_end_frame`.
+///
+/// # Safety
+/// `ctx` is a live context; `xyz` holds `3 * vertex_count` floats.
+#[no_mangle]
+pub unsafe extern "C" fn rta_update_vertices(
+    ctx: *mut RtaContext,
+    object: RtaObjectId,
+    xyz: *const f32,
+    vertex_count: u32,
+) -> RtaStatus {
+    with_context(ctx, |c| {
+        let mut scene = c.scene();
+        // Check the id first, so an unknown object is reported as such, not as a NULL array.
+        scene.object_vertex_count(object)?;
+        // SAFETY: the array's size is the caller's contract.
+        let v = unsafe { vertices(xyz, vertex_count)? };
+        scene.update_vertices(object, v)
+    })
+}
+
+/// Deletes an object and all its instances from the next frame on. Its id is never reused.
+///
+/// # Safety
+/// `ctx` is a live context.
+#[no_mangle]
+pub unsafe extern "C" fn rta_delete_object(ctx: *mut RtaContext, object: RtaObjectId) -> RtaStatus {
+    with_context(ctx, |c| c.scene().delete_object(object))
+}

@@ -1,0 +1,145 @@
+//! C-visible value types and constants.
+
+use crate::accel::PACKET_MAX;
+use crate::error::{Error, Result};
+use crate::types::{AccelKind, Hit, Motion, INVALID_ID};
+use crate::Ray;
+
+pub type RtaObjectId = u32;
+pub type RtaInstanceId = u32;
+
+/// The id no object or instance has; reported in hits that miss.
+pub const RTA_INVALID_ID: u32 = u32::MAX;
+const _: () = assert!(RTA_INVALID_ID == INVALID_ID);
+/// Largest number of rays in an `RtaPacket`.
+pub const RTA_PACKET_MAX: usize = 256;
+const _: () = assert!(RTA_PACKET_MAX == PACKET_MAX);
+/// Hint for `rta_trace` / `rta_occluded`: the rays are coherent (neighbouring pixels, say).
+pub const RTA_TRACE_COHERENT: u32 = 1;
+/// Hint in `RtaPacket.flags`: all rays share the origin of ray 0.
+pub const RTA_PACKET_COMMON_ORIGIN: u32 = 1;
+
+/// Acceleration structure of an object (`RTA_ACCEL_*`). Passed as a plain integer so that any
+/// value a C caller sends is defined behaviour; unknown values are rejected.
+pub type RtaAccel = u32;
+pub const RTA_ACCEL_AUTO: RtaAccel = 0;
+pub const RTA_ACCEL_BVH: RtaAccel = 1;
+pub const RTA_ACCEL_KDTREE: RtaAccel = 2;
+pub const RTA_ACCEL_GRID: RtaAccel = 3;
+
+/// Expected motion of an object (`RTA_MOTION_*`), as an integer for the same reason.
+pub type RtaMotion = u32;
+pub const RTA_MOTION_STATIC: RtaMotion = 0;
+pub const RTA_MOTION_DEFORMABLE: RtaMotion = 1;
+pub const RTA_MOTION_DYNAMIC: RtaMotion = 2;
+
+pub(crate) fn accel_from_c(v: RtaAccel) -> Result<AccelKind> {
+    match v {
+        RTA_ACCEL_AUTO => Ok(AccelKind::Auto),
+        RTA_ACCEL_BVH => Ok(AccelKind::Bvh),
+        RTA_ACCEL_KDTREE => Ok(AccelKind::KdTree),
+        RTA_ACCEL_GRID => Ok(AccelKind::Grid),
+        _ => Err(Error::invalid_argument(format!(
+            "{v} is not an RtaAccel value"
+        ))),
+    }
+}
+
+pub(crate) fn motion_from_c(v: RtaMotion) -> Result<Motion> {
+    match v {
+        RTA_MOTION_STATIC => Ok(Motion::Static),
+        RTA_MOTION_DEFORMABLE => Ok(Motion::Deformable),
+        RTA_MOTION_DYNAMIC => Ok(Motion::Dynamic),
+        _ => Err(Error::invalid_argument(format!(
+            "{v} is not an RtaMotion value"
+        ))),
+    }
+}
+
+/// One ray; hits are reported for `tnear < t < tfar`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct RtaRay {
+    pub org_x: f32,
+    pub org_y: f32,
+    pub org_z: f32,
+    pub tnear: f32,
+    pub dir_x: f32,
+    pub dir_y: f32,
+    pub dir_z: f32,
+    pub tfar: f32,
+}
+
+impl From<&RtaRay> for Ray {
+    fn from(r: &RtaRay) -> Ray {
+        Ray {
+            org: glam::Vec3::new(r.org_x, r.org_y, r.org_z),
+            dir: glam::Vec3::new(r.dir_x, r.dir_y, r.dir_z),
+            tnear: r.tnear,
+            tfar: r.tfar,
+        }
+    }
+}
+
+/// Result for one ray. A miss has `t = INFINITY` and all ids `RTA_INVALID_ID`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct RtaHit {
+    pub t: f32,
+    pub u: f32,
+    pub v: f32,
+    pub ng_x: f32,
+    pub ng_y: f32,
+    pub ng_z: f32,
+    pub prim_id: u32,
+    pub object_id: u32,
+    pub instance_id: u32,
+}
+
+impl From<&Hit> for RtaHit {
+    fn from(h: &Hit) -> RtaHit {
+        RtaHit {
+            t: h.t,
+            u: h.u,
+            v: h.v,
+            ng_x: h.normal.x,
+            ng_y: h.normal.y,
+            ng_z: h.normal.z,
+            prim_id: h.prim_id,
+            object_id: h.object_id,
+            instance_id: h.instance_id,
+        }
+    }
+}
+
+/// Up to `RTA_PACKET_MAX` rays, structure of arrays. `count` is 1..=RTA_PACKET_MAX; only the
+/// first `count` entries are read. No alignment beyond `float`'s is required.
+#[repr(C)]
+#[derive(Clone, Copy)]
+pub struct RtaPacket {
+    pub count: u32,
+    pub flags: u32,
+    pub org_x: [f32; RTA_PACKET_MAX],
+    pub org_y: [f32; RTA_PACKET_MAX],
+    pub org_z: [f32; RTA_PACKET_MAX],
+    pub dir_x: [f32; RTA_PACKET_MAX],
+    pub dir_y: [f32; RTA_PACKET_MAX],
+    pub dir_z: [f32; RTA_PACKET_MAX],
+    pub tnear: [f32; RTA_PACKET_MAX],
+    pub tfar: [f32; RTA_PACKET_MAX],
+}
+
+/// Results for a packet, structure of arrays; only the first `count` entries are written.
+#[repr(C)]
+#[derive(Clone, Copy)]
+pub struct RtaPacketHit {
+    pub t: [f32; RTA_PACKET_MAX],
+    pub u: [f32; RTA_PACKET_MAX],
+    pub v: [f32; RTA_PACKET_MAX],
+    pub ng_x: [f32; RTA_PACKET_MAX],
+    pub ng_y: [f32; RTA_PACKET_MAX],
+    pub ng_z: [f32; RTA_PACKET_MAX],
+    pub prim_id: [u32; RTA_PACKET_MAX],
+    pub object_id: [u32; RTA_PACKET_MAX],
+    pub instance_id: [u32; RTA_PACKET_MAX],
+}

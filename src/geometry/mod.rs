@@ -1,0 +1,7 @@
+//! Triangle meshes and the watertight ray-triangle test every engine shares.
+
+mod mesh;
+mod triangle;
+
+pub use mesh::TriangleMesh;
+pub use triangle::{intersect_triangle, TriHit};

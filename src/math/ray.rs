@@ -1,0 +1,128 @@
+use glam::{Affine3A, Vec3};
+
+/// A ray with its valid interval: hits are reported only for `tnear < t < tfar`, with `t` in
+/// units of `dir` as given (directions need not be normalized).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ray {
+    pub org: Vec3,
+    pub dir: Vec3,
+    pub tnear: f32,
+    pub tfar: f32,
+}
+
+impl Ray {
+    pub fn new(org: Vec3, dir: Vec3) -> Self {
+        Self {
+            org,
+            dir,
+            tnear: 0.0,
+            tfar: f32::INFINITY,
+        }
+    }
+
+    /// A ray that can hit anything: finite origin, finite non-zero direction, and a
+    /// non-empty interval. Anything else misses without error.
+    pub fn is_traceable(&self) -> bool {
+        self.org.is_finite()
+            && self.dir.is_finite()
+            && self.dir != Vec3::ZERO
+            && self.tnear < self.tfar
+            && !self.tnear.is_nan()
+    }
+
+    /// The same ray in another space; `t` values are unchanged by an affine map, so hits found
+    /// in object space are directly comparable with world-space ones.
+    #[inline]
+    pub fn transformed(&self, m: &Affine3A) -> Ray {
+        Ray {
+            org: m.transform_point3(self.org),
+            dir: m.transform_vector3(self.dir),
+            tnear: self.tnear,
+            tfar: self.tfar,
+        }
+    }
+}
+
+/// Per-ray values precomputed once per space the ray is traced in: the reciprocal direction for
+/// slab tests and the shear of the watertight triangle test (Woop, Benthin, Wald 2013, sec. 3).
+#[derive(Clone, Copy, Debug)]
+pub struct RayPre {
+    pub org: Vec3,
+    pub dir: Vec3,
+    pub inv_dir: Vec3,
+    /// Axis permutation: `kz` is the dominant direction axis; `kx, ky` are swapped when
+    /// `dir[kz] < 0` so that the winding of the sheared triangle is preserved.
+    pub k: [u8; 3],
+    /// Shear constants `Sx, Sy, Sz`.
+    pub s: Vec3,
+}
+
+/// Reciprocal used for slab tests. A zero component becomes a huge finite value of the same
+/// sign, so `0 * rcp` stays 0 instead of NaN when the origin lies on a slab plane; the result
+/// is conservative (never rejects a box the ray touches).
+#[inline]
+fn safe_rcp(d: f32) -> f32 {
+    const TINY: f32 = 1e-30;
+    if d.abs() < TINY {
+        1.0 / TINY.copysign(d)
+    } else {
+        1.0 / d
+    }
+}
+
+impl RayPre {
+    /// Precomputes a ray; the caller has checked [`Ray::is_traceable`].
+    #[inline]
+    pub fn new(org: Vec3, dir: Vec3) -> Self {
+        let a = dir.abs();
+        let kz = if a.x >= a.y && a.x >= a.z {
+            0
+        } else if a.y >= a.z {
+            1
+        } else {
+            2
+        };
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        if dir[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let dz = dir[kz];
+        Self {
+            org,
+            dir,
+            inv_dir: Vec3::new(safe_rcp(dir.x), safe_rcp(dir.y), safe_rcp(dir.z)),
+            k: [kx as u8, ky as u8, kz as u8],
+            s: Vec3::new(dir[kx] / dz, dir[ky] / dz, 1.0 / dz),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn traceable() {
+        assert!(Ray::new(Vec3::ZERO, Vec3::X).is_traceable());
+        assert!(!Ray::new(Vec3::ZERO, Vec3::ZERO).is_traceable());
+        assert!(!Ray::new(Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 1.0)).is_traceable());
+        assert!(!Ray::new(Vec3::splat(f32::INFINITY), Vec3::X).is_traceable());
+        let mut r = Ray::new(Vec3::ZERO, Vec3::X);
+        r.tnear = 2.0;
+        r.tfar = 1.0;
+        assert!(!r.is_traceable());
+        r.tfar = f32::NAN;
+        assert!(!r.is_traceable());
+    }
+
+    #[test]
+    fn precompute_picks_dominant_axis() {
+        let p = RayPre::new(Vec3::ZERO, Vec3::new(0.1, -3.0, 0.5));
+        assert_eq!(p.k[2], 1);
+        assert_eq!(p.inv_dir.y, 1.0 / -3.0);
+        let q = RayPre::new(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0));
+        assert!(q.inv_dir.x.is_finite() && q.inv_dir.x > 0.0);
+        assert_eq!(q.k, [0, 1, 2]);
+    }
+}

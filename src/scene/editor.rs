@@ -1,0 +1,355 @@
+//! The editing side of a scene: the open object, the matrix stack, objects and instances as
+//! last edited. `end_frame` turns the edits into a new immutable [`Frame`] and publishes it.
+//! Every call validates before it changes anything, so a failed call leaves the open object,
+//! the edits and the committed frame exactly as they were.
+
+use std::sync::Arc;
+
+use glam::{Affine3A, Vec3};
+use rayon::prelude::*;
+
+use super::frame::{Frame, FrameInstance, FrameSource};
+use super::matrix_stack::{check_matrix, MatrixStack};
+use super::object::{check_supported, ObjectGeom};
+use crate::accel::BuildCtx;
+use crate::error::{Error, Result};
+use crate::geometry::TriangleMesh;
+use crate::types::{AccelKind, InstanceId, Motion, ObjectId, INVALID_ID};
+
+/// Most threads a context may own; more would only exhaust the process.
+pub const MAX_BUILD_THREADS: u32 = 1024;
+
+struct ObjectSlot {
+    kind: AccelKind,
+    motion: Motion,
+    geom: Arc<ObjectGeom>,
+    /// Vertices given by `update_vertices`, applied at the next `end_frame`.
+    pending: Option<Vec<Vec3>>,
+}
+
+struct InstanceSlot {
+    object: ObjectId,
+    transform: Affine3A,
+}
+
+struct OpenObject {
+    id: ObjectId,
+    kind: AccelKind,
+    motion: Motion,
+    vertices: Vec<Vec3>,
+    triangles: Vec<[u32; 3]>,
+}
+
+/// A scene under construction, with the frames committed from it. Editing needs `&mut self`;
+/// tracing goes through [`Scene::frames`], which any number of threads may use meanwhile.
+pub struct Scene {
+    pool: rayon::ThreadPool,
+    objects: Vec<Option<ObjectSlot>>,
+    instances: Vec<Option<InstanceSlot>>,
+    open: Option<OpenObject>,
+    matrices: MatrixStack,
+    frames: FrameSource,
+    committed: u64,
+}
+
+fn check_finite(xyz: &[[f32; 3]], what: &str) -> Result<()> {
+    match xyz.iter().position(|v| !v.iter().all(|c| c.is_finite())) {
+        Some(i) => Err(Error::invalid_argument(format!(
+            "{what} {i} has a NaN or infinite coordinate"
+        ))),
+        None => Ok(()),
+    }
+}
+
+impl Scene {
+    /// A scene whose builds run on a pool of `build_threads` threads (0: one per core).
+    pub fn new(build_threads: u32) -> Result<Self> {
+        if build_threads > MAX_BUILD_THREADS {
+            return Err(Error::invalid_argument(format!(
+                "build_threads = {build_threads} exceeds the limit of {MAX_BUILD_THREADS}"
+            )));
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(build_threads as usize)
+            .thread_name(|i| format!("rtanim-build-{i}"))
+            .build()
+            .map_err(|e| {
+                Error::out_of_memory(format!("cannot start the build thread pool: {e}"))
+            })?;
+        Ok(Self {
+            pool,
+            objects: Vec::new(),
+            instances: Vec::new(),
+            open: None,
+            matrices: MatrixStack::default(),
+            frames: FrameSource::new(),
+            committed: 0,
+        })
+    }
+
+    /// The committed frames, for tracing from any thread.
+    pub fn frames(&self) -> &FrameSource {
+        &self.frames
+    }
+
+    /// The last committed frame.
+    pub fn frame(&self) -> Arc<Frame> {
+        self.frames.current()
+    }
+
+    pub fn build_threads(&self) -> usize {
+        self.pool.current_num_threads()
+    }
+
+    fn ctx(&self) -> BuildCtx<'_> {
+        BuildCtx { pool: &self.pool }
+    }
+
+    fn object(&self, id: ObjectId) -> Result<&ObjectSlot> {
+        if self.open.as_ref().is_some_and(|o| o.id == id) {
+            return Err(Error::invalid_operation(format!(
+                "object {id} is still open (call end_object first)"
+            )));
+        }
+        match self.objects.get(id as usize) {
+            Some(Some(o)) => Ok(o),
+            Some(None) => Err(Error::unknown_id(format!("object {id} was deleted"))),
+            None => Err(Error::unknown_id(format!("no object with id {id}"))),
+        }
+    }
+
+    fn instance_mut(&mut self, id: InstanceId) -> Result<&mut InstanceSlot> {
+        match self.instances.get_mut(id as usize) {
+            Some(Some(i)) => Ok(i),
+            Some(None) => Err(Error::unknown_id(format!("instance {id} was removed"))),
+            None => Err(Error::unknown_id(format!("no instance with id {id}"))),
+        }
+    }
+
+    // ----- objects -------------------------------------------------------------------------
+
+    /// Opens a new object; its id is returned now, it becomes usable after `end_object`.
+    pub fn begin_object(&mut self, kind: AccelKind, motion: Motion) -> Result<ObjectId> {
+        if let Some(o) = &self.open {
+            return Err(Error::invalid_operation(format!(
+                "object {} is already open (nested begin_object)",
+                o.id
+            )));
+        }
+        check_supported(kind)?;
+        let id = self.objects.len();
+        if id >= INVALID_ID as usize {
+            return Err(Error::out_of_memory("object ids are exhausted"));
+        }
+        self.open = Some(OpenObject {
+            id: id as ObjectId,
+            kind,
+            motion,
+            vertices: Vec::new(),
+            triangles: Vec::new(),
+        });
+        Ok(id as ObjectId)
+    }
+
+    /// Appends triangles to the open object; `indices` refer to this call's `vertices`.
+    pub fn push_triangles(&mut self, vertices: &[[f32; 3]], indices: &[[u32; 3]]) -> Result<()> {
+        let Some(open) = self.open.as_mut() else {
+            return Err(Error::invalid_operation(
+                "push_triangles outside begin_object/end_object",
+            ));
+        };
+        check_finite(vertices, "vertex")?;
+        if let Some(t) = indices
+            .iter()
+            .position(|t| t.iter().any(|&i| i as usize >= vertices.len()))
+        {
+            return Err(Error::invalid_argument(format!(
+                "triangle {t} has index {:?}, out of range for {} vertices",
+                indices[t],
+                vertices.len()
+            )));
+        }
+        let base = open.vertices.len();
+        if base + vertices.len() > INVALID_ID as usize
+            || open.triangles.len() + indices.len() >= INVALID_ID as usize
+        {
+            return Err(Error::invalid_argument(
+                "object would exceed 2^32 - 1 vertices or triangles",
+            ));
+        }
+        open.vertices.try_reserve(vertices.len())?;
+        open.triangles.try_reserve(indices.len())?;
+        open.vertices
+            .extend(vertices.iter().map(|&v| Vec3::from(v)));
+        let b = base as u32;
+        open.triangles
+            .extend(indices.iter().map(|t| [t[0] + b, t[1] + b, t[2] + b]));
+        Ok(())
+    }
+
+    /// Closes the open object and builds its acceleration structure.
+    pub fn end_object(&mut self) -> Result<ObjectId> {
+        let Some(open) = self.open.as_ref() else {
+            return Err(Error::invalid_operation("end_object without begin_object"));
+        };
+        // The only way a build fails; checked while the object is still open.
+        check_supported(open.kind)?;
+        let open = self.open.take().expect("checked above");
+        let mesh = TriangleMesh::new(open.vertices, open.triangles.as_slice().into());
+        let geom = ObjectGeom::build(open.kind, mesh, &self.ctx())?;
+        debug_assert_eq!(open.id as usize, self.objects.len());
+        self.objects.push(Some(ObjectSlot {
+            kind: open.kind,
+            motion: open.motion,
+            geom: Arc::new(geom),
+            pending: None,
+        }));
+        Ok(open.id)
+    }
+
+    /// Replaces all vertices of a deformable or dynamic object from the next frame on.
+    pub fn update_vertices(&mut self, id: ObjectId, vertices: &[[f32; 3]]) -> Result<()> {
+        let slot = self.object(id)?;
+        if slot.motion == Motion::Static {
+            return Err(Error::invalid_operation(format!(
+                "object {id} is static; create it with RTA_MOTION_DEFORMABLE or RTA_MOTION_DYNAMIC to update vertices"
+            )));
+        }
+        let n = slot.geom.mesh.vertices.len();
+        if vertices.len() != n {
+            return Err(Error::invalid_argument(format!(
+                "object {id} has {n} vertices, update gives {}",
+                vertices.len()
+            )));
+        }
+        check_finite(vertices, "vertex")?;
+        let mut v = Vec::new();
+        v.try_reserve_exact(n)?;
+        v.extend(vertices.iter().map(|&p| Vec3::from(p)));
+        self.objects[id as usize].as_mut().expect("checked").pending = Some(v);
+        Ok(())
+    }
+
+    /// Deletes an object and every instance of it, from the next frame on.
+    pub fn delete_object(&mut self, id: ObjectId) -> Result<()> {
+        self.object(id)?;
+        self.objects[id as usize] = None;
+        for i in self.instances.iter_mut() {
+            if i.as_ref().is_some_and(|i| i.object == id) {
+                *i = None;
+            }
+        }
+        Ok(())
+    }
+
+    /// Number of vertices of a built object.
+    pub fn object_vertex_count(&self, id: ObjectId) -> Result<usize> {
+        Ok(self.object(id)?.geom.mesh.vertices.len())
+    }
+
+    // ----- matrix stack --------------------------------------------------------------------
+
+    pub fn matrices(&mut self) -> &mut MatrixStack {
+        &mut self.matrices
+    }
+
+    pub fn current_matrix(&self) -> Affine3A {
+        self.matrices.current()
+    }
+
+    // ----- instances -----------------------------------------------------------------------
+
+    /// Places an object with the current matrix.
+    pub fn instantiate(&mut self, object: ObjectId) -> Result<InstanceId> {
+        self.object(object)?;
+        let id = self.instances.len();
+        if id >= INVALID_ID as usize {
+            return Err(Error::out_of_memory("instance ids are exhausted"));
+        }
+        self.instances.try_reserve(1)?;
+        self.instances.push(Some(InstanceSlot {
+            object,
+            transform: self.matrices.current(),
+        }));
+        Ok(id as InstanceId)
+    }
+
+    pub fn set_transform(&mut self, id: InstanceId, m: Affine3A) -> Result<()> {
+        self.instance_mut(id)?;
+        check_matrix(&m, "transform")?;
+        self.instance_mut(id)?.transform = m;
+        Ok(())
+    }
+
+    pub fn remove_instance(&mut self, id: InstanceId) -> Result<()> {
+        self.instance_mut(id)?;
+        self.instances[id as usize] = None;
+        Ok(())
+    }
+
+    // ----- frames --------------------------------------------------------------------------
+
+    /// Commits the edits as a new frame: applies pending vertex updates (refit or rebuild, in
+    /// parallel across objects), builds the top level over the instances and publishes the
+    /// frame. Frames in use by tracing threads stay valid.
+    pub fn end_frame(&mut self) -> Result<Arc<Frame>> {
+        if let Some(o) = &self.open {
+            return Err(Error::invalid_operation(format!(
+                "end_frame while object {} is open",
+                o.id
+            )));
+        }
+        let ctx = self.ctx();
+        // New object versions, computed without touching the slots so a failure changes nothing.
+        let pending: Vec<(usize, &ObjectSlot)> = self
+            .objects
+            .iter()
+            .enumerate()
+            .filter_map(|(i, o)| o.as_ref().filter(|o| o.pending.is_some()).map(|o| (i, o)))
+            .collect();
+        let updated: Vec<(usize, Arc<ObjectGeom>)> = self.pool.install(|| {
+            pending
+                .par_iter()
+                .map(|&(i, o)| {
+                    let mesh = TriangleMesh::new(
+                        o.pending.clone().expect("filtered"),
+                        o.geom.mesh.triangles.clone(),
+                    );
+                    o.geom
+                        .with_vertices(o.kind, o.motion, mesh, &ctx)
+                        .map(|g| (i, Arc::new(g)))
+                })
+                .collect::<Result<_>>()
+        })?;
+        // `updated` is in object order (collect keeps the order of `pending`).
+        let geom_of = |id: ObjectId| -> Arc<ObjectGeom> {
+            match updated.binary_search_by_key(&(id as usize), |(i, _)| *i) {
+                Ok(k) => updated[k].1.clone(),
+                Err(_) => self.objects[id as usize]
+                    .as_ref()
+                    .expect("instances refer to live objects")
+                    .geom
+                    .clone(),
+            }
+        };
+        let instances: Vec<FrameInstance> = self
+            .instances
+            .iter()
+            .enumerate()
+            .filter_map(|(id, s)| s.as_ref().map(|s| (id, s)))
+            .map(|(id, s)| {
+                FrameInstance::new(geom_of(s.object), s.object, id as InstanceId, s.transform)
+            })
+            .collect();
+        let number = self.committed + 1;
+        let frame = self.pool.install(|| Frame::new(number, instances));
+        self.frames.publish(frame);
+        self.committed = number;
+        for (i, g) in updated {
+            let slot = self.objects[i].as_mut().expect("live");
+            slot.geom = g;
+            slot.pending = None;
+        }
+        Ok(self.frames.current())
+    }
+}

@@ -1,0 +1,342 @@
+//! A committed frame: an immutable snapshot of the instances with a top-level BVH over their
+//! world bounds. Rays are transformed into each instance's object space; geometry never is.
+//! Frames are shared through `Arc`, so tracing a frame never waits for the next commit.
+
+use std::sync::Arc;
+
+use arc_swap::ArcSwap;
+use glam::{Affine3A, Mat3A};
+
+use super::object::ObjectGeom;
+use crate::accel::bvh::{traverse, Bvh};
+use crate::accel::{ObjHit, PacketQuery, NO_PRIM, PACKET_MAX};
+use crate::error::{Error, Result};
+use crate::math::{Aabb, Ray, RayPre, Vec3};
+use crate::types::{Hit, InstanceId, ObjectId};
+
+/// One instance as the frame sees it.
+pub(crate) struct FrameInstance {
+    pub geom: Arc<ObjectGeom>,
+    pub object_id: ObjectId,
+    pub instance_id: InstanceId,
+    pub to_world: Affine3A,
+    pub to_object: Affine3A,
+    /// Inverse transpose of the linear part: maps object-space normals to world space.
+    pub normal_to_world: Mat3A,
+}
+
+impl FrameInstance {
+    pub fn new(
+        geom: Arc<ObjectGeom>,
+        object_id: ObjectId,
+        instance_id: InstanceId,
+        to_world: Affine3A,
+    ) -> Self {
+        let to_object = to_world.inverse();
+        Self {
+            geom,
+            object_id,
+            instance_id,
+            to_world,
+            to_object,
+            normal_to_world: to_object.matrix3.transpose(),
+        }
+    }
+
+    fn world_bounds(&self) -> Aabb {
+        self.geom.accel.bounds().transformed(&self.to_world)
+    }
+}
+
+pub struct Frame {
+    number: u64,
+    instances: Vec<FrameInstance>,
+    /// BVH over `instances` (its primitive indices are instance slots).
+    top: Bvh,
+}
+
+impl Frame {
+    /// The frame before any commit: empty, every ray misses.
+    pub fn empty() -> Self {
+        Self {
+            number: 0,
+            instances: Vec::new(),
+            top: Bvh::from_built(crate::accel::bvh::build(&[])),
+        }
+    }
+
+    /// Builds the top level over `instances` (those of empty objects are left out). Runs on the
+    /// current rayon pool.
+    pub(crate) fn new(number: u64, instances: Vec<FrameInstance>) -> Self {
+        let instances: Vec<FrameInstance> = instances
+            .into_iter()
+            .filter(|i| !i.geom.accel.bounds().is_empty())
+            .collect();
+        let bounds: Vec<Aabb> = instances.iter().map(FrameInstance::world_bounds).collect();
+        Self {
+            number,
+            instances,
+            top: Bvh::from_built(crate::accel::bvh::build(&bounds)),
+        }
+    }
+
+    /// Commit counter: 0 for the initial empty frame, then 1, 2, ... per `end_frame`.
+    pub fn number(&self) -> u64 {
+        self.number
+    }
+
+    /// Number of visible instances.
+    pub fn instance_count(&self) -> usize {
+        self.instances.len()
+    }
+
+    /// World bounds of everything visible.
+    pub fn bounds(&self) -> Aabb {
+        if self.instances.is_empty() {
+            Aabb::EMPTY
+        } else {
+            self.top.nodes[0].bounds()
+        }
+    }
+
+    fn make_hit(&self, inst: usize, h: &ObjHit) -> Hit {
+        let fi = &self.instances[inst];
+        let n_obj = Vec3::from(fi.geom.mesh.geometric_normal(h.prim));
+        let normal = Vec3::from(fi.normal_to_world * glam::Vec3A::from(n_obj)).normalize_or_zero();
+        Hit {
+            t: h.t,
+            u: h.u,
+            v: h.v,
+            normal,
+            prim_id: h.prim,
+            object_id: fi.object_id,
+            instance_id: fi.instance_id,
+        }
+    }
+
+    /// Closest hit of one ray.
+    pub fn intersect(&self, ray: &Ray) -> Hit {
+        if !ray.is_traceable() || self.instances.is_empty() {
+            return Hit::MISS;
+        }
+        let pre = RayPre::new(ray.org, ray.dir);
+        let mut best: Option<(usize, ObjHit)> = None;
+        let mut tfar = ray.tfar;
+        traverse::closest(
+            &self.top.nodes,
+            &pre,
+            ray.tnear,
+            &mut tfar,
+            |first, count, tfar| {
+                for &ii in &self.top.prims[first as usize..(first + count) as usize] {
+                    let fi = &self.instances[ii as usize];
+                    let o = ray.transformed(&fi.to_object);
+                    let opre = RayPre::new(o.org, o.dir);
+                    let mut h = ObjHit::miss(*tfar);
+                    if fi
+                        .geom
+                        .accel
+                        .intersect(&fi.geom.mesh, &opre, ray.tnear, &mut h)
+                    {
+                        *tfar = h.t;
+                        best = Some((ii as usize, h));
+                    }
+                }
+            },
+        );
+        match best {
+            Some((inst, h)) => self.make_hit(inst, &h),
+            None => Hit::MISS,
+        }
+    }
+
+    /// Whether anything lies on the ray within `(tnear, tfar)`.
+    pub fn occluded(&self, ray: &Ray) -> bool {
+        if !ray.is_traceable() || self.instances.is_empty() {
+            return false;
+        }
+        let pre = RayPre::new(ray.org, ray.dir);
+        traverse::any(
+            &self.top.nodes,
+            &pre,
+            ray.tnear,
+            ray.tfar,
+            |first, count| {
+                self.top.prims[first as usize..(first + count) as usize]
+                    .iter()
+                    .any(|&ii| {
+                        let fi = &self.instances[ii as usize];
+                        let o = ray.transformed(&fi.to_object);
+                        fi.geom.accel.occluded(
+                            &fi.geom.mesh,
+                            &RayPre::new(o.org, o.dir),
+                            ray.tnear,
+                            ray.tfar,
+                        )
+                    })
+            },
+        )
+    }
+
+    /// Closest hits of many rays, one by one.
+    pub fn intersect_many(&self, rays: &[Ray], hits: &mut [Hit]) -> Result<()> {
+        check_lengths(rays.len(), hits.len())?;
+        for (r, h) in rays.iter().zip(hits.iter_mut()) {
+            *h = self.intersect(r);
+        }
+        Ok(())
+    }
+
+    pub fn occluded_many(&self, rays: &[Ray], out: &mut [bool]) -> Result<()> {
+        check_lengths(rays.len(), out.len())?;
+        for (r, o) in rays.iter().zip(out.iter_mut()) {
+            *o = self.occluded(r);
+        }
+        Ok(())
+    }
+
+    /// Loads rays into a world-space packet; untraceable rays start inactive.
+    fn load_packet(rays: &[Ray]) -> Result<Box<PacketQuery>> {
+        if rays.is_empty() || rays.len() > PACKET_MAX {
+            return Err(Error::invalid_argument(format!(
+                "packet holds {} rays; it must hold 1..={PACKET_MAX}",
+                rays.len()
+            )));
+        }
+        let mut q = PacketQuery::new();
+        q.len = rays.len();
+        for (i, r) in rays.iter().enumerate() {
+            if r.is_traceable() {
+                q.rays[i] = RayPre::new(r.org, r.dir);
+                q.tnear[i] = r.tnear;
+                q.t[i] = r.tfar;
+            }
+        }
+        Ok(q)
+    }
+
+    /// Traces a packet through the top level; at each instance the packet's active rays are
+    /// transformed into object space and handed to the object's packet traversal; `inst_of[i]`
+    /// records which instance gave ray `i` its result.
+    fn packet_through_instances(
+        &self,
+        q: &mut PacketQuery,
+        any_hit: bool,
+        inst_of: &mut [u32; PACKET_MAX],
+    ) {
+        if self.instances.is_empty() {
+            return;
+        }
+        let mut oq = PacketQuery::new();
+        traverse::packet(&self.top.nodes, q, 0, any_hit, |q, first, count, rfirst| {
+            for &ii in &self.top.prims[first as usize..(first + count) as usize] {
+                let fi = &self.instances[ii as usize];
+                oq.len = q.len;
+                for i in rfirst..q.len {
+                    if q.active(i) {
+                        let r = &q.rays[i];
+                        let (o, d) = (
+                            fi.to_object.transform_point3(r.org),
+                            fi.to_object.transform_vector3(r.dir),
+                        );
+                        oq.rays[i] = RayPre::new(o, d);
+                        oq.tnear[i] = q.tnear[i];
+                        oq.t[i] = q.t[i];
+                    } else {
+                        oq.tnear[i] = 0.0;
+                        oq.t[i] = f32::NEG_INFINITY;
+                    }
+                    oq.prim[i] = NO_PRIM;
+                }
+                if any_hit {
+                    fi.geom
+                        .accel
+                        .occluded_packet(&fi.geom.mesh, &mut oq, rfirst);
+                } else {
+                    fi.geom
+                        .accel
+                        .intersect_packet(&fi.geom.mesh, &mut oq, rfirst);
+                }
+                for i in rfirst..q.len {
+                    if oq.prim[i] != NO_PRIM {
+                        q.record(i, oq.t[i], oq.u[i], oq.v[i], oq.prim[i]);
+                        inst_of[i] = ii;
+                    }
+                }
+            }
+        });
+    }
+
+    /// Closest hits of up to `PACKET_MAX` rays traced together as a packet.
+    pub fn intersect_packet(&self, rays: &[Ray], hits: &mut [Hit]) -> Result<()> {
+        check_lengths(rays.len(), hits.len())?;
+        let mut q = Self::load_packet(rays)?;
+        let mut inst_of = [u32::MAX; PACKET_MAX];
+        self.packet_through_instances(&mut q, false, &mut inst_of);
+        for (i, h) in hits.iter_mut().enumerate() {
+            *h = if inst_of[i] == u32::MAX {
+                Hit::MISS
+            } else {
+                let oh = ObjHit {
+                    t: q.t[i],
+                    u: q.u[i],
+                    v: q.v[i],
+                    prim: q.prim[i],
+                };
+                self.make_hit(inst_of[i] as usize, &oh)
+            };
+        }
+        Ok(())
+    }
+
+    /// Occlusion of up to `PACKET_MAX` rays traced together as a packet.
+    pub fn occluded_packet(&self, rays: &[Ray], out: &mut [bool]) -> Result<()> {
+        check_lengths(rays.len(), out.len())?;
+        let mut q = Self::load_packet(rays)?;
+        let mut inst_of = [u32::MAX; PACKET_MAX];
+        self.packet_through_instances(&mut q, true, &mut inst_of);
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = inst_of[i] != u32::MAX;
+        }
+        Ok(())
+    }
+}
+
+fn check_lengths(rays: usize, out: usize) -> Result<()> {
+    if rays != out {
+        return Err(Error::invalid_argument(format!(
+            "{rays} rays but room for {out} results"
+        )));
+    }
+    Ok(())
+}
+
+/// The latest committed frame, shared between the editing thread and any number of tracing
+/// threads. Loading is lock-free (`arc-swap`), so tracing never waits for a commit, and a
+/// loaded frame stays alive as long as the caller holds it.
+#[derive(Clone)]
+pub struct FrameSource {
+    slot: Arc<ArcSwap<Frame>>,
+}
+
+impl FrameSource {
+    pub(crate) fn new() -> Self {
+        Self {
+            slot: Arc::new(ArcSwap::from_pointee(Frame::empty())),
+        }
+    }
+
+    /// The latest frame; hold it to trace several calls against the same frame.
+    pub fn current(&self) -> Arc<Frame> {
+        self.slot.load_full()
+    }
+
+    /// Runs `f` on the latest frame without touching reference counts.
+    pub fn with<R>(&self, f: impl FnOnce(&Frame) -> R) -> R {
+        f(&self.slot.load())
+    }
+
+    pub(crate) fn publish(&self, frame: Frame) {
+        self.slot.store(Arc::new(frame));
+    }
+}
