@@ -1,6 +1,7 @@
 //! Triangle meshes and the watertight ray-triangle test every engine shares.
 
 mod mesh;
+pub mod shapes;
 mod triangle;
 
 pub use mesh::TriangleMesh;

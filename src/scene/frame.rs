@@ -21,7 +21,9 @@ pub(crate) struct FrameInstance {
     pub instance_id: InstanceId,
     pub to_world: Affine3A,
     pub to_object: Affine3A,
-    /// Inverse transpose of the linear part: maps object-space normals to world space.
+    /// Maps object-space normals to the normal of the world-space triangle: the inverse
+    /// transpose, negated for mirroring transforms so that the orientation stays
+    /// `(w1 - w0) x (w2 - w0)` of the transformed vertices.
     pub normal_to_world: Mat3A,
 }
 
@@ -33,13 +35,14 @@ impl FrameInstance {
         to_world: Affine3A,
     ) -> Self {
         let to_object = to_world.inverse();
+        let mirror = to_world.matrix3.determinant().signum();
         Self {
             geom,
             object_id,
             instance_id,
             to_world,
             to_object,
-            normal_to_world: to_object.matrix3.transpose(),
+            normal_to_world: to_object.matrix3.transpose() * mirror,
         }
     }
 
@@ -101,7 +104,7 @@ impl Frame {
 
     fn make_hit(&self, inst: usize, h: &ObjHit) -> Hit {
         let fi = &self.instances[inst];
-        let n_obj = Vec3::from(fi.geom.mesh.geometric_normal(h.prim));
+        let n_obj = fi.geom.mesh.geometric_normal(h.prim);
         let normal = Vec3::from(fi.normal_to_world * glam::Vec3A::from(n_obj)).normalize_or_zero();
         Hit {
             t: h.t,
@@ -218,6 +221,7 @@ impl Frame {
     /// Traces a packet through the top level; at each instance the packet's active rays are
     /// transformed into object space and handed to the object's packet traversal; `inst_of[i]`
     /// records which instance gave ray `i` its result.
+    #[allow(clippy::needless_range_loop)] // SoA lanes indexed in lockstep
     fn packet_through_instances(
         &self,
         q: &mut PacketQuery,

@@ -1,0 +1,14 @@
+# The two commands a newcomer needs:
+#   make demo   renders the built-in animated scene (out/demo.gif) and prints the frame table
+#   make test   fetches the shared meshes if this machine lacks them, then runs every test
+.PHONY: demo test header
+
+demo:
+	cargo run --release -- demo
+
+test:
+	dir="$$(scripts/scenes.sh)" && RTANIM_SCENES="$$dir" cargo test
+
+# Regenerate include/rtanim.h after changing the C API (tests/header.rs checks it).
+header:
+	RTANIM_BLESS=1 cargo test --test header

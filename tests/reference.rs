@@ -1,0 +1,281 @@
+//! Reference tests: on the shared meshes and a procedural one, rays traced through the C ABI
+//! (single rays, packets, occlusion) agree with an independent brute force, for static,
+//! instanced (rotated, scaled), refitted and rebuilt objects.
+
+mod common;
+
+use common::*;
+use rtanim::ffi::*;
+use rtanim::io::MeshData;
+
+/// Traces `rays` every way the C API offers and checks each against the reference.
+fn check_all_paths(label: &str, ctx: &Ctx, tris: &[RefTri], rays: &[RtaRay]) {
+    let single = ctx.trace(rays);
+    let a = compare(&format!("{label}: rta_trace"), tris, rays, &single);
+    assert!(
+        a.hits * 10 >= rays.len(),
+        "{label}: only {} of {} rays hit; the test would mean little",
+        a.hits,
+        rays.len()
+    );
+    for size in [64, 256] {
+        let packed = ctx.trace_packets(rays, size);
+        compare(
+            &format!("{label}: rta_trace_packet x{size}"),
+            tris,
+            rays,
+            &packed,
+        );
+        // The closest distance is the minimum over all triangles the ray hits, whatever the
+        // traversal order, so it must agree bit for bit (the primitive only differs on exact ties).
+        for (i, (s, p)) in single.iter().zip(&packed).enumerate() {
+            assert_eq!(
+                s.t.to_bits(),
+                p.t.to_bits(),
+                "{label}: ray {i} packet t {} vs single {}",
+                p.t,
+                s.t
+            );
+            assert!(s.prim_id == p.prim_id || s.t == p.t);
+        }
+    }
+    // Shadow rays: cut each ray before or after its closest hit.
+    let cut: Vec<RtaRay> = rays
+        .iter()
+        .zip(&single)
+        .enumerate()
+        .map(|(i, (r, h))| {
+            let mut r = *r;
+            if h.t.is_finite() {
+                r.tfar = h.t * [0.5, 0.9, 1.1, 2.0][i % 4];
+            }
+            r
+        })
+        .collect();
+    let occ = ctx.occluded(&cut);
+    compare_occlusion(&format!("{label}: rta_occluded"), tris, &cut, &occ);
+    for size in [64, 256] {
+        let occ_p = ctx.occluded_packets(&cut, size);
+        assert_eq!(
+            occ, occ_p,
+            "{label}: rta_occluded_packet x{size} differs from rta_occluded"
+        );
+    }
+    let blocked = occ.iter().filter(|&&o| o == 1).count();
+    assert!(
+        blocked > 0 && blocked < cut.len(),
+        "{label}: occlusion cases must include both answers"
+    );
+}
+
+fn rays_for(
+    mesh_lo: [f32; 3],
+    mesh_hi: [f32; 3],
+    random: usize,
+    cam: usize,
+    seed: u64,
+) -> Vec<RtaRay> {
+    let mut rays = random_rays(mesh_lo, mesh_hi, random, seed);
+    rays.extend(camera_rays(mesh_lo, mesh_hi, cam, cam));
+    rays
+}
+
+fn static_mesh(label: &str, mesh: &MeshData) {
+    let ctx = Ctx::new(2);
+    let obj = ctx.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_STATIC, mesh);
+    let inst = ctx.instantiate(obj, &IDENTITY);
+    ctx.end_frame();
+    let tris: Vec<RefTri> = world_triangles(mesh, &IDENTITY)
+        .into_iter()
+        .enumerate()
+        .map(|(p, t)| (t, p as u32, inst))
+        .collect();
+    let (lo, hi) = bounds(&mesh.vertices);
+    check_all_paths(label, &ctx, &tris, &rays_for(lo, hi, 1200, 24, 11));
+}
+
+#[test]
+fn bunny_static() {
+    static_mesh("bunny", &load_mesh("bunny.off"));
+}
+
+#[test]
+fn armadillo_static() {
+    static_mesh("armadillo", &load_mesh("armadillo.off"));
+}
+
+#[test]
+fn procedural_torus_static() {
+    static_mesh("torus", &torus(120, 60, 2.0, 0.6));
+}
+
+/// A rotation of `deg` about a unit `axis`, scaled by `s` per axis, then translated: 3x4 rows.
+fn placement(axis: [f32; 3], deg: f32, s: [f32; 3], t: [f32; 3]) -> [f32; 12] {
+    let a = norm(axis);
+    let (sn, cs) = deg.to_radians().sin_cos();
+    let (x, y, z) = (a[0], a[1], a[2]);
+    let r = [
+        [
+            cs + x * x * (1.0 - cs),
+            x * y * (1.0 - cs) - z * sn,
+            x * z * (1.0 - cs) + y * sn,
+        ],
+        [
+            y * x * (1.0 - cs) + z * sn,
+            cs + y * y * (1.0 - cs),
+            y * z * (1.0 - cs) - x * sn,
+        ],
+        [
+            z * x * (1.0 - cs) - y * sn,
+            z * y * (1.0 - cs) + x * sn,
+            cs + z * z * (1.0 - cs),
+        ],
+    ];
+    let mut m = [0.0; 12];
+    for i in 0..3 {
+        for j in 0..3 {
+            m[4 * i + j] = r[i][j] * s[j];
+        }
+        m[4 * i + 3] = t[i];
+    }
+    m
+}
+
+#[test]
+fn bunny_instanced_rotated_scaled_and_mirrored() {
+    let mesh = load_mesh("bunny.off");
+    let ctx = Ctx::new(2);
+    let obj = ctx.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_STATIC, &mesh);
+    let (lo, hi) = bounds(&mesh.vertices);
+    let size = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f32, f32::max);
+    let m0 = placement([1.0, 1.0, 0.0], 30.0, [1.5, 1.5, 1.5], [size, 0.0, 0.0]);
+    let m1 = placement(
+        [0.2, -1.0, 0.4],
+        110.0,
+        [-0.5, 2.0, 1.0],
+        [-size, 0.2 * size, 0.1],
+    );
+    let i0 = ctx.instantiate(obj, &m0);
+    let i1 = ctx.instantiate(obj, &m1);
+    ctx.end_frame();
+    let mut tris: Vec<RefTri> = Vec::new();
+    for (m, inst) in [(m0, i0), (m1, i1)] {
+        tris.extend(
+            world_triangles(&mesh, &m)
+                .into_iter()
+                .enumerate()
+                .map(|(p, t)| (t, p as u32, inst)),
+        );
+    }
+    let wv: Vec<[f32; 3]> = tris
+        .iter()
+        .flat_map(|t| t.0.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]))
+        .collect();
+    let (wlo, whi) = bounds(&wv);
+    check_all_paths(
+        "bunny x2 instanced",
+        &ctx,
+        &tris,
+        &rays_for(wlo, whi, 600, 16, 5),
+    );
+}
+
+/// The armadillo deformed twice (each applied with a refit at `rta_end_frame`), and a torus
+/// twisted as a dynamic object (rebuilt).
+fn deform(mesh: &MeshData, phase: f32) -> MeshData {
+    let (lo, hi) = bounds(&mesh.vertices);
+    let h = hi[1] - lo[1];
+    let v = mesh
+        .vertices
+        .iter()
+        .map(|p| {
+            let s = ((p[1] - lo[1]) / h * 6.0 + phase).sin();
+            [
+                p[0] + 0.15 * h * s,
+                p[1],
+                p[2] + 0.05 * h * (p[0] * 0.1 + phase).cos(),
+            ]
+        })
+        .collect();
+    MeshData {
+        vertices: v,
+        triangles: mesh.triangles.clone(),
+    }
+}
+
+fn update(ctx: &Ctx, obj: RtaObjectId, m: &MeshData) {
+    let s = unsafe {
+        rta_update_vertices(
+            ctx.0,
+            obj,
+            m.vertices.as_ptr() as *const f32,
+            m.vertices.len() as u32,
+        )
+    };
+    ctx.ok(s, "update_vertices");
+    ctx.end_frame();
+}
+
+fn deformed_case(label: &str, mesh: &MeshData, motion: RtaMotion) {
+    let ctx = Ctx::new(2);
+    let obj = ctx.add_mesh(RTA_ACCEL_BVH, motion, mesh);
+    let m = placement([0.0, 1.0, 0.0], 20.0, [1.0, 1.0, 1.0], [0.0; 3]);
+    let inst = ctx.instantiate(obj, &m);
+    ctx.end_frame();
+    for phase in [0.7f32, 2.9] {
+        let moved = deform(mesh, phase);
+        update(&ctx, obj, &moved);
+        let tris: Vec<RefTri> = world_triangles(&moved, &m)
+            .into_iter()
+            .enumerate()
+            .map(|(p, t)| (t, p as u32, inst))
+            .collect();
+        let wv: Vec<[f32; 3]> = moved.vertices.iter().map(|p| xform(&m, *p)).collect();
+        let (lo, hi) = bounds(&wv);
+        check_all_paths(
+            &format!("{label} phase {phase}"),
+            &ctx,
+            &tris,
+            &rays_for(lo, hi, 700, 16, phase.to_bits() as u64),
+        );
+    }
+}
+
+#[test]
+fn armadillo_deformed_refit() {
+    deformed_case(
+        "armadillo refit",
+        &load_mesh("armadillo.off"),
+        RTA_MOTION_DEFORMABLE,
+    );
+}
+
+#[test]
+fn torus_dynamic_rebuild() {
+    deformed_case(
+        "torus rebuild",
+        &torus(80, 40, 2.0, 0.6),
+        RTA_MOTION_DYNAMIC,
+    );
+}
+
+#[test]
+fn rays_in_one_packet_may_have_mixed_directions_and_intervals() {
+    // Packets need not be coherent: mix directions, origins inside and outside, tnear > 0.
+    let mesh = torus(60, 30, 2.0, 0.6);
+    let ctx = Ctx::new(1);
+    let obj = ctx.add_mesh(RTA_ACCEL_AUTO, RTA_MOTION_STATIC, &mesh);
+    let inst = ctx.instantiate(obj, &IDENTITY);
+    ctx.end_frame();
+    let tris: Vec<RefTri> = world_triangles(&mesh, &IDENTITY)
+        .into_iter()
+        .enumerate()
+        .map(|(p, t)| (t, p as u32, inst))
+        .collect();
+    let mut rays = random_rays([-3.0, -1.0, -3.0], [3.0, 1.0, 3.0], 512, 99);
+    let mut rng = Rng(3);
+    for r in rays.iter_mut() {
+        r.tnear = rng.range(0.0, 0.4);
+    }
+    check_all_paths("torus incoherent", &ctx, &tris, &rays);
+}
