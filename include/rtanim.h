@@ -25,7 +25,8 @@
 #define RTA_PACKET_MAX 256
 
 /*
- Hint for `rta_trace` / `rta_occluded`: the rays are coherent (neighbouring pixels, say).
+ Hint for `rta_trace` / `rta_occluded`: the rays are coherent (neighbouring pixels, say), so
+ the library may trace them in packets. Accepted; this version still traces them one by one.
  */
 #define RTA_TRACE_COHERENT 1
 
@@ -33,6 +34,12 @@
  Hint in `RtaPacket.flags`: all rays share the origin of ray 0.
  */
 #define RTA_PACKET_COMMON_ORIGIN 1
+
+#define RTA_VERSION_MAJOR 0
+
+#define RTA_VERSION_MINOR 1
+
+#define RTA_VERSION_PATCH 0
 
 /*
  Outcome of a C API call.
@@ -360,6 +367,12 @@ RtaStatus rta_set_transform(RtaContext *ctx, RtaInstanceId instance, const float
  `ctx` is a live context.
  */
 RtaStatus rta_remove_instance(RtaContext *ctx, RtaInstanceId instance);
+
+/*
+ The library's version as "MAJOR.MINOR.PATCH" (static storage; never NULL). Compare with the
+ `RTA_VERSION_*` macros to detect a header/library mismatch.
+ */
+const char *rta_version(void);
 
 #ifdef __cplusplus
 }  // extern "C"

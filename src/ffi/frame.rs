@@ -4,7 +4,7 @@
 use std::ptr::{addr_of, addr_of_mut};
 
 use super::context::RtaContext;
-use super::guard::{c_slice, c_slice_mut, non_null, with_context, RtaStatus};
+use super::guard::{c_slice, c_slice_mut, check_disjoint, non_null, with_context, RtaStatus};
 use super::types::{
     RtaHit, RtaPacket, RtaPacketHit, RtaRay, RTA_PACKET_COMMON_ORIGIN, RTA_PACKET_MAX,
     RTA_TRACE_COHERENT,
@@ -47,6 +47,7 @@ pub unsafe extern "C" fn rta_trace(
     with_context(ctx, |c| {
         check_flags(flags, RTA_TRACE_COHERENT, "flags")?;
         // SAFETY: sizes are the caller's contract.
+        check_disjoint(rays, count, hits, count, "rays and hits")?;
         let rays = unsafe { c_slice(rays, count, "rays")? };
         let hits = unsafe { c_slice_mut(hits, count, "hits")? };
         c.frames.with(|f| {
@@ -73,6 +74,7 @@ pub unsafe extern "C" fn rta_occluded(
     with_context(ctx, |c| {
         check_flags(flags, RTA_TRACE_COHERENT, "flags")?;
         // SAFETY: sizes are the caller's contract.
+        check_disjoint(rays, count, occluded, count, "rays and occluded")?;
         let rays = unsafe { c_slice(rays, count, "rays")? };
         let out = unsafe { c_slice_mut(occluded, count, "occluded")? };
         c.frames.with(|f| {

@@ -100,8 +100,39 @@ pub(crate) fn non_null<T>(p: *const T, what: &str) -> Result<()> {
     }
 }
 
-/// A slice of `count` elements from C, after checking the pointer and that the byte size is
-/// representable. `count == 0` gives an empty slice whatever the pointer.
+/// Checks a C array of `count` elements: non-null, aligned for `T`, and a byte size the
+/// address space can hold.
+fn check_array<T>(p: *const T, count: usize, what: &str) -> Result<()> {
+    non_null(p, what)?;
+    check_size::<T>(count, what)?;
+    if !(p as usize).is_multiple_of(std::mem::align_of::<T>()) {
+        return Err(Error::invalid_argument(format!(
+            "{what} is not aligned for its element type"
+        )));
+    }
+    Ok(())
+}
+
+/// Fails when the byte ranges of an input and an output array overlap: Rust may not hold a
+/// shared and a mutable view of the same memory. Call before making the slices.
+pub(crate) fn check_disjoint<A, B>(
+    a: *const A,
+    na: usize,
+    b: *const B,
+    nb: usize,
+    what: &str,
+) -> Result<()> {
+    let (a0, b0) = (a as usize, b as usize);
+    let a1 = a0.saturating_add(na.saturating_mul(std::mem::size_of::<A>()));
+    let b1 = b0.saturating_add(nb.saturating_mul(std::mem::size_of::<B>()));
+    if na > 0 && nb > 0 && a0 < b1 && b0 < a1 {
+        return Err(Error::invalid_argument(format!("{what} overlap")));
+    }
+    Ok(())
+}
+
+/// A slice of `count` elements from C, after [`check_array`]. `count == 0` gives an empty
+/// slice whatever the pointer.
 ///
 /// # Safety
 /// A non-null `p` must point to `count` readable, initialised elements that stay valid and
@@ -110,13 +141,7 @@ pub(crate) unsafe fn c_slice<'a, T>(p: *const T, count: usize, what: &str) -> Re
     if count == 0 {
         return Ok(&[]);
     }
-    non_null(p, what)?;
-    check_size::<T>(count, what)?;
-    if !(p as usize).is_multiple_of(std::mem::align_of::<T>()) {
-        return Err(Error::invalid_argument(format!(
-            "{what} is not aligned for its element type"
-        )));
-    }
+    check_array(p, count, what)?;
     // SAFETY: non-null, aligned, size representable; validity is the caller's contract.
     Ok(unsafe { std::slice::from_raw_parts(p, count) })
 }
@@ -133,13 +158,7 @@ pub(crate) unsafe fn c_slice_mut<'a, T>(
     if count == 0 {
         return Ok(&mut []);
     }
-    non_null(p, what)?;
-    check_size::<T>(count, what)?;
-    if !(p as usize).is_multiple_of(std::mem::align_of::<T>()) {
-        return Err(Error::invalid_argument(format!(
-            "{what} is not aligned for its element type"
-        )));
-    }
+    check_array(p as *const T, count, what)?;
     // SAFETY: as above.
     Ok(unsafe { std::slice::from_raw_parts_mut(p, count) })
 }
@@ -150,5 +169,30 @@ fn check_size<T>(count: usize, what: &str) -> Result<()> {
         _ => Err(Error::invalid_argument(format!(
             "{what}: count {count} overflows the address space"
         ))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overlapping_arrays_are_rejected() {
+        let buf = [0u32; 16];
+        let p = buf.as_ptr();
+        assert!(check_disjoint(p, 8, unsafe { p.add(8) }, 8, "x").is_ok());
+        assert!(check_disjoint(p, 9, unsafe { p.add(8) }, 8, "x").is_err());
+        assert!(check_disjoint(unsafe { p.add(4) }, 2, p, 16, "x").is_err());
+        assert!(check_disjoint(p, 0, p, 16, "x").is_ok());
+    }
+
+    #[test]
+    fn arrays_are_checked_for_null_alignment_and_size() {
+        assert!(check_array::<u32>(std::ptr::null(), 1, "a").is_err());
+        let buf = [0u32; 4];
+        let odd = (buf.as_ptr() as usize + 1) as *const u32;
+        assert!(check_array(odd, 1, "a").is_err());
+        assert!(check_array(buf.as_ptr(), usize::MAX / 2, "a").is_err());
+        assert!(check_array(buf.as_ptr(), 4, "a").is_ok());
     }
 }

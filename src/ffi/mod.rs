@@ -8,6 +8,7 @@ mod guard;
 mod objects;
 mod transforms;
 mod types;
+mod version;
 
 pub use context::*;
 pub use frame::*;
@@ -15,3 +16,4 @@ pub use guard::RtaStatus;
 pub use objects::*;
 pub use transforms::*;
 pub use types::*;
+pub use version::*;

@@ -83,11 +83,14 @@ impl MatrixStack {
                 "rotation angle or axis has a NaN or infinite component",
             ));
         }
-        let len = axis.length();
-        if !(len > 0.0 && len.is_finite()) {
+        // Scale by the largest component first so that very long or very short axes neither
+        // overflow nor underflow when squared.
+        let big = axis.abs().max_element();
+        if big == 0.0 {
             return Err(Error::invalid_argument("rotation axis has zero length"));
         }
-        self.mult(Affine3A::from_axis_angle(axis / len, degrees.to_radians()))
+        let axis = (axis / big).normalize();
+        self.mult(Affine3A::from_axis_angle(axis, degrees.to_radians()))
     }
 
     pub fn scale(&mut self, s: Vec3) -> Result<()> {
