@@ -122,6 +122,13 @@ pub struct Built {
 /// Builds a BVH over primitives with the given bounds. Runs on the current rayon pool (the
 /// caller installs the context's pool).
 pub fn build(prim_bounds: &[Aabb]) -> Built {
+    // Checked before any parallel iterator: outside a pool, rayon would start its global one.
+    if prim_bounds.is_empty() {
+        return Built {
+            nodes: vec![Node::leaf(Aabb::EMPTY, 0, 0)],
+            prims: Vec::new(),
+        };
+    }
     let mut refs: Vec<PrimRef> = prim_bounds
         .par_iter()
         .enumerate()
@@ -130,12 +137,6 @@ pub fn build(prim_bounds: &[Aabb]) -> Built {
             prim: i as u32,
         })
         .collect();
-    if refs.is_empty() {
-        return Built {
-            nodes: vec![Node::leaf(Aabb::EMPTY, 0, 0)],
-            prims: Vec::new(),
-        };
-    }
     let set = SetBounds::of(&refs);
     let nodes = build_subtree(&mut refs, 0, set, 0);
     let prims = refs.iter().map(|r| r.prim).collect();
