@@ -232,7 +232,7 @@ RtaStatus rta_occluded_packet(const RtaContext *ctx, const RtaPacket *packet, ui
  Opens a new object using the given structure and motion; its id is written to `out_object`.
 
  # Safety
- `ctx` is a live context; `out_object` is NULL or writable.
+ `ctx` is a live context; `out_object` is writable (NULL is rejected).
  */
 RtaStatus rta_begin_object(RtaContext *ctx,
                            RtaAccel accel,

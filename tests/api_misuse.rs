@@ -21,6 +21,8 @@ use std::ffi::{c_char, CStr};
 use std::mem::size_of;
 use std::ptr::{null, null_mut};
 
+mod common;
+
 use rtanim::ffi::RtaStatus::*;
 use rtanim::ffi::*;
 
@@ -238,30 +240,8 @@ fn occluded(ctx: *const RtaContext, rays: &[RtaRay]) -> Vec<u8> {
 }
 
 fn packet_of(rays: &[RtaRay], flags: u32) -> Box<RtaPacket> {
-    assert!(rays.len() <= RTA_PACKET_MAX);
-    let z = [0.0f32; RTA_PACKET_MAX];
-    let mut p = Box::new(RtaPacket {
-        count: rays.len() as u32,
-        flags,
-        org_x: z,
-        org_y: z,
-        org_z: z,
-        dir_x: z,
-        dir_y: z,
-        dir_z: z,
-        tnear: z,
-        tfar: z,
-    });
-    for (i, r) in rays.iter().enumerate() {
-        p.org_x[i] = r.org_x;
-        p.org_y[i] = r.org_y;
-        p.org_z[i] = r.org_z;
-        p.dir_x[i] = r.dir_x;
-        p.dir_y[i] = r.dir_y;
-        p.dir_z[i] = r.dir_z;
-        p.tnear[i] = r.tnear;
-        p.tfar[i] = r.tfar;
-    }
+    let mut p = common::packet(rays);
+    p.flags = flags;
     p
 }
 

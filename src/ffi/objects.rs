@@ -17,7 +17,7 @@ unsafe fn vertices<'a>(xyz: *const f32, vertex_count: u32) -> Result<&'a [[f32; 
 /// Opens a new object using the given structure and motion; its id is written to `out_object`.
 ///
 /// # Safety
-/// `ctx` is a live context; `out_object` is NULL or writable.
+/// `ctx` is a live context; `out_object` is writable (NULL is rejected).
 #[no_mangle]
 pub unsafe extern "C" fn rta_begin_object(
     ctx: *mut RtaContext,
