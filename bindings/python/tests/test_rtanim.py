@@ -1,0 +1,949 @@
+"""Tests of the rtanim Python bindings.
+
+Hits are checked against an independent brute force (vectorised Moller-Trumbore in float64
+over every world-space triangle), on procedural meshes and on bunny.off from the shared scenes.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import gc
+import math
+import os
+import re
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rtanim
+from rtanim import _lib
+
+REPO = Path(__file__).resolve().parents[3]
+HEADER = REPO / "include" / "rtanim.h"
+
+# ----- procedural meshes -----------------------------------------------------------------------
+
+
+def torus(R=1.0, r=0.35, nu=40, nv=20):
+    """A closed torus around the z axis: vertices (nu*nv, 3) float32, triangles uint32."""
+    a = np.linspace(0, 2 * np.pi, nu, endpoint=False)
+    b = np.linspace(0, 2 * np.pi, nv, endpoint=False)
+    A, B = np.meshgrid(a, b, indexing="ij")
+    v = np.stack(
+        [(R + r * np.cos(B)) * np.cos(A), (R + r * np.cos(B)) * np.sin(A), r * np.sin(B)], -1
+    ).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    p00 = i * nv + j
+    p10 = ((i + 1) % nu) * nv + j
+    p01 = i * nv + (j + 1) % nv
+    p11 = ((i + 1) % nu) * nv + (j + 1) % nv
+    t = np.concatenate([np.stack([p00, p10, p11], -1), np.stack([p00, p11, p01], -1)])
+    return v.astype(np.float32), t.reshape(-1, 3).astype(np.uint32)
+
+
+def sphere(n=16, radius=1.0):
+    """A UV sphere with poles, (n+1)*2n grid, triangles uint32."""
+    th = np.linspace(0, np.pi, n + 1)
+    ph = np.linspace(0, 2 * np.pi, 2 * n, endpoint=False)
+    T, P = np.meshgrid(th, ph, indexing="ij")
+    v = radius * np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], -1)
+    m = 2 * n
+    i, j = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
+    a = i * m + j
+    b = i * m + (j + 1) % m
+    c = (i + 1) * m + j
+    d = (i + 1) * m + (j + 1) % m
+    t = np.concatenate([np.stack([a, c, d], -1), np.stack([a, d, b], -1)]).reshape(-1, 3)
+    return v.reshape(-1, 3).astype(np.float32), t.astype(np.uint32)
+
+
+def grid(n=12, size=2.0, z=0.0):
+    """A flat n x n quad grid in the plane z, centred on the origin, normals +z."""
+    s = np.linspace(-size / 2, size / 2, n + 1)
+    X, Y = np.meshgrid(s, s, indexing="ij")
+    v = np.stack([X, Y, np.full_like(X, z)], -1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    a = i * (n + 1) + j
+    b = (i + 1) * (n + 1) + j
+    c = a + 1
+    d = b + 1
+    t = np.concatenate([np.stack([a, b, d], -1), np.stack([a, d, c], -1)]).reshape(-1, 3)
+    return v.astype(np.float32), t.astype(np.uint32)
+
+
+# ----- matrices (independent of the library's matrix stack) ------------------------------------
+
+
+def m_translate(x, y, z):
+    m = np.eye(4)
+    m[:3, 3] = (x, y, z)
+    return m
+
+
+def m_scale(x, y, z):
+    return np.diag([x, y, z, 1.0])
+
+
+def m_rotate(degrees, axis):
+    """glRotate: counter-clockwise by `degrees` looking down `axis` (Rodrigues)."""
+    k = np.asarray(axis, dtype=np.float64)
+    k = k / np.linalg.norm(k)
+    a = math.radians(degrees)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    m = np.eye(4)
+    m[:3, :3] = np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K
+    return m
+
+
+def transform(vertices, m):
+    m = np.asarray(m, dtype=np.float64)
+    return vertices.astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+
+
+# ----- the brute-force reference ---------------------------------------------------------------
+
+EPS_BARY = 1e-4  # barycentric margin within which a hit counts as "on an edge"
+
+
+def t_tol(t):
+    return 1e-4 * (1.0 + np.abs(t))
+
+
+class World:
+    """World-space triangles of a scene with, for each, its (instance, object, prim) ids."""
+
+    def __init__(self):
+        self.tris = np.zeros((0, 3, 3))
+        self.ids = np.zeros((0, 3), dtype=np.int64)  # instance, object, prim
+
+    def add(self, inst, vertices, triangles, matrix=np.eye(4)):
+        w = transform(vertices, matrix)[triangles.astype(np.int64)]
+        n = len(triangles)
+        ids = np.stack([np.full(n, int(inst)), np.full(n, int(inst.object)), np.arange(n)], -1)
+        self.tris = np.concatenate([self.tris, w])
+        self.ids = np.concatenate([self.ids, ids])
+        return self
+
+    def index_of(self, instance_id, prim_id):
+        key = {(int(i), int(p)): k for k, (i, _, p) in enumerate(self.ids)}
+        return np.array([key[(int(i), int(p))] for i, p in zip(instance_id, prim_id)])
+
+
+def moller_trumbore(o, d, v0, e1, e2):
+    """Moller-Trumbore in float64 on broadcasting (..., 3) arrays: ray origins ``o``,
+    directions ``d``; triangles ``v0`` with edges ``e1 = v1 - v0``, ``e2 = v2 - v0``. Returns
+    t, u, v and the barycentric margin min(u, v, 1-u-v); t = inf and margin = -inf where the
+    ray is parallel to the triangle (or the triangle is degenerate)."""
+    dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
+    ax, ay, az = e1[..., 0], e1[..., 1], e1[..., 2]
+    bx, by, bz = e2[..., 0], e2[..., 1], e2[..., 2]
+    px, py, pz = dy * bz - dz * by, dz * bx - dx * bz, dx * by - dy * bx
+    det = px * ax + py * ay + pz * az
+    sx, sy, sz = o[..., 0] - v0[..., 0], o[..., 1] - v0[..., 1], o[..., 2] - v0[..., 2]
+    qx, qy, qz = sy * az - sz * ay, sz * ax - sx * az, sx * ay - sy * ax
+    ok = det != 0
+    inv = 1.0 / np.where(ok, det, 1.0)
+    u = (sx * px + sy * py + sz * pz) * inv
+    v = (dx * qx + dy * qy + dz * qz) * inv
+    t = np.where(ok, (bx * qx + by * qy + bz * qz) * inv, np.inf)
+    margin = np.where(ok, np.minimum(np.minimum(u, v), 1.0 - u - v), -np.inf)
+    return t, u, v, margin
+
+
+class Reference:
+    """Brute force over all triangles of ``world`` for ``rays``. Per ray:
+
+    - ``t_clear``: nearest hit in (tnear, tfar) of a triangle the ray clearly crosses (farther
+      than EPS_BARY from its edges), inf if none;
+    - ``any_clear``: some clearly crossed triangle lies well inside (tnear, tfar);
+    - ``any_loose``: some triangle, edges included, lies in the slightly widened interval.
+    """
+
+    def __init__(self, world, rays, chunk_elems=1 << 20):
+        org, dirs, tn, tf = ray_parts(rays)
+        n = len(org)
+        self.t_clear = np.full(n, np.inf)
+        self.any_clear = np.zeros(n, bool)
+        self.any_loose = np.zeros(n, bool)
+        tris = world.tris
+        v0, e1, e2 = tris[None, :, 0], tris[None, :, 1] - tris[:, 0], tris[None, :, 2] - tris[:, 0]
+        step = max(1, chunk_elems // max(1, len(tris)))
+        for a in range(0, n, step):
+            sl = slice(a, a + step)
+            t, _, _, margin = moller_trumbore(org[sl, None], dirs[sl, None], v0, e1, e2)
+            lo, hi = tn[sl, None], tf[sl, None]
+            tol = t_tol(np.where(np.isfinite(t), t, 0.0))
+            clear = margin > EPS_BARY
+            self.t_clear[sl] = np.where(clear & (t > lo) & (t < hi), t, np.inf).min(axis=1)
+            self.any_clear[sl] = (clear & (t > lo + tol) & (t < hi - tol)).any(axis=1)
+            self.any_loose[sl] = ((margin > -EPS_BARY) & (t > lo - tol) & (t < hi + tol)).any(1)
+
+
+def ray_parts(rays):
+    org = np.stack([rays["org_x"], rays["org_y"], rays["org_z"]], -1).astype(np.float64)
+    dirs = np.stack([rays["dir_x"], rays["dir_y"], rays["dir_z"]], -1).astype(np.float64)
+    return (
+        org.reshape(-1, 3),
+        dirs.reshape(-1, 3),
+        rays["tnear"].astype(np.float64).reshape(-1),
+        rays["tfar"].astype(np.float64).reshape(-1),
+    )
+
+
+def check_hits(world, rays, hits, min_hit_fraction=0.2, ref=None):
+    """Every engine hit is a real hit of the reported triangle, as near as any clearly-hit
+    triangle, with matching t, u, v, normal and ids; every miss misses all clearly-hit ones."""
+    h = np.asarray(hits).reshape(-1)
+    org, dirs, tn, tf = ray_parts(rays)
+    t_clear = (ref or Reference(world, rays)).t_clear
+    hit = h["instance_id"] != rtanim.INVALID_ID
+    assert hit.mean() >= min_hit_fraction, f"only {hit.sum()} of {len(h)} rays hit"
+
+    miss = ~hit
+    assert np.all(np.isinf(h["t"][miss]) & (h["t"][miss] > 0)), "a miss must have t = +inf"
+    for f in ("prim_id", "object_id"):
+        assert np.all(h[f][miss] == rtanim.INVALID_ID), f"a miss must have {f} = INVALID_ID"
+    bad = np.nonzero(miss & np.isfinite(t_clear))[0]
+    assert bad.size == 0, f"rays {bad[:10]} miss but hit at t = {t_clear[bad[:10]]}"
+
+    idx = np.nonzero(hit)[0]
+    g = world.index_of(h["instance_id"][idx], h["prim_id"][idx])
+    assert np.array_equal(h["object_id"][idx], world.ids[g, 1]), "object_id of the instance"
+    tris = world.tris[g]
+    t_r, u_r, v_r, m_r = moller_trumbore(
+        org[idx], dirs[idx], tris[:, 0], tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]
+    )
+    t_e = h["t"][idx].astype(np.float64)
+    assert np.all(m_r > -EPS_BARY), f"hits outside their triangle: {np.nonzero(m_r <= -EPS_BARY)[0][:10]}"
+    assert np.all(np.abs(t_e - t_r) <= t_tol(t_r)), "t differs from the reference"
+    assert np.all((t_e > tn[idx]) & (t_e < tf[idx])), "hit outside (tnear, tfar)"
+    nearer = t_e > t_clear[idx] + t_tol(t_clear[idx])
+    assert not nearer.any(), f"rays {idx[nearer][:10]} skip a nearer triangle"
+    assert np.allclose(h["u"][idx], u_r, atol=2e-3) and np.allclose(h["v"][idx], v_r, atol=2e-3)
+    n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    ng = np.stack([h["ng_x"][idx], h["ng_y"][idx], h["ng_z"][idx]], -1)
+    assert np.allclose(np.linalg.norm(ng, axis=1), 1.0, atol=1e-4), "normals are unit"
+    assert np.all(np.einsum("ij,ij->i", n, ng) > 0.9999), "normal is (v1-v0)x(v2-v0) in world space"
+    return hit
+
+
+def check_occlusion(world, rays, occ, ref=None):
+    occ = np.asarray(occ).reshape(-1)
+    assert occ.dtype == np.bool_
+    ref = ref or Reference(world, rays)
+    any_clear, any_loose = ref.any_clear, ref.any_loose
+    assert not np.any(any_clear & ~occ), "clearly blocked rays reported free"
+    assert not np.any(occ & ~any_loose), "free rays reported blocked"
+    return occ
+
+
+def random_rays(rng, n, lo, hi, distance=3.0, normalise=False):
+    """Rays from a sphere around the box [lo, hi] towards random points inside it, plus some
+    starting inside the box in random directions."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    c, ext = (lo + hi) / 2, np.linalg.norm(hi - lo) / 2
+    k = n * 3 // 4
+    s = rng.normal(size=(k, 3))
+    o1 = c + distance * ext * s / np.linalg.norm(s, axis=1, keepdims=True)
+    d1 = rng.uniform(lo, hi, size=(k, 3)) - o1
+    o2 = rng.uniform(lo, hi, size=(n - k, 3))
+    d2 = rng.normal(size=(n - k, 3))
+    o, d = np.concatenate([o1, o2]), np.concatenate([d1, d2])
+    if normalise:
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return rtanim.make_rays(o, d)
+
+
+def segments(rng, rays, hits):
+    """The rays cut at a random fraction (0.3 to 1.7) of their closest hit: shadow segments
+    that end before or after the first surface."""
+    cut = rays.copy()
+    t = np.asarray(hits)["t"]
+    fin = np.isfinite(t)
+    cut["tfar"][fin] = t[fin] * rng.uniform(0.3, 1.7, size=fin.sum())
+    return cut
+
+
+def bounds(world):
+    p = world.tris.reshape(-1, 3)
+    return p.min(0), p.max(0)
+
+
+# ----- fixtures ----------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def ctx():
+    with rtanim.Context(build_threads=2) as c:
+        yield c
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(1234)
+
+
+def scenes_dir():
+    env = os.environ.get("RTANIM_SCENES")
+    if env:
+        return [Path(env)]
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "rtanim" / "scenes"
+    return [REPO.parent / "shared" / "scenes", cache]
+
+
+def scene_file(name):
+    dirs = scenes_dir()
+    for d in dirs:
+        if (d / name).is_file():
+            return d / name
+    pytest.fail(
+        f"{name} not found in {', '.join(map(str, dirs))}. Run `make test` in {REPO} (it fetches "
+        "the shared test meshes) or set RTANIM_SCENES to the directory holding them.",
+        pytrace=False,
+    )
+
+
+# ----- the C contract: header, version, library -------------------------------------------------
+
+
+def _header_text():
+    text = HEADER.read_text()
+    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    return re.sub(r"//[^\n]*", "", text)
+
+
+_C_TYPES = {
+    "void": None,
+    "RtaStatus": ctypes.c_int,
+    "uint32_t": ctypes.c_uint32,
+    "uint8_t": ctypes.c_uint8,
+    "RtaAccel": ctypes.c_uint32,
+    "RtaMotion": ctypes.c_uint32,
+    "RtaObjectId": ctypes.c_uint32,
+    "RtaInstanceId": ctypes.c_uint32,
+    "size_t": ctypes.c_size_t,
+    "float": ctypes.c_float,
+    "RtaContext": _lib.RtaContext,
+    "RtaRay": _lib.RtaRay,
+    "RtaHit": _lib.RtaHit,
+    "RtaPacket": _lib.RtaPacket,
+    "RtaPacketHit": _lib.RtaPacketHit,
+}
+
+
+def _ctype(decl, is_param):
+    decl = decl.replace("const", " ").strip()
+    stars = decl.count("*")
+    words = decl.replace("*", " ").split()
+    if is_param and words != ["void"]:
+        words = words[:-1]  # the parameter name
+    assert len(words) == 1, decl
+    base = words[0]
+    if base == "char" and stars == 1:
+        return ctypes.c_char_p
+    t = _C_TYPES[base]
+    for _ in range(stars):
+        t = ctypes.POINTER(t)
+    return t
+
+
+def test_every_header_function_is_declared_exactly():
+    protos = re.findall(r"([\w \*]+?)\b(rta_\w+)\s*\(([^)]*)\)\s*;", _header_text())
+    assert len(protos) >= 25
+    names = set()
+    for ret, name, params in protos:
+        names.add(name)
+        assert name in _lib.PROTOTYPES, f"{name} of the header is not declared"
+        restype, argtypes = _lib.PROTOTYPES[name]
+        assert restype is _ctype(ret.strip() + " result", True), f"{name}: result type"
+        ps = [p for p in (x.strip() for x in params.split(",")) if p and p != "void"]
+        assert [_ctype(p, True) for p in ps] == list(argtypes), f"{name}: argument types"
+        f = getattr(_lib.lib, name)
+        assert f.restype is restype and list(f.argtypes) == list(argtypes)
+    assert names == set(_lib.PROTOTYPES), "the bindings declare functions the header lacks"
+
+
+def test_constants_and_structs_mirror_the_header():
+    text = _header_text()
+    defines = dict(re.findall(r"#define (RTA_\w+) (\w+)", text))
+    for name, value in defines.items():
+        want = 0xFFFFFFFF if value == "UINT32_MAX" else int(value)
+        assert getattr(_lib, name) == want, name
+    for name, value in re.findall(r"RTA_(OK|ERROR_\w+) = (\d+)", text):
+        assert int(getattr(rtanim.Status, name)) == int(value)
+    for struct in ("RtaRay", "RtaHit", "RtaPacket", "RtaPacketHit"):
+        body = re.search(r"typedef struct \{([^}]*)\} %s;" % struct, text).group(1)
+        fields = re.findall(r"(\w+)(?:\[\w+\])?;", body)
+        assert [f[0] for f in getattr(_lib, struct)._fields_] == fields, struct
+    assert ctypes.sizeof(_lib.RtaRay) == 32 and ctypes.sizeof(_lib.RtaHit) == 36
+    assert list(rtanim.RAY_DTYPE.names) == [f[0] for f in _lib.RtaRay._fields_]
+    assert list(rtanim.HIT_DTYPE.names) == [f[0] for f in _lib.RtaHit._fields_]
+    assert rtanim.INVALID_ID == 2**32 - 1 and rtanim.PACKET_MAX == 256
+
+
+def test_version_matches_header():
+    v = rtanim.version()
+    assert re.fullmatch(r"\d+\.\d+\.\d+.*", v)
+    assert int(v.split(".")[0]) == rtanim.VERSION_MAJOR
+    assert rtanim.__version__ == f"{rtanim.VERSION_MAJOR}.{rtanim.VERSION_MINOR}.{rtanim.VERSION_PATCH}"
+    assert Path(rtanim.library_path).name.startswith("librtanim") or "rtanim" in str(rtanim.library_path)
+
+
+# ----- basic behaviour --------------------------------------------------------------------------
+
+
+def test_minimal_triangle(ctx):
+    tri = ctx.add_mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    assert (tri.vertex_count, tri.triangle_count) == (3, 1)
+    ctx.load_identity()
+    ctx.translate(0, 0, -3)
+    inst = ctx.instantiate(tri)
+    # Nothing is visible before the frame is committed.
+    assert ctx.trace([0.25, 0.5, 1.0], [0, 0, -2]).count == 0
+    ctx.end_frame()
+    h = ctx.trace([0.25, 0.5, 1.0], [0, 0, -2])
+    assert h.shape == ()
+    assert h.t == pytest.approx(2.0, abs=1e-5)
+    assert h.u == pytest.approx(0.25, abs=1e-5) and h.v == pytest.approx(0.5, abs=1e-5)
+    assert (int(h.prim_id), int(h.object_id), int(h.instance_id)) == (0, tri.id, inst.id)
+    assert np.allclose(h.normal, [0, 0, 1])
+    # Beside the triangle: a miss.
+    m = ctx.trace([[0.75, 0.75, 1.0]], [[0, 0, -1]])
+    assert not m.mask[0] and np.isinf(m.t[0]) and m.instance_id[0] == rtanim.INVALID_ID
+    # Segments before and across the triangle.
+    occ = ctx.occluded([[0.25, 0.5, 1.0]] * 2, [0, 0, -2], tfar=[1.9, 2.1])
+    assert occ.dtype == np.bool_ and occ.tolist() == [False, True]
+
+
+@pytest.mark.parametrize("accel", ["auto", "bvh", rtanim.Accel.BVH], ids=["auto", "bvh", "Accel.BVH"])
+def test_torus_matches_brute_force(ctx, rng, accel):
+    v, t = torus()
+    obj = ctx.add_mesh(v, t, accel=accel)
+    inst = ctx.instantiate(obj)
+    ctx.end_frame()
+    world = World().add(inst, v, t)
+    rays = random_rays(rng, 400, *bounds(world))
+    hits = ctx.trace(rays)
+    check_hits(world, rays, hits)
+    cut = segments(rng, rays, hits)
+    check_occlusion(world, cut, ctx.occluded(cut, coherent=True))
+    # The same rays with normalised directions, through the separate-arrays path.
+    org, dirs, _, _ = ray_parts(rays)
+    dirs = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+    h2 = ctx.trace(org, dirs, coherent=True)
+    check_hits(world, rtanim.make_rays(org, dirs), h2)
+
+
+def test_tnear_tfar_interval(ctx):
+    v, t = grid(4, z=0.0)
+    inst = ctx.instantiate(ctx.add_mesh(v, t))
+    ctx.end_frame()
+    o = np.array([0.1, 0.2, 1.0])
+    d = np.array([0.0, 0.0, -1.0])
+    assert ctx.trace(o, d, tnear=0.0, tfar=1.01).count == 1
+    assert ctx.trace(o, d, tnear=0.0, tfar=0.99).count == 0
+    assert ctx.trace(o, d, tnear=1.01, tfar=5).count == 0
+    # Image-shaped input keeps its shape.
+    o2 = np.broadcast_to(o, (4, 5, 3))
+    h = ctx.trace(o2, d)
+    assert h.shape == (4, 5) and h.normal.shape == (4, 5, 3) and np.all(h.instance_id == inst.id)
+    assert ctx.occluded(o2, d).shape == (4, 5)
+
+
+def test_scene_bunny_matches_brute_force(ctx, rng):
+    v, t = rtanim.read_off(scene_file("bunny.off"))
+    assert v.shape == (37706, 3) and t.shape == (75408, 3)
+    ctx.rotate(30, (0, 1, 0))
+    ctx.scale(2.0)
+    inst = ctx.instantiate(ctx.add_mesh(v, t, accel="bvh"))
+    ctx.end_frame()
+    world = World().add(inst, v, t, m_rotate(30, (0, 1, 0)) @ m_scale(2, 2, 2))
+    n = 96
+    rays = random_rays(rng, n, *bounds(world))
+    hits = ctx.trace(rays)
+    cut = segments(rng, rays, hits)
+    rays_and_cut = np.concatenate([rays, cut])  # one brute-force pass for both
+    ref = Reference(world, rays_and_cut)
+    check_hits(world, rays_and_cut, ctx.trace(rays_and_cut), ref=ref)
+    occ = check_occlusion(world, rays_and_cut, ctx.occluded(rays_and_cut), ref=ref)
+    assert 0 < occ[n:].sum() < n
+
+
+# ----- instances and the matrix stack -----------------------------------------------------------
+
+
+def test_instanced_rotated_scaled_objects(ctx, rng):
+    tv, tt = torus(nu=24, nv=12)
+    sv, st = sphere(10)
+    tor = ctx.add_mesh(tv, tt, accel="bvh")
+    sph = ctx.add_mesh(sv, st, accel="auto")
+    world = World()
+
+    ctx.load_identity()
+    with ctx.matrix():
+        ctx.translate(2.0, 0.0, 0.0)
+        ctx.rotate(30.0, 1.0, 1.0, 0.0)
+        ctx.scale(0.5, 1.0, 1.5)
+        a = ctx.instantiate(tor)
+    ma = m_translate(2, 0, 0) @ m_rotate(30, (1, 1, 0)) @ m_scale(0.5, 1, 1.5)
+    world.add(a, tv, tt, ma)
+
+    with ctx.matrix():
+        ctx.rotate(-70.0, (0.0, 0.0, 1.0))
+        ctx.translate((0.0, 2.5, 0.5))
+        ctx.scale(0.7)
+        b = ctx.instantiate(sph)
+    mb = m_rotate(-70, (0, 0, 1)) @ m_translate(0, 2.5, 0.5) @ m_scale(0.7, 0.7, 0.7)
+    world.add(b, sv, st, mb)
+
+    # An explicit 3x4 matrix, mirrored (negative determinant): normals keep the world-space
+    # winding.
+    mc = m_translate(-2, -1, 0) @ m_rotate(45, (0, 1, 0)) @ m_scale(-0.8, 0.8, 0.8)
+    c = ctx.instantiate(tor, matrix=mc[:3])
+    world.add(c, tv, tt, mc)
+    # The stack was left as it was: identity.
+    d = ctx.instantiate(sph)
+    world.add(d, sv, st)
+    ctx.end_frame()
+
+    rays = random_rays(rng, 400, *bounds(world))
+    h = ctx.trace(rays)
+    hit = check_hits(world, rays, h)
+    assert set(h.instance_id[hit].tolist()) == {a.id, b.id, c.id, d.id}
+    check_occlusion(world, rays, ctx.occluded(rays))
+    cut = segments(rng, rays, h)
+    occ = check_occlusion(world, cut, ctx.occluded(cut))
+    assert 0 < occ.sum() < hit.sum()
+
+    # Move one instance, remove another, delete an object: visible only after end_frame.
+    me = m_translate(0, -2.5, 0) @ m_rotate(90, (1, 0, 0))
+    ctx.set_transform(b, me)
+    ctx.remove_instance(c)
+    before = ctx.trace(rays)
+    check_hits(world, rays, before)
+    ctx.end_frame()
+    w2 = World().add(a, tv, tt, ma).add(b, sv, st, me).add(d, sv, st)
+    check_hits(w2, rays, ctx.trace(rays), min_hit_fraction=0.1)
+
+    ctx.delete_object(tor)  # takes instance a with it
+    ctx.end_frame()
+    w3 = World().add(b, sv, st, me).add(d, sv, st)
+    h3 = ctx.trace(rays)
+    check_hits(w3, rays, h3, min_hit_fraction=0.05)
+    assert a.id not in set(h3.instance_id.tolist())
+    with pytest.raises(rtanim.UnknownId):
+        ctx.set_transform(a, np.eye(4))
+
+
+def test_mult_and_load_matrix(ctx):
+    v, t = grid(2, size=1.0)
+    obj = ctx.add_mesh(v, t)
+    ctx.load_matrix(m_translate(5, 0, 0)[:3])
+    ctx.mult_matrix(m_scale(2, 2, 2))  # current = T * S: scale first, then translate
+    inst = ctx.instantiate(obj)
+    ctx.load_identity()
+    ctx.end_frame()
+    # The grid spans x in [-1, 1] after scaling, [4, 6] after translating.
+    h = ctx.trace([[4.1, 0.0, 1.0], [3.9, 0.0, 1.0]], [0, 0, -1])
+    assert h.mask.tolist() == [True, False] and h.instance_id[0] == inst.id
+
+
+# ----- deformable and dynamic objects -----------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "motion", ["deformable", "dynamic", rtanim.Motion.DEFORMABLE], ids=["deformable", "dynamic", "enum"]
+)
+def test_update_vertices_and_end_frame(ctx, rng, motion):
+    v, t = grid(16, size=2.0)
+    obj = ctx.add_mesh(v, t, accel="bvh", motion=motion)
+    ctx.rotate(20, (1, 0, 0))
+    inst = ctx.instantiate(obj)
+    m = m_rotate(20, (1, 0, 0))
+    ctx.end_frame()
+    xy = rng.uniform(-0.9, 0.9, size=(300, 2))
+    org = np.column_stack([xy, np.full(300, 3.0)])
+    dirs = np.tile([0.0, 0.05, -1.0], (300, 1))
+    rays = rtanim.make_rays(org, dirs)
+    check_hits(World().add(inst, v, t, m), rays, ctx.trace(rays), min_hit_fraction=0.8)
+
+    current = v
+    for step in range(1, 3):
+        w = v.copy()
+        w[:, 2] = 0.4 * np.sin(2.0 * v[:, 0] + step) * np.cos(1.5 * v[:, 1])
+        w[:, 0] *= 1.0 + 0.1 * step
+        obj.update_vertices(w)
+        # Not applied before the frame is committed.
+        check_hits(World().add(inst, current, t, m), rays, ctx.trace(rays), 0.8)
+        ctx.end_frame()
+        check_hits(World().add(inst, w, t, m), rays, ctx.trace(rays), min_hit_fraction=0.8)
+        current = w
+
+
+def test_static_objects_reject_updates(ctx):
+    v, t = grid(2)
+    obj = ctx.add_mesh(v, t, motion="static")
+    with pytest.raises(rtanim.InvalidOperation) as e:
+        ctx.update_vertices(obj, v)
+    assert "static" in e.value.message
+    dyn = ctx.add_mesh(v, t, motion="dynamic")
+    with pytest.raises(rtanim.InvalidArgument) as e:
+        ctx.update_vertices(dyn, v[:-1])
+    assert e.value.call == "rta_update_vertices" and e.value.message
+
+
+# ----- packets ----------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def torus_scene(ctx):
+    v, t = torus(nu=32, nv=16)
+    obj = ctx.add_mesh(v, t)
+    insts = [ctx.instantiate(obj)]
+    with ctx.matrix():
+        ctx.translate(0.5, 0.5, 0.3)
+        ctx.rotate(80, (1, 0, 0))
+        insts.append(ctx.instantiate(obj))
+    ctx.end_frame()
+    return ctx
+
+
+@pytest.mark.parametrize("n", [1, 7, 64, 256])
+def test_packets_equal_single_rays(torus_scene, rng, n):
+    ctx = torus_scene
+    rays = random_rays(rng, n, (-1.5, -1.5, -1.0), (2.0, 2.0, 1.5))
+    single = ctx.trace(rays)
+    packet = ctx.trace_packet(rays)
+    assert packet.shape == (n,)
+    assert np.array_equal(packet.t, single.t), "packet t must equal single-ray t bit for bit"
+    same = packet.prim_id == single.prim_id
+    assert np.all(same | (packet.t == single.t))
+    assert np.array_equal(packet.instance_id, single.instance_id) or np.all(packet.t == single.t)
+    assert np.array_equal(np.asarray(packet)[same], np.asarray(single)[same])
+    # Shadow segments cut before or after the hit.
+    cut = rays.copy()
+    fin = np.isfinite(single.t)
+    cut["tfar"][fin] = single.t[fin] * np.where(np.arange(n)[fin] % 2 == 0, 0.5, 1.5)
+    assert np.array_equal(ctx.occluded_packet(cut), ctx.occluded(cut))
+    # Separate arrays give the same packet.
+    org, dirs, _, _ = ray_parts(rays)
+    assert np.array_equal(ctx.trace_packet(org, dirs).t, single.t)
+
+
+def test_packet_common_origin(torus_scene, rng):
+    ctx = torus_scene
+    d = rng.normal(size=(200, 3))
+    o = np.array([0.2, 0.1, 3.0])
+    single = ctx.trace(o, d)
+    packet = ctx.trace_packet(o, d, common_origin=True)
+    assert np.array_equal(packet.t, single.t)
+    assert np.array_equal(
+        ctx.occluded_packet(o, d, tfar=2.0, common_origin=True), ctx.occluded(o, d, tfar=2.0)
+    )
+
+
+def test_packet_size_limits(torus_scene):
+    ctx = torus_scene
+    with pytest.raises(rtanim.InvalidArgument) as e:
+        ctx.trace_packet(np.zeros((257, 3)), [0, 0, 1])
+    assert "256" in str(e.value)
+    with pytest.raises(rtanim.InvalidArgument) as e:  # refused by the library itself
+        ctx.trace_packet(np.zeros((0, 3)), np.zeros((0, 3)))
+    assert e.value.call == "rta_trace_packet" and e.value.message
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.occluded_packet(np.zeros((0, 3)), np.zeros((0, 3)))
+
+
+# ----- errors -----------------------------------------------------------------------------------
+
+
+def test_push_outside_object_raises_invalid_operation(ctx):
+    with pytest.raises(rtanim.InvalidOperation) as e:
+        ctx.push_triangles([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    err = e.value
+    assert isinstance(err, rtanim.RtaError) and isinstance(err, RuntimeError)
+    assert err.status == rtanim.Status.ERROR_INVALID_OPERATION
+    assert err.call == "rta_push_triangles"
+    assert err.message and err.message == ctx.last_error
+    assert err.message in str(err)
+
+
+@pytest.mark.parametrize(
+    "action, exc",
+    [
+        (lambda c: c.end_object(), rtanim.InvalidOperation),
+        (lambda c: c.pop_matrix(), rtanim.InvalidOperation),
+        (lambda c: c.delete_object(12345), rtanim.UnknownId),
+        (lambda c: c.remove_instance(999), rtanim.UnknownId),
+        (lambda c: c.instantiate(77), rtanim.UnknownId),
+        (lambda c: c.begin_object(accel="kdtree"), rtanim.InvalidArgument),
+        (lambda c: c.begin_object(accel=99), rtanim.InvalidArgument),
+        (lambda c: c.begin_object(motion=7), rtanim.InvalidArgument),
+        (lambda c: c.scale(1, 0, 1), rtanim.InvalidArgument),
+        (lambda c: c.rotate(10, (0, 0, 0)), rtanim.InvalidArgument),
+        (lambda c: c.load_matrix(np.zeros((3, 4))), rtanim.InvalidArgument),
+        (lambda c: c.translate(np.nan, 0, 0), rtanim.InvalidArgument),
+        (lambda c: c.trace([0, 0, 0], [0, 0, 1], flags=0x80000000), rtanim.InvalidArgument),
+        (lambda c: c.occluded([0, 0, 0], [0, 0, 1], flags=0x2), rtanim.InvalidArgument),
+    ],
+)
+def test_library_errors_carry_status_and_message(ctx, action, exc):
+    with pytest.raises(exc) as e:
+        action(ctx)
+    assert e.value.message and e.value.call and e.value.call.startswith("rta_")
+    assert e.value.status == exc.default_status
+
+
+def test_errors_inside_objects_and_recovery(ctx):
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    obj = ctx.begin_object("bvh", "static")
+    with pytest.raises(rtanim.InvalidOperation):
+        ctx.begin_object()  # nested
+    ctx.push_triangles(v, [[0, 1, 2]])
+    with pytest.raises(rtanim.InvalidArgument) as e:
+        ctx.push_triangles(v, [[0, 1, 3]])  # index out of range
+    assert "range" in e.value.message
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.push_triangles([[0, 0, np.nan]] * 3, [[0, 1, 2]])
+    with pytest.raises(rtanim.InvalidOperation):
+        ctx.end_frame()  # an object is open
+    with pytest.raises(rtanim.InvalidOperation):
+        ctx.instantiate(obj)  # still open
+    assert ctx.end_object() is obj and obj.triangle_count == 1  # failed calls changed nothing
+    # add_mesh cleans up after a failure: no object is left open.
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.add_mesh(v, [[0, 1, 5]])
+    with ctx.object("auto", "deformable") as o2:
+        ctx.push_triangles(v, [[0, 1, 2]])
+        ctx.push_triangles(v + 1, [[0, 1, 2]])
+    assert o2.triangle_count == 2 and o2.vertex_count == 6
+    ctx.instantiate(o2)
+    ctx.end_frame()
+    h = ctx.trace([[0.2, 0.2, 1], [1.2, 1.2, 2]], [0, 0, -1])
+    assert h.prim_id.tolist() == [0, 1] and np.all(h.object_id == o2.id)
+
+
+def test_python_side_argument_errors(ctx):
+    with pytest.raises(rtanim.InvalidArgument) as e:
+        ctx.add_mesh(np.zeros((3, 2)), [[0, 1, 2]])
+    assert e.value.call is None and isinstance(e.value, ValueError)
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.add_mesh(np.zeros((3, 3)), [[0, 1, -2]])
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.add_mesh(np.zeros((3, 3)), [[0.0, 1.0, 2.0]])
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.begin_object(accel="octree")
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.delete_object(2**32)
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.trace(np.zeros((4, 3)), np.zeros((3, 3)))
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.trace(np.zeros(4, dtype=[("x", "f4")]))
+    with pytest.raises(rtanim.InvalidArgument, match="fields"):  # a rays array has its own
+        ctx.occluded(rtanim.make_rays(np.zeros((2, 3)), [0, 0, 1]), tfar=1.0)
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.load_matrix(np.ones((4, 4)))
+    v, t = grid(1)
+    obj = ctx.add_mesh(v, t)
+    with rtanim.Context(1) as other:
+        with pytest.raises(rtanim.InvalidArgument):
+            other.instantiate(obj)
+    inst = ctx.instantiate(obj)
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.delete_object(inst)
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.remove_instance(obj)
+
+
+def test_context_creation_failure_reports_message():
+    with pytest.raises(rtanim.RtaError) as e:
+        rtanim.Context(build_threads=2**31)
+    assert e.value.call == "rta_context_new" and e.value.message
+
+
+# ----- lifetime ---------------------------------------------------------------------------------
+
+
+class _Recorder:
+    def __init__(self, f):
+        self.f, self.args = f, []
+
+    def __call__(self, *args):
+        self.args.append(args)
+        return self.f(*args)
+
+
+def _address(p):
+    return ctypes.cast(p, ctypes.c_void_p).value
+
+
+def test_context_manager_frees(monkeypatch):
+    rec = _Recorder(_lib.lib.rta_context_free)
+    monkeypatch.setattr(_lib.lib, "rta_context_free", rec)
+    with rtanim.Context() as c:
+        addr = c._address()
+        assert not c.closed and addr
+    assert c.closed
+    assert [_address(a[0]) for a in rec.args] == [addr]
+    c.close()  # idempotent
+    assert len(rec.args) == 1
+    with pytest.raises(rtanim.InvalidOperation, match="closed"):
+        c.end_frame()
+    with pytest.raises(rtanim.InvalidOperation):
+        c.trace([0, 0, 0], [0, 0, 1])
+
+    # Freed on an exception, and by explicit close() and by garbage collection.
+    with pytest.raises(KeyError):
+        with rtanim.Context() as c2:
+            raise KeyError
+    assert c2.closed and len(rec.args) == 2
+    c3 = rtanim.Context()
+    c3.close()
+    assert len(rec.args) == 3
+    rtanim.Context()
+    gc.collect()
+    assert len(rec.args) == 4
+
+
+# ----- zero copy --------------------------------------------------------------------------------
+
+
+def test_hits_array_passed_in_is_filled(torus_scene, rng):
+    ctx = torus_scene
+    rays = random_rays(rng, 100, (-1.5, -1.5, -1), (1.5, 1.5, 1))
+    out = np.zeros(100, rtanim.HIT_DTYPE)
+    out["t"] = -1.0
+    res = ctx.trace(rays, out=out)
+    assert res.array is out
+    assert np.all(out["t"] != -1.0) and res.count > 0
+    assert np.shares_memory(res.t, out) and np.shares_memory(res.normal, out)
+    assert np.array_equal(np.asarray(res), np.asarray(ctx.trace(rays)))
+    # Hits object reuse.
+    assert ctx.trace(rays, out=res).array is out
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.trace(rays, out=np.zeros(99, rtanim.HIT_DTYPE))
+    occ = np.zeros(100, bool)
+    assert ctx.occluded(rays, out=occ) is occ
+    assert np.array_equal(occ, ctx.occluded(rays))
+
+
+def test_rays_and_meshes_are_passed_without_copies(ctx, monkeypatch):
+    seen = {}
+
+    def spy(name):
+        f = getattr(_lib.lib, name)
+
+        def wrapper(*args):
+            seen[name] = [_address(a) if isinstance(a, ctypes._Pointer) else a for a in args]
+            return f(*args)
+
+        monkeypatch.setattr(_lib.lib, name, wrapper)
+
+    for name in ("rta_push_triangles", "rta_update_vertices", "rta_trace", "rta_occluded"):
+        spy(name)
+    v, t = grid(3)
+    assert v.dtype == np.float32 and t.dtype == np.uint32 and v.flags.c_contiguous
+    obj = ctx.add_mesh(v, t, motion="deformable")
+    assert seen["rta_push_triangles"][1] == v.ctypes.data
+    assert seen["rta_push_triangles"][3] == t.ctypes.data
+    ctx.update_vertices(obj, v)
+    assert seen["rta_update_vertices"][2] == v.ctypes.data
+    # Other layouts are converted (once) and still work.
+    v64 = v.astype(np.float64)
+    ctx.update_vertices(obj, v64)
+    assert seen["rta_update_vertices"][2] != v64.ctypes.data
+    ctx.instantiate(obj)
+    ctx.end_frame()
+
+    rays = rtanim.make_rays(np.tile([0.1, 0.1, 1.0], (8, 1)), [0, 0, -1])
+    assert rtanim.as_rays(rays) is rays
+    h = ctx.trace(rays)
+    assert seen["rta_trace"][1] == rays.ctypes.data
+    assert seen["rta_trace"][2] == h.array.ctypes.data
+    ctx.occluded(rays)
+    assert seen["rta_occluded"][1] == rays.ctypes.data
+    # A strided view is copied once, with the same results.
+    strided = np.concatenate([rays, rays])[::2]
+    assert not strided.flags.c_contiguous
+    assert np.array_equal(np.asarray(ctx.trace(strided)), np.asarray(h))
+    # A structured array of another layout is converted by field name.
+    other = np.zeros(8, dtype=[(n, "f8") for n in reversed(rtanim.RAY_DTYPE.names)])
+    for n in rtanim.RAY_DTYPE.names:
+        other[n] = rays[n]
+    assert np.array_equal(np.asarray(ctx.trace(other)), np.asarray(h))
+
+
+# ----- threads ----------------------------------------------------------------------------------
+
+
+def test_tracing_from_threads_sees_one_frame_per_call(ctx, rng):
+    v, t = torus(nu=24, nv=12)
+    obj = ctx.add_mesh(v, t)
+    inst = ctx.instantiate(obj)
+    ctx.end_frame()
+    rays = random_rays(rng, 128, (-1.5, -1.5, -0.5), (1.5, 1.5, 0.5))
+    at_a = np.asarray(ctx.trace(rays)).copy()
+    far = m_translate(100, 0, 0)
+    ctx.set_transform(inst, far)
+    ctx.end_frame()
+    at_b = np.asarray(ctx.trace(rays)).copy()
+    assert not np.array_equal(at_a, at_b)
+
+    stop = threading.Event()
+    problems = []
+
+    def tracer():
+        while not stop.is_set():
+            h = np.asarray(ctx.trace(rays))
+            if not (np.array_equal(h, at_a) or np.array_equal(h, at_b)):
+                problems.append("a trace call mixed two frames")
+                return
+
+    threads = [threading.Thread(target=tracer) for _ in range(3)]
+    for th in threads:
+        th.start()
+    try:
+        for k in range(40):
+            ctx.set_transform(inst, np.eye(4) if k % 2 == 0 else far)
+            ctx.end_frame()
+    finally:
+        stop.set()
+        for th in threads:
+            th.join()
+    assert not problems, problems[0]
+
+
+# ----- OFF reading ------------------------------------------------------------------------------
+
+
+def test_read_off_polygons_and_comments(tmp_path):
+    p = tmp_path / "quad.off"
+    p.write_text("OFF # a comment\n4 1 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3 255 0 0\n")
+    v, t = rtanim.read_off(p)
+    assert v.shape == (4, 3) and t.tolist() == [[0, 1, 2], [0, 2, 3]]
+    p.write_text("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n")
+    with pytest.raises(ValueError):
+        rtanim.read_off(p)
+
+
+def test_version_check_rejects_a_major_mismatch():
+    class Fake:
+        def __init__(self, v):
+            self.v = v
+
+        def rta_version(self):
+            return self.v
+
+    major = _lib.RTA_VERSION_MAJOR
+    with pytest.raises(ImportError, match="major"):
+        _lib._check_version(Fake(b"%d.0.0" % (major + 1)), "fake.so")
+    with pytest.raises(ImportError, match="unreadable"):
+        _lib._check_version(Fake(b"garbage"), "fake.so")
+    same = b"%d.%d.%d" % (major, _lib.RTA_VERSION_MINOR, _lib.RTA_VERSION_PATCH + 7)
+    assert _lib._check_version(Fake(same), "fake.so") == same.decode()
+    if major == 0:  # before 1.0 every minor step may change the API: warn
+        with pytest.warns(RuntimeWarning):
+            _lib._check_version(Fake(b"0.%d.0" % (_lib.RTA_VERSION_MINOR + 1)), "fake.so")
