@@ -12,3 +12,9 @@ test:
 # Regenerate include/rtanim.h after changing the C API (tests/header.rs checks it).
 header:
 	RTANIM_BLESS=1 cargo test --test header
+
+# Install the libraries, headers (C and C++), pkg-config file and CMake package into PREFIX.
+PREFIX ?= /usr/local
+.PHONY: install
+install:
+	scripts/install.sh "$(PREFIX)"

@@ -1,0 +1,986 @@
+// test_rtanim.cpp: tests of the C++ wrapper (rtanim.hpp) against the installed librtanim.
+//
+// Hits are checked against an independent double-precision brute force (Moller-Trumbore over
+// every world-space triangle) on a procedural torus and on bunny.off, for static, instanced
+// (rotated, scaled, mirrored), refitted and rebuilt objects, through single rays, packets and
+// occlusion. Also: errors throw rtanim::Error with the library's message, RAII frees, and
+// MatrixScope restores the stack.
+//
+// bunny.off is read from $RTANIM_SCENES, default <repo>/../shared/scenes (the repository root
+// is found from this file's path, or from -DRTANIM_REPO_ROOT="..."); a missing mesh fails.
+//
+// Build (one line):
+//   g++ -std=c++17 -O2 -Wall -Wextra -Werror $(pkg-config --cflags rtanim) test_rtanim.cpp
+//       $(pkg-config --libs rtanim) -o test_rtanim
+// Prints one line per test and "N passed, M failed"; exits non-zero on any failure.
+#include "rtanim.hpp"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <functional>
+#include <limits>
+#include <random>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <unordered_map>
+#include <vector>
+
+#include <unistd.h>
+
+using rtanim::Accel;
+using rtanim::Context;
+using rtanim::InstanceId;
+using rtanim::Matrix;
+using rtanim::Motion;
+using rtanim::ObjectId;
+
+// ----- a tiny harness ------------------------------------------------------------------------
+
+namespace {
+
+int g_failures_in_test = 0;
+
+void fail(const std::string& msg) {
+    if (g_failures_in_test < 12) std::fprintf(stderr, "    FAIL: %s\n", msg.c_str());
+    if (g_failures_in_test == 12) std::fprintf(stderr, "    (further failures not shown)\n");
+    ++g_failures_in_test;
+}
+
+#define EXPECT(cond, msg)                                                         \
+    do {                                                                          \
+        if (!(cond)) {                                                            \
+            std::ostringstream expect_os_;                                        \
+            expect_os_ << "line " << __LINE__ << ": " << #cond << ": " << msg;    \
+            fail(expect_os_.str());                                               \
+        }                                                                         \
+    } while (0)
+
+// Runs f; it must throw rtanim::Error with status `want` and the library's message, which must
+// equal ctx.last_error() right afterwards. Returns the message ("" if it did not throw).
+template <class F>
+std::string expect_error(const Context& ctx, RtaStatus want, const char* call, const std::string& what, F f) {
+    try {
+        f();
+    } catch (const rtanim::Error& e) {
+        const std::string lib = ctx.last_error();
+        EXPECT(e.status() == want, what << ": status " << rtanim::status_name(e.status()) << ", want "
+                                        << rtanim::status_name(want) << " (" << e.what() << ")");
+        EXPECT(!e.message().empty(), what << ": empty message");
+        EXPECT(e.message() == lib, what << ": message \"" << e.message() << "\" is not rta_last_error \""
+                                        << lib << "\"");
+        EXPECT(std::string(e.what()).find(e.message()) != std::string::npos, what << ": what() lacks the message");
+        EXPECT(std::strcmp(e.call(), call) == 0, what << ": call() is " << e.call() << ", want " << call);
+        const std::runtime_error* base = &e;  // Error is a std::runtime_error
+        EXPECT(std::string(base->what()) == e.what(), what);
+        return e.message();
+    } catch (const std::exception& e) {
+        fail(what + ": threw something other than rtanim::Error: " + e.what());
+        return "";
+    }
+    fail(what + ": did not throw");
+    return "";
+}
+
+// ----- double-precision reference ------------------------------------------------------------
+
+using V3 = std::array<double, 3>;
+using M34 = std::array<double, 12>;  // row-major 3x4, like the C API
+
+V3 sub(V3 a, V3 b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
+V3 cross(V3 a, V3 b) { return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]}; }
+double dot(V3 a, V3 b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+double norm(V3 a) { return std::sqrt(dot(a, a)); }
+
+M34 m_identity() { return {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0}; }
+
+M34 m_mul(const M34& a, const M34& b) {  // a * b, both affine
+    M34 r{};
+    for (int i = 0; i < 3; ++i) {
+        for (int j = 0; j < 4; ++j) {
+            double s = 0;
+            for (int k = 0; k < 3; ++k) s += a[i * 4 + k] * b[k * 4 + j];
+            r[i * 4 + j] = s + (j == 3 ? a[i * 4 + 3] : 0.0);
+        }
+    }
+    return r;
+}
+
+M34 m_translate(double x, double y, double z) { return {1, 0, 0, x, 0, 1, 0, y, 0, 0, 1, z}; }
+M34 m_scale(double x, double y, double z) { return {x, 0, 0, 0, 0, y, 0, 0, 0, 0, z, 0}; }
+
+// Right-handed rotation by `deg` degrees about `axis` (as glRotate).
+M34 m_rotate(double deg, V3 axis) {
+    const double len = norm(axis);
+    const double x = axis[0] / len, y = axis[1] / len, z = axis[2] / len;
+    const double a = deg * 3.14159265358979323846 / 180.0, c = std::cos(a), s = std::sin(a), t = 1 - c;
+    return {t * x * x + c,     t * x * y - s * z, t * x * z + s * y, 0,
+            t * x * y + s * z, t * y * y + c,     t * y * z - s * x, 0,
+            t * x * z - s * y, t * y * z + s * x, t * z * z + c,     0};
+}
+
+V3 m_apply(const M34& m, V3 p) {
+    return {m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3], m[4] * p[0] + m[5] * p[1] + m[6] * p[2] + m[7],
+            m[8] * p[0] + m[9] * p[1] + m[10] * p[2] + m[11]};
+}
+
+Matrix to_float(const M34& m) {
+    Matrix r{};
+    for (int i = 0; i < 12; ++i) r[i] = static_cast<float>(m[i]);
+    return r;
+}
+
+struct Mesh {
+    std::vector<float> xyz;
+    std::vector<uint32_t> idx;
+    uint32_t vertices() const { return static_cast<uint32_t>(xyz.size() / 3); }
+    uint32_t triangles() const { return static_cast<uint32_t>(idx.size() / 3); }
+};
+
+struct Tri {
+    V3 a, b, c;
+    V3 e1, e2;      // b - a, c - a
+    double area2;   // |e1 x e2|
+    bool degenerate;
+    uint32_t prim, object, instance;
+};
+
+struct Cand {
+    bool hit;        // t in the interval and inside (margin >= 0)
+    double t, u, v;  // u, v: weights of b and c
+    double margin;   // min barycentric; -1 when clearly outside
+};
+
+constexpr double kEdgeEps = 2e-4;  // barycentric margin below which a ray counts as ambiguous
+
+// Moller-Trumbore in double precision; dlen is |d|.
+Cand intersect(const Tri& tri, V3 o, V3 d, double dlen, double tnear, double tfar) {
+    Cand r{false, 0, 0, 0, -1};
+    const V3 p = cross(d, tri.e2);
+    const double det = dot(tri.e1, p);
+    if (det == 0.0) return r;
+    const double inv = 1.0 / det;
+    const V3 s = sub(o, tri.a);
+    const double u = dot(s, p) * inv;
+    if (!(u > -kEdgeEps && u < 1 + kEdgeEps)) return r;
+    const V3 q = cross(s, tri.e1);
+    const double v = dot(d, q) * inv;
+    if (!(v > -kEdgeEps && u + v < 1 + kEdgeEps)) return r;
+    r.t = dot(tri.e2, q) * inv;
+    r.u = u;
+    r.v = v;
+    r.margin = std::min({u, v, 1.0 - u - v});
+    // Rays nearly in the triangle's plane are numerically ambiguous as well.
+    if (std::fabs(det) < 1e-4 * dlen * tri.area2) r.margin = std::min(r.margin, 0.0);
+    r.hit = r.margin >= 0 && r.t > tnear && r.t < tfar;
+    return r;
+}
+
+Cand intersect(const Tri& tri, const RtaRay& r) {
+    const V3 d{r.dir_x, r.dir_y, r.dir_z};
+    return intersect(tri, {r.org_x, r.org_y, r.org_z}, d, norm(d), r.tnear, r.tfar);
+}
+
+struct Ref {
+    bool hit = false;
+    bool ambiguous = false;
+    double t = std::numeric_limits<double>::infinity(), u = 0, v = 0;
+    const Tri* tri = nullptr;
+};
+
+struct RefScene {
+    std::vector<Tri> tris;
+    std::unordered_map<uint64_t, size_t> by_id;  // instance << 32 | prim
+    V3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+
+    void add(const Mesh& m, const M34& xf, ObjectId obj, InstanceId inst) {
+        for (uint32_t i = 0; i < m.triangles(); ++i) {
+            Tri t;
+            V3* vs[3] = {&t.a, &t.b, &t.c};
+            for (int k = 0; k < 3; ++k) {
+                const uint32_t j = m.idx[3 * i + k];
+                *vs[k] = m_apply(xf, {m.xyz[3 * j], m.xyz[3 * j + 1], m.xyz[3 * j + 2]});
+                for (int c = 0; c < 3; ++c) {
+                    lo[c] = std::min(lo[c], (*vs[k])[c]);
+                    hi[c] = std::max(hi[c], (*vs[k])[c]);
+                }
+            }
+            t.e1 = sub(t.b, t.a);
+            t.e2 = sub(t.c, t.a);
+            t.area2 = norm(cross(t.e1, t.e2));
+            t.degenerate = t.area2 <= 1e-9 * norm(t.e1) * norm(t.e2);
+            t.prim = i;
+            t.object = obj.value;
+            t.instance = inst.value;
+            by_id[(uint64_t(inst.value) << 32) | i] = tris.size();
+            tris.push_back(t);
+        }
+    }
+
+    // Closest hits of all rays. Loops over blocks of rays inside the loop over triangles, so
+    // that the triangles stream through the cache once per block, not once per ray.
+    std::vector<Ref> trace(const std::vector<RtaRay>& rays) const {
+        constexpr size_t kBlock = 64;
+        const double inf = std::numeric_limits<double>::infinity();
+        std::vector<Ref> out(rays.size());
+        for (size_t s = 0; s < rays.size(); s += kBlock) {
+            const size_t n = std::min(kBlock, rays.size() - s);
+            V3 o[kBlock], d[kBlock];
+            double dlen[kBlock], second[kBlock], nearest_edge[kBlock];  // nearest ambiguous candidate
+            for (size_t k = 0; k < n; ++k) {
+                const RtaRay& r = rays[s + k];
+                o[k] = {r.org_x, r.org_y, r.org_z};
+                d[k] = {r.dir_x, r.dir_y, r.dir_z};
+                dlen[k] = norm(d[k]);
+                second[k] = nearest_edge[k] = inf;
+            }
+            for (const Tri& tri : tris) {
+                for (size_t k = 0; k < n; ++k) {
+                    const RtaRay& r = rays[s + k];
+                    const Cand c = intersect(tri, o[k], d[k], dlen[k], r.tnear, r.tfar);
+                    if (c.margin <= -kEdgeEps) continue;  // clearly outside
+                    const bool in_range = c.t > r.tnear * (1 - 1e-6) - 1e-9 && c.t < r.tfar * (1 + 1e-6) + 1e-9;
+                    const bool near_edge = c.margin < kEdgeEps || tri.degenerate;
+                    const bool near_ends = std::fabs(c.t - r.tnear) < 1e-5 * (1 + std::fabs(c.t)) ||
+                                           std::fabs(c.t - r.tfar) < 1e-5 * (1 + std::fabs(c.t));
+                    if (in_range && (near_edge || near_ends)) nearest_edge[k] = std::min(nearest_edge[k], c.t);
+                    if (!c.hit || tri.degenerate) continue;
+                    Ref& best = out[s + k];
+                    if (c.t < best.t) {
+                        second[k] = best.t;
+                        best.hit = true;
+                        best.t = c.t;
+                        best.u = c.u;
+                        best.v = c.v;
+                        best.tri = &tri;
+                    } else {
+                        second[k] = std::min(second[k], c.t);
+                    }
+                }
+            }
+            for (size_t k = 0; k < n; ++k) {
+                Ref& best = out[s + k];
+                if (std::isfinite(nearest_edge[k]) && nearest_edge[k] <= best.t * (1 + 1e-5)) best.ambiguous = true;
+                if (best.hit && second[k] - best.t <= 1e-5 * (1 + best.t)) best.ambiguous = true;
+            }
+        }
+        return out;
+    }
+
+    const Tri* find(uint32_t instance, uint32_t prim) const {
+        auto it = by_id.find((uint64_t(instance) << 32) | prim);
+        return it == by_id.end() ? nullptr : &tris[it->second];
+    }
+};
+
+bool is_miss(const RtaHit& h) {
+    return std::isinf(h.t) && h.t > 0 && h.prim_id == RTA_INVALID_ID && h.object_id == RTA_INVALID_ID &&
+           h.instance_id == RTA_INVALID_ID;
+}
+
+std::string str(const RtaRay& r) {
+    std::ostringstream s;
+    s.precision(9);
+    s << "ray o=(" << r.org_x << "," << r.org_y << "," << r.org_z << ") d=(" << r.dir_x << "," << r.dir_y << ","
+      << r.dir_z << ") [" << r.tnear << "," << r.tfar << "]";
+    return s.str();
+}
+
+struct Stats {
+    size_t hits = 0, misses = 0, ambiguous = 0;
+};
+
+// Compares the library's hits with the brute force.
+Stats compare(const std::string& label, const RefScene& scene, const std::vector<RtaRay>& rays,
+              const std::vector<Ref>& refs, const std::vector<RtaHit>& hits) {
+    Stats st;
+    for (size_t i = 0; i < rays.size(); ++i) {
+        const RtaRay& r = rays[i];
+        const RtaHit& h = hits[i];
+        const Ref& ref = refs[i];
+        const double ttol = 1e-4 * (1 + ref.t);
+        if (ref.ambiguous) {
+            ++st.ambiguous;
+            if (is_miss(h)) {
+                EXPECT(!ref.hit, label << ": " << str(r) << " missed; reference t=" << ref.t);
+            } else {
+                const Tri* tri = scene.find(h.instance_id, h.prim_id);
+                EXPECT(tri != nullptr, label << ": hit of unknown instance/prim " << h.instance_id << "/" << h.prim_id);
+                if (tri) {
+                    const Cand c = intersect(*tri, r);
+                    EXPECT(c.margin > -10 * kEdgeEps && std::fabs(c.t - h.t) <= ttol,
+                           label << ": " << str(r) << " hit prim " << h.prim_id << " at t=" << h.t
+                                 << " where it is not (t=" << c.t << ", margin " << c.margin << ")");
+                }
+                EXPECT(!ref.hit || h.t <= ref.t + ttol, label << ": " << str(r) << " t=" << h.t << " beyond " << ref.t);
+            }
+            continue;
+        }
+        if (!ref.hit) {
+            ++st.misses;
+            EXPECT(is_miss(h), label << ": " << str(r) << " should miss, hit prim " << h.prim_id << " t=" << h.t);
+            continue;
+        }
+        ++st.hits;
+        const Tri& tri = *ref.tri;
+        const bool ids = h.prim_id == tri.prim && h.object_id == tri.object && h.instance_id == tri.instance;
+        EXPECT(ids, label << ": " << str(r) << " hit " << h.instance_id << "/" << h.object_id << "/" << h.prim_id
+                          << ", want " << tri.instance << "/" << tri.object << "/" << tri.prim);
+        if (!ids) continue;
+        EXPECT(std::fabs(h.t - ref.t) <= ttol, label << ": " << str(r) << " t=" << h.t << ", want " << ref.t);
+        EXPECT(std::fabs(h.u - ref.u) <= 1e-3 && std::fabs(h.v - ref.v) <= 1e-3,
+               label << ": " << str(r) << " u,v=" << h.u << "," << h.v << ", want " << ref.u << "," << ref.v);
+        V3 n = cross(sub(tri.b, tri.a), sub(tri.c, tri.a));
+        const double len = norm(n);
+        n = {n[0] / len, n[1] / len, n[2] / len};
+        const double ndot = n[0] * h.ng_x + n[1] * h.ng_y + n[2] * h.ng_z;
+        EXPECT(ndot > 0.9999, label << ": " << str(r) << " normal (" << h.ng_x << "," << h.ng_y << "," << h.ng_z
+                                    << ") vs (" << n[0] << "," << n[1] << "," << n[2] << ")");
+    }
+    return st;
+}
+
+// Occlusion of rays cut before (x0.5) or after (x1.5) their unambiguous closest hit: nothing
+// lies nearer than that hit (else the ray would not be unambiguous), so the answers are known.
+void check_occlusion(const std::string& label, const Context& ctx, const std::vector<RtaRay>& rays,
+                     const std::vector<Ref>& refs) {
+    std::vector<RtaRay> cut;
+    std::vector<uint8_t> want;
+    for (size_t i = 0; i < rays.size(); ++i) {
+        if (refs[i].ambiguous) continue;
+        RtaRay r = rays[i];
+        const bool before = i % 2 == 1;
+        if (refs[i].hit) r.tfar = static_cast<float>(refs[i].t * (before ? 0.5 : 1.5));
+        cut.push_back(r);
+        want.push_back(refs[i].hit && !before ? 1 : 0);
+    }
+    const std::vector<uint8_t> occ = ctx.occluded(cut);
+    size_t ones = 0;
+    for (size_t i = 0; i < cut.size(); ++i) {
+        EXPECT(occ[i] == want[i], label << ": occluded " << int(occ[i]) << ", want " << int(want[i]) << " for "
+                                        << str(cut[i]));
+        ones += want[i];
+    }
+    EXPECT(ones > 0 && ones < cut.size(), label << ": occlusion cases must include both answers");
+    // Packets of occlusion rays give the same answers.
+    RtaPacket packet;
+    std::array<uint8_t, RTA_PACKET_MAX> pocc{};
+    for (size_t s = 0; s < cut.size(); s += RTA_PACKET_MAX) {
+        const size_t n = std::min<size_t>(RTA_PACKET_MAX, cut.size() - s);
+        rtanim::make_packet(&cut[s], n, packet);
+        ctx.occluded_packet(packet, pocc);
+        for (size_t i = 0; i < n; ++i)
+            EXPECT(pocc[i] == occ[s + i], label << ": packet occlusion differs for " << str(cut[s + i]));
+    }
+}
+
+// Traces `rays` singly and in packets of `size`; packets must give bitwise the same t and the
+// same ids (which may differ only on an exact tie in t).
+void check_packets(const std::string& label, const Context& ctx, const std::vector<RtaRay>& rays,
+                   const std::vector<RtaHit>& single, size_t size, uint32_t packet_flags = 0) {
+    RtaPacket packet;
+    RtaPacketHit out;
+    for (size_t s = 0; s < rays.size(); s += size) {
+        const size_t n = std::min(size, rays.size() - s);
+        rtanim::make_packet(&rays[s], n, packet, packet_flags);
+        ctx.trace_packet(packet, out);
+        for (size_t i = 0; i < n; ++i) {
+            const RtaHit p = rtanim::hit_at(out, i), &h = single[s + i];
+            uint32_t pt, ht;
+            std::memcpy(&pt, &p.t, 4);
+            std::memcpy(&ht, &h.t, 4);
+            const bool ids = p.instance_id == h.instance_id && p.object_id == h.object_id && p.prim_id == h.prim_id;
+            EXPECT(pt == ht && (ids || std::isfinite(p.t)),
+                   label << " x" << size << ": ray " << s + i << " packet t=" << p.t << " prim " << p.prim_id
+                         << ", single t=" << h.t << " prim " << h.prim_id);
+        }
+    }
+}
+
+// Rays from a sphere around the box toward random points in it, with unnormalised directions.
+std::vector<RtaRay> make_rays(V3 lo, V3 hi, size_t n, uint32_t seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> u01(0.0, 1.0);
+    const V3 c{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
+    const double radius = norm(sub(hi, lo));
+    std::vector<RtaRay> rays;
+    rays.reserve(n);
+    while (rays.size() < n) {
+        V3 dir{u01(rng) * 2 - 1, u01(rng) * 2 - 1, u01(rng) * 2 - 1};
+        const double l = norm(dir);
+        if (l < 0.1 || l > 1) continue;
+        const V3 o{c[0] + dir[0] / l * radius, c[1] + dir[1] / l * radius, c[2] + dir[2] / l * radius};
+        V3 target;
+        for (int k = 0; k < 3; ++k) {
+            const double ext = hi[k] - lo[k];
+            target[k] = lo[k] - 0.1 * ext + 1.2 * ext * u01(rng);
+        }
+        const double scale = 0.5 + 1.5 * u01(rng);
+        RtaRay r;
+        r.org_x = float(o[0]);
+        r.org_y = float(o[1]);
+        r.org_z = float(o[2]);
+        r.dir_x = float((target[0] - o[0]) * scale);
+        r.dir_y = float((target[1] - o[1]) * scale);
+        r.dir_z = float((target[2] - o[2]) * scale);
+        r.tnear = rays.size() % 7 == 3 ? float(0.2 / scale) : 0.0f;  // some start part-way along
+        r.tfar = std::numeric_limits<float>::infinity();
+        rays.push_back(r);
+    }
+    return rays;
+}
+
+// Traces single, in packets of 256 and 37 (one with the common-origin flag on rays that share
+// an origin), and checks everything against the reference.
+void check_all(const std::string& label, const Context& ctx, const RefScene& scene, const std::vector<RtaRay>& rays) {
+    const std::vector<RtaHit> hits = ctx.trace(rays);
+    const std::vector<Ref> refs = scene.trace(rays);
+    const Stats st = compare(label, scene, rays, refs, hits);
+    if (std::getenv("RTANIM_TEST_VERBOSE"))
+        std::printf("    %s: %zu rays, %zu hits, %zu misses, %zu ambiguous\n", label.c_str(), rays.size(), st.hits,
+                    st.misses, st.ambiguous);
+    EXPECT(st.hits * 5 >= rays.size() && st.misses > 0,
+           label << ": " << st.hits << " hits, " << st.misses << " misses of " << rays.size() << " rays");
+    EXPECT(st.ambiguous * 20 <= rays.size(), label << ": " << st.ambiguous << " ambiguous rays of " << rays.size());
+    // In-place overload gives the same as the vector one.
+    std::vector<RtaHit> again(rays.size());
+    ctx.trace(rays.data(), again.data(), rays.size(), RTA_TRACE_COHERENT);
+    EXPECT(std::memcmp(again.data(), hits.data(), hits.size() * sizeof(RtaHit)) == 0,
+           label << ": in-place trace differs");
+    check_packets(label, ctx, rays, hits, RTA_PACKET_MAX);
+    check_packets(label, ctx, rays, hits, 37);
+    check_occlusion(label, ctx, rays, refs);
+}
+
+// ----- meshes --------------------------------------------------------------------------------
+
+// A bumpy torus around the z axis: closed, 2 * nu * nv triangles.
+Mesh torus(uint32_t nu, uint32_t nv, double R, double r, double phase = 0.0) {
+    Mesh m;
+    const double pi = 3.14159265358979323846;
+    for (uint32_t i = 0; i < nu; ++i) {
+        for (uint32_t j = 0; j < nv; ++j) {
+            const double a = 2 * pi * i / nu, b = 2 * pi * j / nv;
+            const double rr = r * (1 + 0.15 * std::sin(5 * a + 3 * b + phase));
+            m.xyz.push_back(float((R + rr * std::cos(b)) * std::cos(a)));
+            m.xyz.push_back(float((R + rr * std::cos(b)) * std::sin(a)));
+            m.xyz.push_back(float(rr * std::sin(b)));
+        }
+    }
+    for (uint32_t i = 0; i < nu; ++i) {
+        for (uint32_t j = 0; j < nv; ++j) {
+            const uint32_t a = i * nv + j, b = ((i + 1) % nu) * nv + j, c = ((i + 1) % nu) * nv + (j + 1) % nv,
+                           d = i * nv + (j + 1) % nv;
+            m.idx.insert(m.idx.end(), {a, b, c, a, c, d});
+        }
+    }
+    return m;
+}
+
+// An n x n height field over [-1, 1]^2 in z; `time` moves the wave.
+Mesh grid(uint32_t n, double time) {
+    Mesh m;
+    for (uint32_t i = 0; i <= n; ++i) {
+        for (uint32_t j = 0; j <= n; ++j) {
+            const double x = -1 + 2.0 * j / n, y = -1 + 2.0 * i / n;
+            m.xyz.push_back(float(x));
+            m.xyz.push_back(float(y));
+            m.xyz.push_back(float(0.3 * std::sin(3 * x + time) * std::cos(2 * y - time)));
+        }
+    }
+    for (uint32_t i = 0; i < n; ++i) {
+        for (uint32_t j = 0; j < n; ++j) {
+            const uint32_t a = i * (n + 1) + j, b = a + 1, c = a + n + 2, d = a + n + 1;
+            m.idx.insert(m.idx.end(), {a, b, c, a, c, d});
+        }
+    }
+    return m;
+}
+
+std::string scenes_dir() {
+    if (const char* env = std::getenv("RTANIM_SCENES")) return env;
+#ifdef RTANIM_REPO_ROOT
+    return std::string(RTANIM_REPO_ROOT) + "/../shared/scenes";
+#else
+    std::string self = __FILE__;  // <repo>/bindings/cpp/test_rtanim.cpp
+    const size_t slash = self.find_last_of('/');
+    const std::string dir = slash == std::string::npos ? "." : self.substr(0, slash);
+    return dir + "/../../../shared/scenes";
+#endif
+}
+
+// Reads an OFF file (triangles only). Throws std::runtime_error if it cannot.
+Mesh read_off(const std::string& path) {
+    std::ifstream in(path);
+    if (!in) throw std::runtime_error("cannot open " + path + " (set RTANIM_SCENES to the scenes directory)");
+    std::string magic;
+    size_t nv = 0, nf = 0, ne = 0;
+    in >> magic >> nv >> nf >> ne;
+    if (magic != "OFF" || !in) throw std::runtime_error(path + ": not an OFF file");
+    Mesh m;
+    m.xyz.resize(3 * nv);
+    for (float& f : m.xyz) in >> f;
+    for (size_t i = 0; i < nf; ++i) {
+        uint32_t k, a, b, c;
+        in >> k >> a >> b >> c;
+        if (k != 3) throw std::runtime_error(path + ": only triangles are supported");
+        m.idx.insert(m.idx.end(), {a, b, c});
+    }
+    if (!in) throw std::runtime_error(path + ": truncated");
+    return m;
+}
+
+// ----- the tests -----------------------------------------------------------------------------
+
+void test_version() {
+    std::ostringstream want;
+    want << RTA_VERSION_MAJOR << "." << RTA_VERSION_MINOR << "." << RTA_VERSION_PATCH;
+    EXPECT(rtanim::version() == want.str(), "library " << rtanim::version() << ", header " << want.str());
+}
+
+void test_empty_scene_misses() {
+    Context ctx(1);
+    const std::vector<RtaRay> rays = make_rays({-1, -1, -1}, {1, 1, 1}, 10, 1);
+    for (const RtaHit& h : ctx.trace(rays)) EXPECT(is_miss(h), "nothing committed yet");
+    const Mesh m = torus(8, 6, 1, 0.3);
+    const ObjectId o = ctx.add_mesh(m.xyz, m.idx);
+    ctx.instantiate(o);
+    for (const RtaHit& h : ctx.trace(rays)) EXPECT(is_miss(h), "edits invisible before end_frame");
+    EXPECT(ctx.trace(std::vector<RtaRay>{}).empty(), "empty input");
+}
+
+void test_static_procedural() {
+    for (Accel accel : {Accel::Auto, Accel::Bvh}) {
+        Context ctx(2);
+        const Mesh m = torus(64, 32, 1.0, 0.35);
+        const ObjectId o = ctx.add_mesh(m.xyz.data(), m.vertices(), m.idx.data(), m.triangles(), accel);
+        ctx.load_identity();
+        const InstanceId inst = ctx.instantiate(o);
+        ctx.end_frame();
+        RefScene scene;
+        scene.add(m, m_identity(), o, inst);
+        check_all(accel == Accel::Auto ? "torus/auto" : "torus/bvh", ctx, scene,
+                  make_rays(scene.lo, scene.hi, 3000, 7));
+    }
+}
+
+void test_bunny() {
+    const std::string path = scenes_dir() + "/bunny.off";
+    const Mesh m = read_off(path);
+    EXPECT(m.triangles() == 75408, path << ": " << m.triangles() << " triangles");
+    Context ctx;
+    // Push the mesh in two calls with triples (std::array) to exercise that overload and the
+    // numbering of primitives across pushes.
+    std::vector<std::array<float, 3>> verts(m.vertices());
+    std::memcpy(verts.data(), m.xyz.data(), m.xyz.size() * sizeof(float));
+    std::vector<std::array<uint32_t, 3>> tris(m.triangles());
+    std::memcpy(tris.data(), m.idx.data(), m.idx.size() * sizeof(uint32_t));
+    const size_t half = tris.size() / 2;
+    const ObjectId o = ctx.begin_object(Accel::Bvh, Motion::Static);
+    ctx.push_triangles(verts, std::vector<std::array<uint32_t, 3>>(tris.begin(), tris.begin() + half));
+    ctx.push_triangles(verts, std::vector<std::array<uint32_t, 3>>(tris.begin() + half, tris.end()));
+    ctx.end_object();
+    const InstanceId inst = ctx.instantiate(o);
+    ctx.end_frame();
+    // The reference sees the same triangles in the same order.
+    RefScene scene;
+    scene.add(m, m_identity(), o, inst);
+    check_all("bunny", ctx, scene, make_rays(scene.lo, scene.hi, 1000, 11));
+}
+
+void test_instancing() {
+    Context ctx(2);
+    const Mesh m = torus(40, 20, 1.0, 0.3);
+    const ObjectId o = ctx.add_mesh(m.xyz, m.idx, Accel::Bvh);
+    RefScene scene;
+    M34 cur = m_identity();
+    ctx.load_identity();
+    ctx.translate(0, 0, 1);
+    cur = m_mul(cur, m_translate(0, 0, 1));
+    InstanceId a, b, c, d;
+    {
+        rtanim::MatrixScope scope(ctx);
+        ctx.translate(-3, 0, 0);
+        ctx.rotate(37, 1, 2, 3);
+        a = ctx.instantiate(o);
+        scene.add(m, m_mul(m_mul(cur, m_translate(-3, 0, 0)), m_rotate(37, {1, 2, 3})), o, a);
+    }
+    {
+        rtanim::MatrixScope scope(ctx);
+        ctx.translate(3, 0, 0);
+        ctx.rotate(-80, 0, 1, 0);
+        ctx.scale(0.5f, 2.0f, 1.25f);
+        b = ctx.instantiate(o);
+        scene.add(m, m_mul(m_mul(m_mul(cur, m_translate(3, 0, 0)), m_rotate(-80, {0, 1, 0})), m_scale(0.5, 2, 1.25)),
+                  o, b);
+    }
+    {
+        // Mirrored: the normal must follow the world-space winding.
+        rtanim::MatrixScope scope(ctx);
+        ctx.mult_matrix(to_float(m_translate(0, 3.5, 0)));
+        ctx.scale(-1.5f, 1, 1);
+        c = ctx.instantiate(o);
+        scene.add(m, m_mul(m_mul(cur, m_translate(0, 3.5, 0)), m_scale(-1.5, 1, 1)), o, c);
+    }
+    // Back at the outer matrix (translate z by 1): the scopes popped.
+    d = ctx.instantiate(o);
+    scene.add(m, cur, o, d);
+    EXPECT(a != b && b != c && c != d && a.valid() && d.valid(), "distinct instance ids");
+    ctx.end_frame();
+    check_all("instances", ctx, scene, make_rays(scene.lo, scene.hi, 3000, 13));
+
+    // Move one, remove another, via set_transform / load_matrix / remove_instance.
+    const M34 moved = m_mul(m_translate(0, -3.5, -1), m_rotate(120, {0, 0, 1}));
+    ctx.set_transform(d, to_float(moved));
+    ctx.remove_instance(a);
+    ctx.load_matrix(to_float(m_scale(0.8, 0.8, 0.8)));
+    const InstanceId e = ctx.instantiate(o);
+    ctx.end_frame();
+    RefScene scene2;
+    scene2.add(m, m_mul(m_mul(m_mul(m_identity(), m_translate(0, 0, 1)), m_translate(3, 0, 0)),
+                        m_mul(m_rotate(-80, {0, 1, 0}), m_scale(0.5, 2, 1.25))),
+               o, b);
+    scene2.add(m, m_mul(m_mul(m_translate(0, 0, 1), m_translate(0, 3.5, 0)), m_scale(-1.5, 1, 1)), o, c);
+    scene2.add(m, moved, o, d);
+    scene2.add(m, m_scale(0.8, 0.8, 0.8), o, e);
+    check_all("instances after edits", ctx, scene2, make_rays(scene2.lo, scene2.hi, 2000, 17));
+
+    // Deleting the object removes all its instances.
+    ctx.delete_object(o);
+    ctx.end_frame();
+    for (const RtaHit& h : ctx.trace(make_rays(scene2.lo, scene2.hi, 200, 19))) EXPECT(is_miss(h), "object deleted");
+}
+
+void test_deformation() {
+    for (Motion motion : {Motion::Deformable, Motion::Dynamic}) {
+        const std::string label = motion == Motion::Deformable ? "deformable" : "dynamic";
+        Context ctx(2);
+        const Mesh m0 = grid(40, 0.0);
+        const ObjectId o = ctx.add_mesh(m0.xyz, m0.idx, Accel::Auto, motion);
+        ctx.load_identity();
+        ctx.rotate(30, 1, 0, 0);
+        const M34 xf = m_rotate(30, {1, 0, 0});
+        const InstanceId inst = ctx.instantiate(o);
+        ctx.end_frame();
+        RefScene s0;
+        s0.add(m0, xf, o, inst);
+        const std::vector<RtaRay> rays = make_rays({-1.2, -1.2, -1.2}, {1.2, 1.2, 1.2}, 1500, 23);
+        check_all(label + " frame 0", ctx, s0, rays);
+        for (int frame = 1; frame <= 3; ++frame) {
+            const Mesh m = grid(40, 0.9 * frame);
+            ctx.update_vertices(o, m.xyz);
+            // Not visible until end_frame.
+            const std::vector<RtaHit> before = ctx.trace(rays);
+            compare(label + " pending frame " + std::to_string(frame), s0, rays, s0.trace(rays), before);
+            ctx.end_frame();
+            RefScene s;
+            s.add(m, xf, o, inst);
+            check_all(label + " frame " + std::to_string(frame), ctx, s, rays);
+            s0 = std::move(s);
+        }
+    }
+}
+
+void test_errors() {
+    Context ctx(1);
+    const Mesh m = torus(12, 8, 1, 0.3);
+    const float xyz[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+    const uint32_t tri[3] = {0, 1, 2};
+    const ObjectId o = ctx.add_mesh(m.xyz, m.idx);
+    const InstanceId inst = ctx.instantiate(o);
+    ctx.end_frame();
+    const std::vector<RtaRay> rays = make_rays({-1.3, -1.3, -0.4}, {1.3, 1.3, 0.4}, 200, 29);
+    const std::vector<RtaHit> before = ctx.trace(rays);
+
+    expect_error(ctx, RTA_ERROR_INVALID_OPERATION, "rta_push_triangles", "push outside an object",
+                 [&] { ctx.push_triangles(xyz, 3, tri, 1); });
+    expect_error(ctx, RTA_ERROR_INVALID_OPERATION, "rta_pop_matrix", "pop on an empty stack",
+                 [&] { ctx.pop_matrix(); });
+    expect_error(ctx, RTA_ERROR_INVALID_OPERATION, "rta_end_object", "end without begin", [&] { ctx.end_object(); });
+    expect_error(ctx, RTA_ERROR_UNKNOWN_ID, "rta_delete_object", "delete an unknown object",
+                 [&] { ctx.delete_object(ObjectId{12345}); });
+    expect_error(ctx, RTA_ERROR_UNKNOWN_ID, "rta_instantiate", "instantiate an unknown object",
+                 [&] { ctx.instantiate(ObjectId{}); });
+    expect_error(ctx, RTA_ERROR_UNKNOWN_ID, "rta_remove_instance", "remove an unknown instance",
+                 [&] { ctx.remove_instance(InstanceId{999}); });
+    expect_error(ctx, RTA_ERROR_INVALID_OPERATION, "rta_update_vertices", "update a static object",
+                 [&] { ctx.update_vertices(o, m.xyz); });
+    expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_trace", "unknown trace flag",
+                 [&] { ctx.trace(rays, 0x80000000u); });
+    Matrix bad = rtanim::identity_matrix();
+    bad[5] = std::numeric_limits<float>::quiet_NaN();
+    expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_load_matrix", "NaN matrix", [&] { ctx.load_matrix(bad); });
+    expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_set_transform", "singular matrix",
+                 [&] { ctx.set_transform(inst, Matrix{}); });
+    expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_begin_object", "out-of-range accel",
+                 [&] { ctx.begin_object(static_cast<Accel>(77)); });
+    {
+        RtaPacket p;
+        p.count = 0;
+        p.flags = 0;
+        RtaPacketHit out;
+        expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_trace_packet", "empty packet",
+                     [&] { ctx.trace_packet(p, out); });
+    }
+    // A bad index inside add_mesh: the error propagates and no object is left open.
+    const uint32_t bad_idx[3] = {0, 1, 7};
+    const std::string msg = expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_push_triangles",
+                                         "index out of range", [&] { ctx.add_mesh(xyz, 3, bad_idx, 1); });
+    EXPECT(msg.find('7') != std::string::npos, "message names the bad index: " << msg);
+    ctx.begin_object();  // would throw if add_mesh had left its object open
+    // Nested begin: the message comes from the library.
+    expect_error(ctx, RTA_ERROR_INVALID_OPERATION, "rta_begin_object", "nested begin",
+                 [&] { ctx.begin_object(); });
+    ctx.end_object();
+    // The wrapper's own check: a flat float array whose size is not a multiple of 3.
+    try {
+        ctx.add_mesh(std::vector<float>{0, 0, 0, 1}, std::vector<uint32_t>{0, 0, 0});
+        fail("flat vertex array of 4 floats accepted");
+    } catch (const rtanim::Error& e) {
+        EXPECT(e.status() == RTA_ERROR_INVALID_ARGUMENT, e.what());
+    }
+    // Failed calls changed nothing.
+    ctx.end_frame();
+    const std::vector<RtaHit> after = ctx.trace(rays);
+    EXPECT(std::memcmp(before.data(), after.data(), before.size() * sizeof(RtaHit)) == 0,
+           "failed calls changed the scene");
+    size_t hits = 0;
+    for (const RtaHit& h : after) hits += rtanim::is_hit(h) && rtanim::instance_of(h) == inst && rtanim::object_of(h) == o;
+    EXPECT(hits > 0, "the scene has hits");
+    // Context creation failure.
+    try {
+        Context huge(1000000);
+        fail("rta_context_new(1000000) succeeded");
+    } catch (const rtanim::Error& e) {
+        EXPECT(!e.message().empty() && e.message() == rta_last_error(nullptr), e.what());
+        EXPECT(std::strcmp(e.call(), "rta_context_new") == 0, e.call());
+    }
+}
+
+long threads_now() {
+    std::ifstream in("/proc/self/status");
+    std::string key;
+    while (in >> key) {
+        if (key == "Threads:") {
+            long n = -1;
+            in >> n;
+            return n;
+        }
+        in.ignore(1 << 20, '\n');
+    }
+    return -1;
+}
+
+long rss_kib() {
+    std::ifstream in("/proc/self/statm");
+    long size = 0, resident = 0;
+    in >> size >> resident;
+    return resident * (sysconf(_SC_PAGESIZE) / 1024);
+}
+
+// Waits up to 10 s for the thread count to drop to `n` (pool threads exit asynchronously).
+bool threads_drop_to(long n) {
+    for (int i = 0; i < 200; ++i) {
+        if (threads_now() <= n) return true;
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return false;
+}
+
+// The thread count once it has stopped changing for 250 ms (threads of freed contexts exit
+// asynchronously), or -1.
+long settled_threads() {
+    long last = threads_now();
+    for (int i = 0, same = 0; i < 400 && same < 5; ++i) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        const long now = threads_now();
+        same = now == last ? same + 1 : 0;
+        last = now;
+    }
+    return last;
+}
+
+void test_raii() {
+    const Mesh m = torus(16, 8, 1, 0.3);
+    const std::vector<RtaRay> rays = make_rays({-1.3, -1.3, -0.4}, {1.3, 1.3, 0.4}, 100, 31);
+
+    // The destructor frees the context: its build threads go away. (The library also starts
+    // rayon's process-wide pool when the first context is created, and those threads live as
+    // long as the process; a first context created and freed here keeps them out of the count.)
+    { Context warm_up(1); }
+    const long base = settled_threads();
+    EXPECT(base > 0, "cannot read /proc/self/status");
+    {
+        Context t(4);
+        const ObjectId to = t.add_mesh(m.xyz, m.idx);
+        t.instantiate(to);
+        t.end_frame();
+        EXPECT(threads_now() >= base + 4, "a 4-thread context runs " << threads_now() - base << " more threads");
+    }
+    EXPECT(threads_drop_to(base), "threads left after the context's destructor: " << threads_now() - base);
+
+    // Move construction and assignment transfer ownership; the moved-from context is empty and
+    // its calls fail with the library's NULL-context message.
+    Context a(1);
+    const ObjectId o = a.add_mesh(m.xyz, m.idx);
+    Context b(std::move(a));
+    EXPECT(!a && a.get() == nullptr && b, "moved-from context is empty");
+    b.instantiate(o);
+    b.end_frame();
+    Context c(1);
+    c = std::move(b);  // frees c's own context
+    EXPECT(!b && c, "move assignment");
+    EXPECT(threads_drop_to(base + 1), "move assignment did not free the replaced context");
+    size_t hits = 0;
+    for (const RtaHit& h : c.trace(rays)) hits += rtanim::is_hit(h);
+    EXPECT(hits > 0, "moved context still holds its scene");
+    try {
+        a.end_frame();
+        fail("call on a moved-from context did not throw");
+    } catch (const rtanim::Error& e) {
+        EXPECT(e.status() == RTA_ERROR_INVALID_ARGUMENT, e.what());
+        EXPECT(e.message() == rta_last_error(nullptr) && !e.message().empty(), e.what());
+    }
+
+    // ... and its memory: building and dropping the same big scene many times must not grow.
+    const Mesh big = torus(250, 200, 1, 0.3);  // 100k triangles
+    auto round = [&] {
+        Context t(1);
+        const ObjectId to = t.add_mesh(big.xyz, big.idx);
+        t.instantiate(to);
+        t.end_frame();
+        return rss_kib();
+    };
+    const long r0 = rss_kib();
+    const long held = round() - r0;  // what one live context holds
+    for (int i = 0; i < 3; ++i) round();
+    const long r1 = rss_kib();
+    for (int i = 0; i < 10; ++i) round();
+    const long r2 = rss_kib();
+    EXPECT(held > 1000, "a 100k-triangle context holds only " << held << " KiB?");
+    EXPECT(r2 - r1 < 3 * held, "10 create/free rounds grew RSS by " << r2 - r1 << " KiB (one context: " << held
+                                                                     << " KiB)");
+    EXPECT(threads_drop_to(base + 1), "threads left after the rounds");
+
+    // MatrixScope pops even when the scope is left by an exception.
+    Context s(1);
+    const ObjectId so = s.add_mesh(m.xyz, m.idx);
+    s.load_identity();
+    try {
+        rtanim::MatrixScope scope(s);
+        s.translate(100, 0, 0);
+        throw std::runtime_error("leave the scope");
+    } catch (const std::runtime_error&) {
+    }
+    const InstanceId si = s.instantiate(so);  // with the identity again
+    s.end_frame();
+    size_t shits = 0;
+    for (const RtaHit& h : s.trace(rays)) shits += rtanim::instance_of(h) == si;
+    EXPECT(shits == hits, "after the scope the matrix is the identity again (" << shits << " vs " << hits << " hits)");
+    expect_error(s, RTA_ERROR_INVALID_OPERATION, "rta_pop_matrix", "stack empty after the scope",
+                 [&] { s.pop_matrix(); });
+}
+
+void test_packets() {
+    Context ctx(2);
+    const Mesh m = torus(48, 24, 1.0, 0.35);
+    const ObjectId o = ctx.add_mesh(m.xyz, m.idx);
+    ctx.instantiate(o);
+    ctx.scale(1, 1, -1);
+    ctx.translate(0.5f, 0, 0.8f);
+    ctx.instantiate(o);
+    ctx.end_frame();
+    // Incoherent rays in packets of several sizes.
+    const std::vector<RtaRay> rays = make_rays({-1.5, -1.5, -1.5}, {2, 1.5, 1.5}, 1024, 37);
+    const std::vector<RtaHit> single = ctx.trace(rays);
+    for (size_t size : {size_t(1), size_t(7), size_t(64), size_t(RTA_PACKET_MAX)})
+        check_packets("packets", ctx, rays, single, size);
+    // Coherent rays sharing an origin, with RTA_PACKET_COMMON_ORIGIN.
+    std::vector<RtaRay> cam;
+    for (int y = 0; y < 16; ++y) {
+        for (int x = 0; x < 16; ++x) {
+            RtaRay r;
+            r.org_x = 0.2f;
+            r.org_y = -0.1f;
+            r.org_z = 5;
+            r.dir_x = (x - 7.5f) / 16;
+            r.dir_y = (y - 7.5f) / 16;
+            r.dir_z = -1;
+            r.tnear = 0;
+            r.tfar = std::numeric_limits<float>::infinity();
+            cam.push_back(r);
+        }
+    }
+    const std::vector<RtaHit> cs = ctx.trace(cam, RTA_TRACE_COHERENT);
+    check_packets("camera packet", ctx, cam, cs, RTA_PACKET_MAX, RTA_PACKET_COMMON_ORIGIN);
+    size_t hits = 0;
+    for (const RtaHit& h : cs) hits += rtanim::is_hit(h);
+    EXPECT(hits > 20 && hits < cam.size(), hits << " camera hits");
+    // Occlusion packets equal single occlusion rays.
+    const std::vector<uint8_t> occ = ctx.occluded(cam);
+    RtaPacket p;
+    rtanim::make_packet(cam.data(), cam.size(), p, RTA_PACKET_COMMON_ORIGIN);
+    std::array<uint8_t, RTA_PACKET_MAX> pocc{};
+    ctx.occluded_packet(p, pocc);
+    for (size_t i = 0; i < cam.size(); ++i) {
+        EXPECT(pocc[i] == occ[i], "occlusion ray " << i);
+        EXPECT(occ[i] == (rtanim::is_hit(cs[i]) ? 1 : 0), "occlusion agrees with the hit of ray " << i);
+    }
+    // The wrapper refuses to pack more than RTA_PACKET_MAX rays.
+    std::vector<RtaRay> many(RTA_PACKET_MAX + 1, cam[0]);
+    try {
+        rtanim::make_packet(many.data(), many.size(), p);
+        fail("make_packet accepted 257 rays");
+    } catch (const rtanim::Error& e) {
+        EXPECT(e.status() == RTA_ERROR_INVALID_ARGUMENT, e.what());
+    }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    const std::string only = argc > 1 ? argv[1] : "";  // optional: run tests whose name contains this
+    const std::pair<const char*, std::function<void()>> tests[] = {
+        {"version", test_version},
+        {"empty scene and end_frame", test_empty_scene_misses},
+        {"static procedural mesh vs brute force", test_static_procedural},
+        {"bunny.off vs brute force", test_bunny},
+        {"instancing with rotation, scale, mirror; MatrixScope", test_instancing},
+        {"deformation + end_frame (refit and rebuild)", test_deformation},
+        {"errors throw with the library message", test_errors},
+        {"RAII: moves, destructor frees, MatrixScope", test_raii},
+        {"packets equal single rays", test_packets},
+    };
+    int passed = 0, failed = 0;
+    std::printf("rtanim C++ wrapper tests (library %s)\n", rtanim::version().c_str());
+    for (const auto& [name, fn] : tests) {
+        if (std::string(name).find(only) == std::string::npos) continue;
+        g_failures_in_test = 0;
+        const auto t0 = std::chrono::steady_clock::now();
+        try {
+            fn();
+        } catch (const rtanim::Error& e) {
+            fail(std::string("unexpected rtanim::Error: ") + e.what());
+        } catch (const std::exception& e) {
+            fail(std::string("unexpected exception: ") + e.what());
+        }
+        const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+        if (g_failures_in_test == 0) {
+            ++passed;
+            std::printf("  ok    %-55s %8.0f ms\n", name, ms);
+        } else {
+            ++failed;
+            std::printf("  FAIL  %-55s %8.0f ms (%d failed checks)\n", name, ms, g_failures_in_test);
+        }
+        std::fflush(stdout);
+    }
+    std::printf("%d passed, %d failed\n", passed, failed);
+    return failed == 0 ? 0 : 1;
+}

@@ -1,0 +1,98 @@
+#!/usr/bin/env bash
+# CI check of the packaging: installs rtanim into a temporary prefix with scripts/install.sh,
+# then, against that prefix only:
+#   1. pkg-config: builds and runs c_examples/minimal.c with `cc $(pkg-config --cflags --libs
+#      rtanim)` (shared), and again against librtanim.a with `pkg-config --static` (Libs.private);
+#   2. CMake: configures, builds and runs bindings/cpp/cmake_example (find_package(rtanim),
+#      rtanim::rtanim and rtanim::rtanim_static);
+#   3. the C++ wrapper tests bindings/cpp/test_rtanim.cpp, built with
+#      g++ -std=c++17 -Wall -Wextra -Werror, which need bunny.off ($RTANIM_SCENES, else found or
+#      fetched by scripts/scenes.sh, as `make test` does).
+# Installs pkg-config, cmake and g++ from Debian if missing (needs root for that).
+# Exits non-zero on any failure. Usage: bash scripts/check-packaging.sh
+set -euo pipefail
+cd "$(dirname -- "${BASH_SOURCE[0]}")/.."
+root=$(pwd -P)
+
+step() { printf '\n== %s\n' "$*"; }
+die() { printf 'check-packaging: FAIL: %s\n' "$*" >&2; exit 1; }
+
+step "tools"
+need_apt=()
+command -v pkg-config >/dev/null || need_apt+=(pkg-config)
+command -v cmake >/dev/null || need_apt+=(cmake)
+command -v g++ >/dev/null || need_apt+=(g++)
+command -v cc >/dev/null || need_apt+=(gcc)
+if [ ${#need_apt[@]} -gt 0 ]; then
+    [ "$(id -u)" -eq 0 ] || die "missing ${need_apt[*]} and not root; install them first"
+    echo "installing ${need_apt[*]}"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_apt[@]}"
+fi
+printf '%s\n' "pkg-config $(pkg-config --version)" "$(cmake --version | head -n 1)" \
+    "$(g++ --version | head -n 1)" "cc: $(cc --version | head -n 1)"
+
+tmp=$(mktemp -d "${TMPDIR:-/tmp}/rtanim-packaging.XXXXXX")
+trap 'rm -rf -- "$tmp"' EXIT
+prefix="$tmp/prefix"
+
+step "install into $prefix (scripts/install.sh)"
+scripts/install.sh "$prefix"
+for f in lib/librtanim.so lib/librtanim.a include/rtanim.h include/rtanim.hpp lib/pkgconfig/rtanim.pc \
+         lib/cmake/rtanim/rtanimConfig.cmake lib/cmake/rtanim/rtanimConfigVersion.cmake; do
+    [ -f "$prefix/$f" ] || die "install did not create $f"
+done
+cmp -s include/rtanim.h "$prefix/include/rtanim.h" || die "installed rtanim.h differs from include/rtanim.h"
+cmp -s bindings/cpp/rtanim.hpp "$prefix/include/rtanim.hpp" || die "installed rtanim.hpp differs"
+
+step "pkg-config"
+export PKG_CONFIG_PATH="$prefix/lib/pkgconfig"
+cargo_version=$(awk '/^\[/{p=($0 ~ /^\[package\]/)} p && /^version *=/{gsub(/.*= *"|".*/,""); print; exit}' Cargo.toml)
+pc_version=$(pkg-config --modversion rtanim)
+echo "rtanim.pc: version $pc_version; cflags: $(pkg-config --cflags rtanim); libs: $(pkg-config --libs rtanim)"
+[ "$pc_version" = "$cargo_version" ] || die "rtanim.pc version $pc_version, Cargo.toml $cargo_version"
+[ "$(pkg-config --variable=prefix rtanim)" = "$prefix" ] || die "rtanim.pc prefix is not $prefix"
+pkg-config --exists "rtanim >= $cargo_version" || die "pkg-config --exists 'rtanim >= $cargo_version' fails"
+
+# Shared: the linker prefers librtanim.so; run through LD_LIBRARY_PATH.
+# shellcheck disable=SC2046  # word splitting of pkg-config output is intended
+cc -std=c99 -Wall -Wextra -Werror -O2 c_examples/minimal.c $(pkg-config --cflags --libs rtanim) -o "$tmp/minimal"
+deps=$(LD_LIBRARY_PATH="$prefix/lib" ldd "$tmp/minimal")
+grep -qF "librtanim.so => $prefix/lib/librtanim.so" <<<"$deps" ||
+    die "minimal does not load librtanim.so from the prefix: $deps"
+LD_LIBRARY_PATH="$prefix/lib" "$tmp/minimal"
+
+# Static: librtanim.a plus Libs.private from pkg-config --static.
+static_libs=$(pkg-config --static --libs rtanim)
+static_libs=${static_libs/-lrtanim/$prefix/lib/librtanim.a}
+# shellcheck disable=SC2046,SC2086
+cc -std=c99 -Wall -Wextra -Werror -O2 c_examples/minimal.c $(pkg-config --cflags rtanim) $static_libs \
+    -o "$tmp/minimal-static"
+if readelf -d "$tmp/minimal-static" | grep 'librtanim' >/dev/null; then
+    die "minimal-static depends on a shared librtanim"
+fi
+"$tmp/minimal-static"
+
+step "CMake: find_package(rtanim) (bindings/cpp/cmake_example)"
+cmake -S bindings/cpp/cmake_example -B "$tmp/cmake-build" -DCMAKE_PREFIX_PATH="$prefix" \
+    -DCMAKE_BUILD_TYPE=Release
+cmake --build "$tmp/cmake-build" --parallel 2
+# The shared build finds librtanim.so through the build tree's rpath: no LD_LIBRARY_PATH.
+env -u LD_LIBRARY_PATH "$tmp/cmake-build/rtanim_example"
+if readelf -d "$tmp/cmake-build/rtanim_example_static" | grep 'librtanim' >/dev/null; then
+    die "rtanim_example_static depends on a shared librtanim"
+fi
+"$tmp/cmake-build/rtanim_example_static"
+
+step "C++ wrapper tests (bindings/cpp/test_rtanim.cpp)"
+if [ -z "${RTANIM_SCENES+set}" ]; then
+    RTANIM_SCENES=$(scripts/scenes.sh) || die "no test scenes (scripts/scenes.sh failed)"
+fi
+export RTANIM_SCENES
+echo "RTANIM_SCENES=$RTANIM_SCENES"
+# shellcheck disable=SC2046
+g++ -std=c++17 -Wall -Wextra -Werror -O2 "$root/bindings/cpp/test_rtanim.cpp" $(pkg-config --cflags rtanim) \
+    $(pkg-config --libs rtanim) -Wl,-rpath,"$prefix/lib" -o "$tmp/test_rtanim"
+"$tmp/test_rtanim"
+
+step "packaging checks passed"

@@ -1,0 +1,178 @@
+#!/usr/bin/env bash
+# Install librtanim into PREFIX:
+#
+#   PREFIX/lib/librtanim.so            shared library
+#   PREFIX/lib/librtanim.a             static library (link with -lpthread -ldl -lm)
+#   PREFIX/include/rtanim.h            C header
+#   PREFIX/include/rtanim.hpp          header-only C++17 wrapper (bindings/cpp)
+#   PREFIX/lib/pkgconfig/rtanim.pc     pkg-config file
+#   PREFIX/lib/cmake/rtanim/           CMake package: rtanim::rtanim, rtanim::rtanim_static
+#
+# Usage: scripts/install.sh PREFIX      (or: make install PREFIX=...)
+#
+# Builds the release library first (cargo build --release --lib; a no-op when it is up to
+# date). Without cargo, installs existing target/release artifacts. $DESTDIR, if set, is
+# prepended to every installed path (staged installs) but not to the prefix written into
+# rtanim.pc. The .so is installed unversioned: the library carries no SONAME, so a
+# librtanim.so.0 symlink scheme would not be honoured by the linker.
+set -euo pipefail
+
+die() { printf 'install.sh: error: %s\n' "$*" >&2; exit 1; }
+log() { printf 'install.sh: %s\n' "$*" >&2; }
+
+[[ $# -eq 1 && -n "$1" ]] || die "usage: scripts/install.sh PREFIX"
+prefix=$1
+case "$prefix" in
+    /*) ;;
+    *) prefix="$PWD/$prefix" ;;
+esac
+prefix=${prefix%/}
+[[ -n "$prefix" ]] || prefix=/
+case "$prefix" in
+    *[[:space:]]*) die "PREFIX must not contain whitespace (pkg-config cannot quote it): '$prefix'" ;;
+esac
+
+root=$(cd -P -- "$(dirname -- "${BASH_SOURCE[0]}")/.." && pwd -P)
+cd "$root"
+
+# Version of the package, from the [package] section of Cargo.toml.
+version=$(awk '
+    /^\[/ { in_pkg = ($0 ~ /^\[package\][[:space:]]*$/) }
+    in_pkg && /^[[:space:]]*version[[:space:]]*=/ {
+        sub(/^[^=]*=[[:space:]]*"/, ""); sub(/".*$/, ""); print; exit
+    }' Cargo.toml)
+[[ "$version" =~ ^[0-9]+\.[0-9]+\.[0-9]+ ]] || die "cannot read the version from Cargo.toml (got '$version')"
+major=${version%%.*}
+
+target_dir=${CARGO_TARGET_DIR:-$root/target}
+[[ "$target_dir" == /* ]] || target_dir="$root/$target_dir"
+release="$target_dir/release"
+if command -v cargo >/dev/null; then
+    log "building the release library (cargo build --release --lib)"
+    cargo build --release --lib >&2 || die "cargo build --release --lib failed"
+elif [[ -f "$release/librtanim.so" && -f "$release/librtanim.a" ]]; then
+    log "cargo not found; installing the existing $release artifacts"
+else
+    die "cargo not found and $release has no librtanim.so / librtanim.a"
+fi
+for f in "$release/librtanim.so" "$release/librtanim.a" include/rtanim.h bindings/cpp/rtanim.hpp; do
+    [[ -f "$f" ]] || die "missing $f"
+done
+
+dest="${DESTDIR:-}$prefix"
+[[ "$dest" == / ]] && dest=""
+libdir="$dest/lib"
+incdir="$dest/include"
+pcdir="$libdir/pkgconfig"
+cmakedir="$libdir/cmake/rtanim"
+
+install -d "$libdir" "$incdir" "$pcdir" "$cmakedir"
+install -m 0755 "$release/librtanim.so" "$libdir/librtanim.so"
+install -m 0644 "$release/librtanim.a" "$libdir/librtanim.a"
+install -m 0644 include/rtanim.h "$incdir/rtanim.h"
+install -m 0644 bindings/cpp/rtanim.hpp "$incdir/rtanim.hpp"
+
+# pkg-config. The private libraries are what a Rust staticlib needs from the C runtime.
+pc_tmp=$(mktemp "$pcdir/.rtanim.pc.XXXXXX")
+cat >"$pc_tmp" <<EOF
+prefix=$prefix
+exec_prefix=\${prefix}
+libdir=\${exec_prefix}/lib
+includedir=\${prefix}/include
+
+Name: rtanim
+Description: Embeddable ray tracing engine for animated scenes (C API; C++17 wrapper rtanim.hpp)
+Version: $version
+Libs: -L\${libdir} -lrtanim
+Libs.private: -lpthread -ldl -lm
+Cflags: -I\${includedir}
+EOF
+chmod 0644 "$pc_tmp"
+mv -f "$pc_tmp" "$pcdir/rtanim.pc"
+
+# CMake package config. Paths are computed from the config file's own location, so the
+# installed tree can be moved.
+cat >"$cmakedir/rtanimConfig.cmake" <<'EOF'
+# CMake package configuration for rtanim (installed by scripts/install.sh).
+#
+#   find_package(rtanim REQUIRED)
+#   target_link_libraries(app PRIVATE rtanim::rtanim)          # shared librtanim.so
+#   target_link_libraries(app PRIVATE rtanim::rtanim_static)   # static librtanim.a
+#
+# Both targets carry the include directory (rtanim.h and the C++ wrapper rtanim.hpp).
+# Sets rtanim_VERSION, rtanim_INCLUDE_DIR, rtanim_LIBRARY, rtanim_STATIC_LIBRARY.
+
+get_filename_component(_rtanim_prefix "${CMAKE_CURRENT_LIST_DIR}/../../.." ABSOLUTE)
+set(rtanim_INCLUDE_DIR "${_rtanim_prefix}/include")
+set(rtanim_LIBRARY "${_rtanim_prefix}/lib/librtanim.so")
+set(rtanim_STATIC_LIBRARY "${_rtanim_prefix}/lib/librtanim.a")
+
+foreach(_rtanim_file IN ITEMS "${rtanim_INCLUDE_DIR}/rtanim.h" "${rtanim_LIBRARY}" "${rtanim_STATIC_LIBRARY}")
+  if(NOT EXISTS "${_rtanim_file}")
+    set(rtanim_FOUND FALSE)
+    set(rtanim_NOT_FOUND_MESSAGE "rtanim: ${_rtanim_file} is missing")
+    unset(_rtanim_file)
+    unset(_rtanim_prefix)
+    return()
+  endif()
+endforeach()
+unset(_rtanim_file)
+
+include(CMakeFindDependencyMacro)
+set(THREADS_PREFER_PTHREAD_FLAG ON)
+find_dependency(Threads)
+
+if(NOT TARGET rtanim::rtanim)
+  add_library(rtanim::rtanim SHARED IMPORTED)
+  set_target_properties(rtanim::rtanim PROPERTIES
+    IMPORTED_LOCATION "${rtanim_LIBRARY}"
+    # The library has no SONAME: link it as -lrtanim so that executables record
+    # "librtanim.so", not this absolute path, and find it via rpath or LD_LIBRARY_PATH.
+    IMPORTED_NO_SONAME TRUE
+    INTERFACE_INCLUDE_DIRECTORIES "${rtanim_INCLUDE_DIR}")
+endif()
+
+if(NOT TARGET rtanim::rtanim_static)
+  add_library(rtanim::rtanim_static STATIC IMPORTED)
+  set_target_properties(rtanim::rtanim_static PROPERTIES
+    IMPORTED_LOCATION "${rtanim_STATIC_LIBRARY}"
+    IMPORTED_LINK_INTERFACE_LANGUAGES "C"
+    INTERFACE_INCLUDE_DIRECTORIES "${rtanim_INCLUDE_DIR}"
+    INTERFACE_LINK_LIBRARIES "Threads::Threads;${CMAKE_DL_LIBS};m")
+endif()
+
+unset(_rtanim_prefix)
+EOF
+
+ptr_bytes=$(( $(getconf LONG_BIT) / 8 ))
+cat >"$cmakedir/rtanimConfigVersion.cmake" <<EOF
+# Version of the installed rtanim; compatible with requests for the same major version that
+# are not newer (the C API only grows within a major version).
+set(PACKAGE_VERSION "$version")
+
+if(PACKAGE_FIND_VERSION VERSION_GREATER PACKAGE_VERSION)
+  set(PACKAGE_VERSION_COMPATIBLE FALSE)
+elseif(NOT PACKAGE_FIND_VERSION_MAJOR STREQUAL "$major")
+  set(PACKAGE_VERSION_COMPATIBLE FALSE)
+else()
+  set(PACKAGE_VERSION_COMPATIBLE TRUE)
+  if(PACKAGE_FIND_VERSION STREQUAL PACKAGE_VERSION)
+    set(PACKAGE_VERSION_EXACT TRUE)
+  endif()
+endif()
+
+# The library was built for $ptr_bytes-byte pointers.
+if(CMAKE_SIZEOF_VOID_P AND NOT CMAKE_SIZEOF_VOID_P STREQUAL "$ptr_bytes")
+  math(EXPR _rtanim_bits "$ptr_bytes * 8")
+  set(PACKAGE_VERSION "\${PACKAGE_VERSION} (\${_rtanim_bits}-bit)")
+  set(PACKAGE_VERSION_UNSUITABLE TRUE)
+  unset(_rtanim_bits)
+endif()
+EOF
+chmod 0644 "$cmakedir/rtanimConfig.cmake" "$cmakedir/rtanimConfigVersion.cmake"
+
+log "installed rtanim $version into ${dest:-/}"
+for f in lib/librtanim.so lib/librtanim.a include/rtanim.h include/rtanim.hpp lib/pkgconfig/rtanim.pc \
+         lib/cmake/rtanim/rtanimConfig.cmake lib/cmake/rtanim/rtanimConfigVersion.cmake; do
+    log "  $dest/$f"
+done
