@@ -38,8 +38,11 @@ fn translate_z(k: f32) -> [f32; 12] {
 }
 
 /// Frame k places the rigid square at z = k (set_transform) and the deforming square at z = -k
-/// (update_vertices + refit). Rays from z = -1000 up to the first and from z = +1000 down to the
-/// second both hit at t = 1000 + k, so each hit tells its frame.
+/// (update_vertices + refit). Rays from z = -100 up to the first and from z = +100 down to the
+/// second both hit at t = 100 + k, so each hit tells its frame. At most `MAX_FRAMES` frames keep
+/// t small enough that rounding (a few ulps) stays far below the spacing of 1 between frames.
+const MAX_FRAMES: u64 = 3000;
+
 #[test]
 fn tracing_while_committing_sees_whole_frames() {
     let ctx = Ctx::new(1);
@@ -65,9 +68,9 @@ fn tracing_while_committing_sees_whole_frames() {
                         .map(|i| {
                             let (x, y) = (rng.range(-8.0, 8.0), rng.range(-8.0, 8.0));
                             if i % 2 == 0 {
-                                ray([x, y, -1000.0], [0.0, 0.0, 1.0], 0.0, f32::INFINITY)
+                                ray([x, y, -100.0], [0.0, 0.0, 1.0], 0.0, f32::INFINITY)
                             } else {
-                                ray([x + 30.0, y, 1000.0], [0.0, 0.0, -1.0], 0.0, f32::INFINITY)
+                                ray([x + 30.0, y, 100.0], [0.0, 0.0, -1.0], 0.0, f32::INFINITY)
                             }
                         })
                         .collect();
@@ -77,14 +80,14 @@ fn tracing_while_committing_sees_whole_frames() {
                         ctx.trace(&rays)
                     };
                     // Frames are 1 apart in t; the triangle test rounds to within an ulp or two.
-                    let k = (hits[0].t - 1000.0).round();
+                    let k = (hits[0].t - 100.0).round();
                     assert!(
                         hits.iter().all(|h| h.instance_id != RTA_INVALID_ID),
                         "a ray missed"
                     );
                     for h in &hits {
                         assert!(
-                            (h.t - 1000.0 - k).abs() < 1e-3,
+                            (h.t - 100.0 - k).abs() <= 1e-5 * h.t,
                             "torn frame or wrong answer: t = {} in frame {k}",
                             h.t
                         );
@@ -102,7 +105,7 @@ fn tracing_while_committing_sees_whole_frames() {
         // The editing thread: commit frames for the time budget.
         let start = Instant::now();
         let mut k = 0u64;
-        while start.elapsed() < budget {
+        while start.elapsed() < budget && k < MAX_FRAMES {
             k += 1;
             let m = translate_z(k as f32);
             ctx.ok(
@@ -126,6 +129,7 @@ fn tracing_while_committing_sees_whole_frames() {
         }
         done.store(true, Ordering::Release);
         assert!(k >= 20, "only {k} frames committed");
+        eprintln!("{k} frames committed while 3 threads traced");
     });
     assert!(
         calls.load(Ordering::Relaxed) >= 30,
