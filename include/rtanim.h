@@ -42,6 +42,12 @@
 #define RTA_VERSION_PATCH 0
 
 /*
+ Default growth of the SAH cost, relative to the last build, past which `RefitOrRebuild`
+ rebuilds.
+ */
+#define DEFAULT_REBUILD_THRESHOLD 1.5
+
+/*
  Outcome of a C API call.
  */
 typedef enum {
@@ -133,6 +139,40 @@ typedef uint32_t RtaMotion;
 
 typedef uint32_t RtaObjectId;
 
+/*
+ How an object's structure is built (`RTA_BUILD_*`); kd-tree builds come later.
+ */
+typedef uint32_t RtaBuild;
+
+/*
+ How an object's structure follows `rta_update_vertices` (`RTA_UPDATE_*`).
+ */
+typedef uint32_t RtaUpdate;
+
+/*
+ Settings and figures of an object's structure (`rta_object_stats`). `build` and `update`
+ are the ones in force (defaults resolved; `RTA_UPDATE_DEFAULT` for static objects).
+ */
+typedef struct {
+  RtaAccel accel;
+  RtaBuild build;
+  RtaUpdate update;
+  uint32_t triangles;
+  /*
+   Time of the last build or update of the structure.
+   */
+  double last_update_ms;
+  /*
+   SAH cost now, and right after the last (re)build, under the shared cost model.
+   */
+  float sah_cost;
+  float sah_cost_at_build;
+  /*
+   Heap bytes of the structure and the object's mesh.
+   */
+  uint64_t memory_bytes;
+} RtaObjectStats;
+
 typedef uint32_t RtaInstanceId;
 
 #define RTA_ACCEL_AUTO 0
@@ -148,6 +188,26 @@ typedef uint32_t RtaInstanceId;
 #define RTA_MOTION_DEFORMABLE 1
 
 #define RTA_MOTION_DYNAMIC 2
+
+#define RTA_BUILD_DEFAULT 0
+
+#define RTA_BUILD_SWEEP_SAH 1
+
+#define RTA_BUILD_BINNED_SAH 2
+
+#define RTA_BUILD_SPATIAL_MEDIAN 3
+
+#define RTA_BUILD_MORTON 4
+
+#define RTA_UPDATE_DEFAULT 0
+
+#define RTA_UPDATE_REFIT 1
+
+#define RTA_UPDATE_REBUILD 2
+
+#define RTA_UPDATE_REFIT_OR_REBUILD 3
+
+#define RTA_UPDATE_ASYNC_REBUILD 4
 
 
 
@@ -279,6 +339,40 @@ RtaStatus rta_update_vertices(RtaContext *ctx,
  `ctx` is a live context.
  */
 RtaStatus rta_delete_object(RtaContext *ctx, RtaObjectId object);
+
+/*
+ Chooses how an object's structure is built. For an open object it applies at
+ `rta_end_object`; for a built one at the next `rta_end_frame`, which rebuilds it.
+
+ # Safety
+ `ctx` is a live context.
+ */
+RtaStatus rta_object_set_build(RtaContext *ctx, RtaObjectId object, RtaBuild build);
+
+/*
+ Chooses how a built object's structure follows `rta_update_vertices` from now on.
+
+ # Safety
+ `ctx` is a live context.
+ */
+RtaStatus rta_object_set_update(RtaContext *ctx, RtaObjectId object, RtaUpdate update);
+
+/*
+ Sets the factor (>= 1, default 1.5) by which the SAH cost may grow over its value at the
+ last build before `RTA_UPDATE_REFIT_OR_REBUILD` rebuilds.
+
+ # Safety
+ `ctx` is a live context.
+ */
+RtaStatus rta_object_set_rebuild_threshold(RtaContext *ctx, RtaObjectId object, float factor);
+
+/*
+ Settings and figures of a built object's structure, as of its last build or update.
+
+ # Safety
+ `ctx` is a live context; `out` is writable.
+ */
+RtaStatus rta_object_stats(const RtaContext *ctx, RtaObjectId object, RtaObjectStats *out);
 
 /*
  Sets the current matrix to the identity.

@@ -18,4 +18,4 @@ pub use accel::PACKET_MAX;
 pub use error::{Error, Result, Status};
 pub use math::Ray;
 pub use scene::{Frame, FrameSource, MatrixStack, Scene};
-pub use types::{AccelKind, Hit, InstanceId, Motion, ObjectId, INVALID_ID};
+pub use types::{AccelKind, BuildKind, Hit, InstanceId, Motion, ObjectId, UpdateKind, INVALID_ID};

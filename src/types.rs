@@ -29,6 +29,40 @@ pub enum Motion {
     Dynamic = 2,
 }
 
+/// How an object's acceleration structure is built (reference sections 6.1 and 6.4.2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum BuildKind {
+    /// The engine's default: binned SAH for the BVH.
+    #[default]
+    Default = 0,
+    /// Full sweep SAH: the quality baseline, slowest to build.
+    SweepSah = 1,
+    /// Binned SAH: near-sweep quality at a fraction of the build time.
+    BinnedSah = 2,
+    /// BIH-style spatial median: O(N), lower quality.
+    SpatialMedian = 3,
+    /// Morton codes (LBVH): the fastest rebuild, for objects that change completely.
+    Morton = 4,
+}
+
+/// How an object's structure follows `update_vertices` (reference section 6.4.1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum UpdateKind {
+    /// From the motion: refit for deformable objects, rebuild for dynamic ones.
+    #[default]
+    Default = 0,
+    /// Keep the topology, recompute the boxes.
+    Refit = 1,
+    /// Build from scratch with the object's builder.
+    Rebuild = 2,
+    /// Refit, and rebuild when the SAH cost has grown past a factor of its value at the last
+    /// build (Lauterbach et al. 2006).
+    RefitOrRebuild = 3,
+    /// Refit every frame while a rebuild from a snapshot runs in the background; the new tree,
+    /// refitted to the current vertices, is swapped in at a later frame (Ize et al. 2007).
+    AsyncRebuild = 4,
+}
+
 /// Result of tracing one ray. A miss has `instance_id == INVALID_ID` and `t == inf`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {

@@ -279,3 +279,212 @@ fn rays_in_one_packet_may_have_mixed_directions_and_intervals() {
     }
     check_all_paths("torus incoherent", &ctx, &tris, &rays);
 }
+
+// ----- every builder and update strategy (issue: BVH engine at full strength) ---------------
+
+fn stats(ctx: &Ctx, obj: RtaObjectId) -> RtaObjectStats {
+    let mut s: RtaObjectStats = unsafe { std::mem::zeroed() };
+    ctx.ok(
+        unsafe { rta_object_stats(ctx.0, obj, &mut s) },
+        "object_stats",
+    );
+    s
+}
+
+#[test]
+fn every_builder_matches_brute_force_on_the_bunny() {
+    let mesh = load_mesh("bunny.off");
+    let (lo, hi) = bounds(&mesh.vertices);
+    let rays = rays_for(lo, hi, 500, 16, 21);
+    for (build, name) in [
+        (RTA_BUILD_SWEEP_SAH, "sweep"),
+        (RTA_BUILD_BINNED_SAH, "binned"),
+        (RTA_BUILD_SPATIAL_MEDIAN, "spatial median"),
+        (RTA_BUILD_MORTON, "morton"),
+    ] {
+        let ctx = Ctx::new(2);
+        let mut id = RTA_INVALID_ID;
+        unsafe {
+            ctx.ok(
+                rta_begin_object(ctx.0, RTA_ACCEL_BVH, RTA_MOTION_STATIC, &mut id),
+                "begin",
+            );
+            // Chosen while the object is open: applies at end_object.
+            ctx.ok(rta_object_set_build(ctx.0, id, build), "set_build");
+            ctx.ok(
+                rta_push_triangles(
+                    ctx.0,
+                    mesh.vertices.as_ptr() as *const f32,
+                    mesh.vertices.len() as u32,
+                    mesh.triangles.as_ptr() as *const u32,
+                    mesh.triangles.len() as u32,
+                ),
+                "push",
+            );
+            ctx.ok(rta_end_object(ctx.0), "end_object");
+        }
+        let s = stats(&ctx, id);
+        assert_eq!(
+            (s.build, s.accel, s.triangles as usize),
+            (build, RTA_ACCEL_BVH, mesh.triangles.len())
+        );
+        assert!(s.sah_cost > 0.0 && s.sah_cost == s.sah_cost_at_build && s.memory_bytes > 0);
+        let inst = ctx.instantiate(id, &IDENTITY);
+        ctx.end_frame();
+        let tris: Vec<RefTri> = world_triangles(&mesh, &IDENTITY)
+            .into_iter()
+            .enumerate()
+            .map(|(p, t)| (t, p as u32, inst))
+            .collect();
+        check_all_paths(&format!("bunny {name}"), &ctx, &tris, &rays);
+    }
+}
+
+#[test]
+fn changing_the_builder_of_a_built_object_rebuilds_at_the_next_frame() {
+    let mesh = torus(60, 30, 2.0, 0.6);
+    let ctx = Ctx::new(2);
+    let obj = ctx.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_STATIC, &mesh);
+    let inst = ctx.instantiate(obj, &IDENTITY);
+    ctx.end_frame();
+    let before = stats(&ctx, obj);
+    assert_eq!(
+        before.build, RTA_BUILD_BINNED_SAH,
+        "the default builder is binned SAH"
+    );
+    ctx.ok(
+        unsafe { rta_object_set_build(ctx.0, obj, RTA_BUILD_MORTON) },
+        "set_build",
+    );
+    ctx.end_frame();
+    let after = stats(&ctx, obj);
+    assert_eq!(after.build, RTA_BUILD_MORTON);
+    assert_ne!(
+        after.sah_cost_at_build, before.sah_cost_at_build,
+        "the tree was rebuilt"
+    );
+    let tris: Vec<RefTri> = world_triangles(&mesh, &IDENTITY)
+        .into_iter()
+        .enumerate()
+        .map(|(p, t)| (t, p as u32, inst))
+        .collect();
+    check_all_paths(
+        "torus rebuilt with morton",
+        &ctx,
+        &tris,
+        &random_rays([-3.0, -1.0, -3.0], [3.0, 1.0, 3.0], 400, 8),
+    );
+}
+
+/// A twisting torus traced over several frames with one update strategy.
+fn strategy_case(
+    label: &str,
+    strategy: RtaUpdate,
+    threshold: Option<f32>,
+    frames: usize,
+) -> Vec<RtaObjectStats> {
+    let mesh = torus(48, 24, 2.0, 0.6);
+    let ctx = Ctx::new(2);
+    let obj = ctx.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_DEFORMABLE, &mesh);
+    ctx.ok(
+        unsafe { rta_object_set_update(ctx.0, obj, strategy) },
+        "set_update",
+    );
+    if let Some(f) = threshold {
+        ctx.ok(
+            unsafe { rta_object_set_rebuild_threshold(ctx.0, obj, f) },
+            "threshold",
+        );
+    }
+    let inst = ctx.instantiate(obj, &IDENTITY);
+    ctx.end_frame();
+    let mut seen = Vec::new();
+    for f in 1..=frames {
+        // Twist about y, growing with height and time: boxes of a refitted tree swell.
+        let a = f as f32 * 0.25;
+        let moved = MeshData {
+            vertices: mesh
+                .vertices
+                .iter()
+                .map(|p| {
+                    let (s, c) = (a * (p[1] + 0.6)).sin_cos();
+                    [
+                        c * p[0] - s * p[2],
+                        p[1] * (1.0 + 0.1 * f as f32),
+                        s * p[0] + c * p[2],
+                    ]
+                })
+                .collect(),
+            triangles: mesh.triangles.clone(),
+        };
+        update(&ctx, obj, &moved);
+        seen.push(stats(&ctx, obj));
+        if f % 3 == 0 || f == frames {
+            let tris: Vec<RefTri> = world_triangles(&moved, &IDENTITY)
+                .into_iter()
+                .enumerate()
+                .map(|(p, t)| (t, p as u32, inst))
+                .collect();
+            let rays = random_rays([-3.5, -1.5, -3.5], [3.5, 1.5, 3.5], 300, f as u64);
+            check_all_paths(&format!("{label} frame {f}"), &ctx, &tris, &rays);
+        }
+    }
+    seen
+}
+
+#[test]
+fn refit_keeps_the_tree_and_lets_the_cost_grow() {
+    let s = strategy_case("refit", RTA_UPDATE_REFIT, None, 6);
+    assert!(s
+        .iter()
+        .all(|x| x.update == RTA_UPDATE_REFIT && x.sah_cost_at_build == s[0].sah_cost_at_build));
+    assert!(
+        s.last().unwrap().sah_cost > s[0].sah_cost_at_build,
+        "the twist degrades a refitted tree"
+    );
+}
+
+#[test]
+fn rebuild_rebuilds_every_frame() {
+    let s = strategy_case("rebuild", RTA_UPDATE_REBUILD, None, 4);
+    assert!(s.iter().all(|s| s.sah_cost == s.sah_cost_at_build));
+}
+
+#[test]
+fn refit_or_rebuild_rebuilds_past_the_threshold() {
+    let s = strategy_case(
+        "refit or rebuild",
+        RTA_UPDATE_REFIT_OR_REBUILD,
+        Some(1.05),
+        9,
+    );
+    let rebuilds = s
+        .windows(2)
+        .filter(|w| w[1].sah_cost_at_build != w[0].sah_cost_at_build)
+        .count();
+    assert!(
+        rebuilds >= 1,
+        "no rebuild although the cost grew past 1.05x"
+    );
+    for x in &s {
+        assert!(
+            x.sah_cost <= 1.05 * x.sah_cost_at_build * 1.0001,
+            "cost {} over 1.05 x {}",
+            x.sah_cost,
+            x.sah_cost_at_build
+        );
+    }
+}
+
+#[test]
+fn async_rebuild_swaps_in_a_background_tree() {
+    // The background rebuild finishes within a frame or two here; keep updating until a
+    // rebuilt tree (new build-time cost) has been swapped in, within a bound.
+    let s = strategy_case("async rebuild", RTA_UPDATE_ASYNC_REBUILD, None, 12);
+    assert!(s.iter().all(|x| x.update == RTA_UPDATE_ASYNC_REBUILD));
+    let swaps = s
+        .windows(2)
+        .filter(|w| w[1].sah_cost_at_build != w[0].sah_cost_at_build)
+        .count();
+    assert!(swaps >= 1, "no background tree swapped in over 12 frames");
+}

@@ -34,9 +34,11 @@ impl ObjHit {
     }
 }
 
-/// What a build may use: the context's thread pool (never the host's global one).
+/// How and where to build: the builder chosen for the object, and the context's thread pool
+/// (never the host's global one).
 pub struct BuildCtx<'a> {
     pub pool: &'a rayon::ThreadPool,
+    pub build: crate::types::BuildKind,
 }
 
 /// The internal engine interface. Engines are immutable once built: an update returns a new

@@ -2,7 +2,10 @@
 
 use super::context::RtaContext;
 use super::guard::{c_slice, non_null, with_context, RtaStatus};
-use super::types::{accel_from_c, motion_from_c, RtaAccel, RtaMotion, RtaObjectId};
+use super::types::{
+    accel_from_c, build_from_c, motion_from_c, update_from_c, RtaAccel, RtaBuild, RtaMotion,
+    RtaObjectId, RtaObjectStats, RtaUpdate,
+};
 use crate::error::Result;
 
 /// Vertices as `[f32; 3]` from a C array of `3 * vertex_count` floats.
@@ -100,4 +103,76 @@ pub unsafe extern "C" fn rta_update_vertices(
 #[no_mangle]
 pub unsafe extern "C" fn rta_delete_object(ctx: *mut RtaContext, object: RtaObjectId) -> RtaStatus {
     with_context(ctx, |c| c.scene().delete_object(object))
+}
+
+/// Chooses how an object's structure is built. For an open object it applies at
+/// `rta_end_object`; for a built one at the next `rta_end_frame`, which rebuilds it.
+///
+/// # Safety
+/// `ctx` is a live context.
+#[no_mangle]
+pub unsafe extern "C" fn rta_object_set_build(
+    ctx: *mut RtaContext,
+    object: RtaObjectId,
+    build: RtaBuild,
+) -> RtaStatus {
+    with_context(ctx, |c| c.scene().set_build(object, build_from_c(build)?))
+}
+
+/// Chooses how a built object's structure follows `rta_update_vertices` from now on.
+///
+/// # Safety
+/// `ctx` is a live context.
+#[no_mangle]
+pub unsafe extern "C" fn rta_object_set_update(
+    ctx: *mut RtaContext,
+    object: RtaObjectId,
+    update: RtaUpdate,
+) -> RtaStatus {
+    with_context(ctx, |c| {
+        c.scene().set_update(object, update_from_c(update)?)
+    })
+}
+
+/// Sets the factor (>= 1, default 1.5) by which the SAH cost may grow over its value at the
+/// last build before `RTA_UPDATE_REFIT_OR_REBUILD` rebuilds.
+///
+/// # Safety
+/// `ctx` is a live context.
+#[no_mangle]
+pub unsafe extern "C" fn rta_object_set_rebuild_threshold(
+    ctx: *mut RtaContext,
+    object: RtaObjectId,
+    factor: f32,
+) -> RtaStatus {
+    with_context(ctx, |c| c.scene().set_rebuild_threshold(object, factor))
+}
+
+/// Settings and figures of a built object's structure, as of its last build or update.
+///
+/// # Safety
+/// `ctx` is a live context; `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn rta_object_stats(
+    ctx: *const RtaContext,
+    object: RtaObjectId,
+    out: *mut RtaObjectStats,
+) -> RtaStatus {
+    with_context(ctx, |c| {
+        non_null(out, "out")?;
+        let s = c.scene().object_stats(object)?;
+        let stats = RtaObjectStats {
+            accel: s.accel as u32,
+            build: s.build as u32,
+            update: s.update as u32,
+            triangles: s.triangles as u32,
+            last_update_ms: s.last_update_ms,
+            sah_cost: s.sah_cost,
+            sah_cost_at_build: s.sah_cost_at_build,
+            memory_bytes: s.memory_bytes,
+        };
+        // SAFETY: checked non-null; writable per the contract.
+        unsafe { out.write_unaligned(stats) };
+        Ok(())
+    })
 }

@@ -2,7 +2,7 @@
 
 use crate::accel::PACKET_MAX;
 use crate::error::{Error, Result};
-use crate::types::{AccelKind, Hit, Motion, INVALID_ID};
+use crate::types::{AccelKind, BuildKind, Hit, Motion, UpdateKind, INVALID_ID};
 use crate::Ray;
 
 pub type RtaObjectId = u32;
@@ -33,6 +33,66 @@ pub type RtaMotion = u32;
 pub const RTA_MOTION_STATIC: RtaMotion = 0;
 pub const RTA_MOTION_DEFORMABLE: RtaMotion = 1;
 pub const RTA_MOTION_DYNAMIC: RtaMotion = 2;
+
+/// How an object's structure is built (`RTA_BUILD_*`); kd-tree builds come later.
+pub type RtaBuild = u32;
+pub const RTA_BUILD_DEFAULT: RtaBuild = 0;
+pub const RTA_BUILD_SWEEP_SAH: RtaBuild = 1;
+pub const RTA_BUILD_BINNED_SAH: RtaBuild = 2;
+pub const RTA_BUILD_SPATIAL_MEDIAN: RtaBuild = 3;
+pub const RTA_BUILD_MORTON: RtaBuild = 4;
+
+/// How an object's structure follows `rta_update_vertices` (`RTA_UPDATE_*`).
+pub type RtaUpdate = u32;
+pub const RTA_UPDATE_DEFAULT: RtaUpdate = 0;
+pub const RTA_UPDATE_REFIT: RtaUpdate = 1;
+pub const RTA_UPDATE_REBUILD: RtaUpdate = 2;
+pub const RTA_UPDATE_REFIT_OR_REBUILD: RtaUpdate = 3;
+pub const RTA_UPDATE_ASYNC_REBUILD: RtaUpdate = 4;
+
+pub(crate) fn build_from_c(v: RtaBuild) -> Result<BuildKind> {
+    match v {
+        RTA_BUILD_DEFAULT => Ok(BuildKind::Default),
+        RTA_BUILD_SWEEP_SAH => Ok(BuildKind::SweepSah),
+        RTA_BUILD_BINNED_SAH => Ok(BuildKind::BinnedSah),
+        RTA_BUILD_SPATIAL_MEDIAN => Ok(BuildKind::SpatialMedian),
+        RTA_BUILD_MORTON => Ok(BuildKind::Morton),
+        _ => Err(Error::invalid_argument(format!(
+            "{v} is not an RtaBuild value"
+        ))),
+    }
+}
+
+pub(crate) fn update_from_c(v: RtaUpdate) -> Result<UpdateKind> {
+    match v {
+        RTA_UPDATE_DEFAULT => Ok(UpdateKind::Default),
+        RTA_UPDATE_REFIT => Ok(UpdateKind::Refit),
+        RTA_UPDATE_REBUILD => Ok(UpdateKind::Rebuild),
+        RTA_UPDATE_REFIT_OR_REBUILD => Ok(UpdateKind::RefitOrRebuild),
+        RTA_UPDATE_ASYNC_REBUILD => Ok(UpdateKind::AsyncRebuild),
+        _ => Err(Error::invalid_argument(format!(
+            "{v} is not an RtaUpdate value"
+        ))),
+    }
+}
+
+/// Settings and figures of an object's structure (`rta_object_stats`). `build` and `update`
+/// are the ones in force (defaults resolved; `RTA_UPDATE_DEFAULT` for static objects).
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct RtaObjectStats {
+    pub accel: RtaAccel,
+    pub build: RtaBuild,
+    pub update: RtaUpdate,
+    pub triangles: u32,
+    /// Time of the last build or update of the structure.
+    pub last_update_ms: f64,
+    /// SAH cost now, and right after the last (re)build, under the shared cost model.
+    pub sah_cost: f32,
+    pub sah_cost_at_build: f32,
+    /// Heap bytes of the structure and the object's mesh.
+    pub memory_bytes: u64,
+}
 
 pub(crate) fn accel_from_c(v: RtaAccel) -> Result<AccelKind> {
     match v {

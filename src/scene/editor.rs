@@ -10,21 +10,28 @@ use rayon::prelude::*;
 
 use super::frame::{Frame, FrameInstance, FrameSource};
 use super::matrix_stack::{check_matrix, MatrixStack};
-use super::object::{check_supported, ObjectGeom};
+use super::object::{build_accel, check_supported, NewVersion, ObjectGeom, ObjectSlot};
 use crate::accel::BuildCtx;
 use crate::error::{Error, Result};
 use crate::geometry::TriangleMesh;
-use crate::types::{AccelKind, InstanceId, Motion, ObjectId, INVALID_ID};
+use crate::types::{AccelKind, BuildKind, InstanceId, Motion, ObjectId, UpdateKind, INVALID_ID};
 
 /// Most threads a context may own; more would only exhaust the process.
 pub const MAX_BUILD_THREADS: u32 = 1024;
 
-struct ObjectSlot {
-    kind: AccelKind,
-    motion: Motion,
-    geom: Arc<ObjectGeom>,
-    /// Vertices given by `update_vertices`, applied at the next `end_frame`.
-    pending: Option<Vec<Vec3>>,
+/// What `object_stats` reports.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObjectStats {
+    pub accel: AccelKind,
+    pub build: BuildKind,
+    pub update: UpdateKind,
+    pub triangles: usize,
+    /// Time of the last build or update of the structure, in milliseconds.
+    pub last_update_ms: f64,
+    pub sah_cost: f32,
+    pub sah_cost_at_build: f32,
+    /// Heap bytes of the structure and the mesh.
+    pub memory_bytes: u64,
 }
 
 struct InstanceSlot {
@@ -36,6 +43,7 @@ struct OpenObject {
     id: ObjectId,
     kind: AccelKind,
     motion: Motion,
+    build: BuildKind,
     vertices: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
 }
@@ -44,6 +52,9 @@ struct OpenObject {
 /// tracing goes through [`Scene::frames`], which any number of threads may use meanwhile.
 pub struct Scene {
     pool: rayon::ThreadPool,
+    /// One thread for asynchronous rebuilds, started on first use, so that they never take
+    /// threads from the work of a frame.
+    background: Option<Arc<rayon::ThreadPool>>,
     objects: Vec<Option<ObjectSlot>>,
     instances: Vec<Option<InstanceSlot>>,
     open: Option<OpenObject>,
@@ -78,6 +89,7 @@ impl Scene {
             })?;
         Ok(Self {
             pool,
+            background: None,
             objects: Vec::new(),
             instances: Vec::new(),
             open: None,
@@ -99,10 +111,6 @@ impl Scene {
 
     pub fn build_threads(&self) -> usize {
         self.pool.current_num_threads()
-    }
-
-    fn ctx(&self) -> BuildCtx<'_> {
-        BuildCtx { pool: &self.pool }
     }
 
     fn object(&self, id: ObjectId) -> Result<&ObjectSlot> {
@@ -145,6 +153,7 @@ impl Scene {
             id: id as ObjectId,
             kind,
             motion,
+            build: BuildKind::Default,
             vertices: Vec::new(),
             triangles: Vec::new(),
         });
@@ -195,16 +204,86 @@ impl Scene {
         // The only way a build fails; checked while the object is still open.
         check_supported(open.kind)?;
         let open = self.open.take().expect("checked above");
+        let start = std::time::Instant::now();
         let mesh = TriangleMesh::new(open.vertices, open.triangles.as_slice().into());
-        let geom = ObjectGeom::build(open.kind, mesh, &self.ctx())?;
+        let ctx = BuildCtx {
+            pool: &self.pool,
+            build: open.build,
+        };
+        let accel = build_accel(open.kind, &mesh, &ctx)?;
+        let ms = start.elapsed().as_secs_f64() * 1e3;
         debug_assert_eq!(open.id as usize, self.objects.len());
-        self.objects.push(Some(ObjectSlot {
-            kind: open.kind,
-            motion: open.motion,
-            geom: Arc::new(geom),
-            pending: None,
-        }));
+        let geom = ObjectGeom { mesh, accel };
+        self.objects.push(Some(ObjectSlot::new(
+            open.kind,
+            open.motion,
+            open.build,
+            geom,
+            ms,
+        )));
         Ok(open.id)
+    }
+
+    /// Chooses the builder of an object: for an open object at `end_object`, for a built one
+    /// at the next `end_frame` (which rebuilds it).
+    pub fn set_build(&mut self, id: ObjectId, build: BuildKind) -> Result<()> {
+        if let Some(o) = self.open.as_mut().filter(|o| o.id == id) {
+            o.build = build;
+            return Ok(());
+        }
+        self.object(id)?;
+        let slot = self.objects[id as usize].as_mut().expect("checked");
+        if slot.build != build {
+            slot.build = build;
+            slot.rebuild_requested = true;
+        }
+        Ok(())
+    }
+
+    /// Chooses how a built object follows `update_vertices` from now on.
+    pub fn set_update(&mut self, id: ObjectId, update: UpdateKind) -> Result<()> {
+        self.object(id)?;
+        self.objects[id as usize].as_mut().expect("checked").update = update;
+        Ok(())
+    }
+
+    /// Sets the SAH growth factor past which `UpdateKind::RefitOrRebuild` rebuilds (> 1).
+    pub fn set_rebuild_threshold(&mut self, id: ObjectId, factor: f32) -> Result<()> {
+        self.object(id)?;
+        if !(factor.is_finite() && factor >= 1.0) {
+            return Err(Error::invalid_argument(format!(
+                "rebuild threshold {factor} must be a finite factor >= 1"
+            )));
+        }
+        self.objects[id as usize]
+            .as_mut()
+            .expect("checked")
+            .rebuild_threshold = factor;
+        Ok(())
+    }
+
+    /// The structure's settings and figures as of the last commit or build.
+    pub fn object_stats(&self, id: ObjectId) -> Result<ObjectStats> {
+        let o = self.object(id)?;
+        let a = &o.geom.accel;
+        Ok(ObjectStats {
+            accel: AccelKind::Bvh,
+            build: if o.build == BuildKind::Default {
+                BuildKind::BinnedSah
+            } else {
+                o.build
+            },
+            update: if o.motion == Motion::Static {
+                UpdateKind::Default
+            } else {
+                o.effective_update()
+            },
+            triangles: o.geom.mesh.len(),
+            last_update_ms: o.last_update_ms,
+            sah_cost: a.sah_cost(),
+            sah_cost_at_build: o.sah_at_build,
+            memory_bytes: (a.memory_bytes() + o.geom.mesh.memory_bytes()) as u64,
+        })
     }
 
     /// Replaces all vertices of a deformable or dynamic object from the next frame on.
@@ -299,32 +378,24 @@ impl Scene {
                 o.id
             )));
         }
-        let ctx = self.ctx();
         // New object versions, computed without touching the slots so a failure changes nothing.
         let pending: Vec<(usize, &ObjectSlot)> = self
             .objects
             .iter()
             .enumerate()
-            .filter_map(|(i, o)| o.as_ref().filter(|o| o.pending.is_some()).map(|o| (i, o)))
+            .filter_map(|(i, o)| o.as_ref().filter(|o| o.needs_new_version()).map(|o| (i, o)))
             .collect();
-        let updated: Vec<(usize, Arc<ObjectGeom>)> = self.pool.install(|| {
+        let pool = &self.pool;
+        let updated: Vec<(usize, NewVersion)> = pool.install(|| {
             pending
                 .par_iter()
-                .map(|&(i, o)| {
-                    let mesh = TriangleMesh::new(
-                        o.pending.clone().expect("filtered"),
-                        o.geom.mesh.triangles.clone(),
-                    );
-                    o.geom
-                        .with_vertices(o.kind, o.motion, mesh, &ctx)
-                        .map(|g| (i, Arc::new(g)))
-                })
+                .map(|&(i, o)| o.next_version(pool).map(|v| (i, v)))
                 .collect::<Result<_>>()
         })?;
         // `updated` is in object order (collect keeps the order of `pending`).
         let geom_of = |id: ObjectId| -> Arc<ObjectGeom> {
             match updated.binary_search_by_key(&(id as usize), |(i, _)| *i) {
-                Ok(k) => updated[k].1.clone(),
+                Ok(k) => updated[k].1.geom.clone(),
                 Err(_) => self.objects[id as usize]
                     .as_ref()
                     .expect("instances refer to live objects")
@@ -345,10 +416,21 @@ impl Scene {
         let frame = self.pool.install(|| Frame::new(number, instances));
         self.frames.publish(frame);
         self.committed = number;
-        for (i, g) in updated {
+        let background = &mut self.background;
+        for (i, v) in updated {
             let slot = self.objects[i].as_mut().expect("live");
-            slot.geom = g;
-            slot.pending = None;
+            slot.adopt(v, || {
+                background
+                    .get_or_insert_with(|| {
+                        let p = rayon::ThreadPoolBuilder::new()
+                            .num_threads(1)
+                            .thread_name(|_| "rtanim-async-rebuild".into())
+                            .build()
+                            .expect("one background thread");
+                        Arc::new(p)
+                    })
+                    .clone()
+            });
         }
         Ok(self.frames.current())
     }

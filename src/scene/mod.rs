@@ -6,7 +6,7 @@ mod frame;
 mod matrix_stack;
 mod object;
 
-pub use editor::Scene;
+pub use editor::{ObjectStats, Scene};
 pub use frame::{Frame, FrameSource};
 pub use matrix_stack::MatrixStack;
 pub use object::ObjectGeom;

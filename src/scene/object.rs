@@ -1,8 +1,15 @@
+//! An object's life: its current version (mesh + structure, shared with frames), its build and
+//! update settings, and how a new version is made when vertices move (reference 6.4.1).
+
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
 use crate::accel::bvh::Bvh;
 use crate::accel::{Accel, BuildCtx};
 use crate::error::{Error, Result};
 use crate::geometry::TriangleMesh;
-use crate::types::{AccelKind, Motion};
+use crate::math::Vec3;
+use crate::types::{AccelKind, BuildKind, Motion, UpdateKind};
 
 /// One version of an object's geometry with its acceleration structure. Immutable: frames
 /// share it through `Arc`, and an update makes a new version.
@@ -24,30 +31,180 @@ pub fn check_supported(kind: AccelKind) -> Result<()> {
     }
 }
 
-impl ObjectGeom {
-    /// Builds the structure of `kind` over `mesh`.
-    pub fn build(kind: AccelKind, mesh: TriangleMesh, ctx: &BuildCtx) -> Result<Self> {
-        check_supported(kind)?;
-        let accel: Box<dyn Accel> = Box::new(Bvh::build(&mesh, ctx));
-        Ok(Self { mesh, accel })
-    }
+/// Builds the structure of `kind` over `mesh`.
+pub fn build_accel(kind: AccelKind, mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Box<dyn Accel>> {
+    check_supported(kind)?;
+    Ok(Box::new(Bvh::build(mesh, ctx)))
+}
 
-    /// The next version after the vertices moved: refit for deformable motion, rebuild for
-    /// dynamic (incoherent) motion, where a refitted tree would degrade without bound.
-    pub fn with_vertices(
-        &self,
+/// Default growth of the SAH cost, relative to the last build, past which `RefitOrRebuild`
+/// rebuilds.
+pub const DEFAULT_REBUILD_THRESHOLD: f32 = 1.5;
+
+/// A background rebuild in flight (asynchronous rebuild): the result appears in `done`.
+pub(crate) struct AsyncJob {
+    done: Arc<Mutex<Option<Box<dyn Accel>>>>,
+}
+
+/// An object as the editor keeps it.
+pub(crate) struct ObjectSlot {
+    pub kind: AccelKind,
+    pub motion: Motion,
+    pub build: BuildKind,
+    pub update: UpdateKind,
+    pub rebuild_threshold: f32,
+    pub geom: Arc<ObjectGeom>,
+    /// Vertices given by `update_vertices`, applied at the next `end_frame`.
+    pub pending: Option<Vec<Vec3>>,
+    /// The builder changed: rebuild at the next `end_frame` even without new vertices.
+    pub rebuild_requested: bool,
+    pub sah_at_build: f32,
+    pub last_update_ms: f64,
+    pub job: Option<AsyncJob>,
+}
+
+/// What `end_frame` computed for one object, applied only once the frame is published.
+pub(crate) struct NewVersion {
+    pub geom: Arc<ObjectGeom>,
+    pub rebuilt: bool,
+    pub ms: f64,
+    /// Start a background rebuild from this version's vertices.
+    pub start_job: bool,
+    /// The finished background job was consumed.
+    pub job_taken: bool,
+}
+
+impl ObjectSlot {
+    pub fn new(
         kind: AccelKind,
         motion: Motion,
-        mesh: TriangleMesh,
-        ctx: &BuildCtx,
-    ) -> Result<Self> {
-        match motion {
-            Motion::Deformable => {
-                let accel = self.accel.updated(&mesh, ctx);
-                Ok(Self { mesh, accel })
+        build: BuildKind,
+        geom: ObjectGeom,
+        ms: f64,
+    ) -> Self {
+        let sah_at_build = geom.accel.sah_cost();
+        Self {
+            kind,
+            motion,
+            build,
+            update: UpdateKind::Default,
+            rebuild_threshold: DEFAULT_REBUILD_THRESHOLD,
+            geom: Arc::new(geom),
+            pending: None,
+            rebuild_requested: false,
+            sah_at_build,
+            last_update_ms: ms,
+            job: None,
+        }
+    }
+
+    /// The update strategy in force: `Default` resolved from the motion.
+    pub fn effective_update(&self) -> UpdateKind {
+        match (self.update, self.motion) {
+            (UpdateKind::Default, Motion::Deformable) => UpdateKind::Refit,
+            (UpdateKind::Default, Motion::Dynamic) => UpdateKind::Rebuild,
+            (u, _) => u,
+        }
+    }
+
+    pub fn needs_new_version(&self) -> bool {
+        self.pending.is_some() || self.rebuild_requested
+    }
+
+    /// Computes the next version (without changing anything).
+    pub fn next_version(&self, pool: &rayon::ThreadPool) -> Result<NewVersion> {
+        let start = Instant::now();
+        let ctx = BuildCtx {
+            pool,
+            build: self.build,
+        };
+        let mesh = match &self.pending {
+            Some(v) => TriangleMesh::new(v.clone(), self.geom.mesh.triangles.clone()),
+            None => self.geom.mesh.clone(),
+        };
+        let rebuild = |mesh: TriangleMesh| -> Result<ObjectGeom> {
+            let accel = build_accel(self.kind, &mesh, &ctx)?;
+            Ok(ObjectGeom { mesh, accel })
+        };
+        let refit = |mesh: TriangleMesh, from: &dyn Accel| ObjectGeom {
+            accel: from.updated(&mesh, &ctx),
+            mesh,
+        };
+        let mut out = NewVersion {
+            geom: self.geom.clone(),
+            rebuilt: false,
+            ms: 0.0,
+            start_job: false,
+            job_taken: false,
+        };
+        let geom = if self.rebuild_requested || self.pending.is_none() {
+            out.rebuilt = true;
+            rebuild(mesh)?
+        } else {
+            match self.effective_update() {
+                UpdateKind::Rebuild => {
+                    out.rebuilt = true;
+                    rebuild(mesh)?
+                }
+                UpdateKind::RefitOrRebuild => {
+                    let g = refit(mesh, self.geom.accel.as_ref());
+                    if g.accel.sah_cost() > self.rebuild_threshold * self.sah_at_build {
+                        out.rebuilt = true;
+                        rebuild(g.mesh)?
+                    } else {
+                        g
+                    }
+                }
+                UpdateKind::AsyncRebuild => {
+                    // A finished background tree is refitted to the current vertices and
+                    // replaces the old one; otherwise the old one is refitted. Never waits.
+                    let finished = self.job.as_ref().and_then(|j| j.done.lock().ok()?.take());
+                    out.job_taken = finished.is_some();
+                    out.start_job = self.job.is_none() || out.job_taken;
+                    match finished {
+                        Some(fresh) => {
+                            out.rebuilt = true;
+                            refit(mesh, fresh.as_ref())
+                        }
+                        None => refit(mesh, self.geom.accel.as_ref()),
+                    }
+                }
+                UpdateKind::Refit | UpdateKind::Default => refit(mesh, self.geom.accel.as_ref()),
             }
-            Motion::Dynamic => Self::build(kind, mesh, ctx),
-            Motion::Static => Err(Error::invalid_operation("static objects cannot be updated")),
+        };
+        out.geom = Arc::new(geom);
+        out.ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(out)
+    }
+
+    /// Adopts a version computed by [`ObjectSlot::next_version`]; starts a background rebuild
+    /// on `background` when asked.
+    pub fn adopt(&mut self, v: NewVersion, background: impl FnOnce() -> Arc<rayon::ThreadPool>) {
+        if v.rebuilt {
+            self.sah_at_build = v.geom.accel.sah_cost();
+        }
+        self.geom = v.geom;
+        self.pending = None;
+        self.rebuild_requested = false;
+        self.last_update_ms = v.ms;
+        if v.job_taken {
+            self.job = None;
+        }
+        if v.start_job && self.job.is_none() {
+            let done = Arc::new(Mutex::new(None));
+            let (slot, mesh, kind, build) =
+                (done.clone(), self.geom.mesh.clone(), self.kind, self.build);
+            let pool = background();
+            let p = pool.clone();
+            pool.spawn(move || {
+                let ctx = BuildCtx { pool: &p, build };
+                if let Ok(a) = build_accel(kind, &mesh, &ctx) {
+                    if let Ok(mut s) = slot.lock() {
+                        *s = Some(a);
+                    }
+                }
+            });
+            self.job = Some(AsyncJob { done });
         }
     }
 }

@@ -9,6 +9,7 @@
 use rayon::prelude::*;
 
 use super::node::Node;
+use super::topdown::{build_tree, partition, Splitter, Step};
 use crate::accel::SAH;
 use crate::math::{Aabb, Vec3};
 
@@ -17,8 +18,6 @@ const BINS: usize = 16;
 /// Leaves hold at most this many primitives: larger sets are always split (by index when their
 /// centroids coincide).
 pub(crate) const MAX_LEAF: usize = 8;
-/// Below this size a subtree is built sequentially (task overhead outweighs the gain).
-const PAR_SUBTREE: usize = 4096;
 /// Above this size a node bins its primitives in parallel.
 const PAR_BINNING: usize = 64 * 1024;
 /// Past this depth only median splits are made, bounding the depth (and so the traversal
@@ -138,33 +137,23 @@ pub fn build(prim_bounds: &[Aabb]) -> Built {
         })
         .collect();
     let set = SetBounds::of(&refs);
-    let nodes = build_subtree(&mut refs, 0, set, 0);
+    let nodes = build_tree(&Binned, &mut refs, set);
     let prims = refs.iter().map(|r| r.prim).collect();
     Built { nodes, prims }
 }
 
-enum Decision {
-    Leaf,
-    Split {
-        axis: usize,
-        mid: usize,
-        left: SetBounds,
-        right: SetBounds,
-    },
-}
-
 /// Chooses how to treat a node: leaf, SAH split between bins, or median split by index when the
 /// centroids cannot be separated (or the depth limit is reached). Partitions `refs` for splits.
-fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Decision {
+fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Step<SetBounds> {
     let n = refs.len();
     if n <= 1 {
-        return Decision::Leaf;
+        return Step::Leaf;
     }
     let axis = set.cent.largest_axis();
     let extent = set.cent.extent()[axis];
     if extent <= 0.0 || depth >= MAX_SAH_DEPTH {
         if n <= MAX_LEAF {
-            return Decision::Leaf;
+            return Step::Leaf;
         }
         return median_split(refs, axis);
     }
@@ -221,20 +210,20 @@ fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Decision {
     if best == 0 {
         // All centroids fell into one bin (extremely clustered): split by index.
         return if n <= MAX_LEAF {
-            Decision::Leaf
+            Step::Leaf
         } else {
             median_split(refs, axis)
         };
     }
     if n <= MAX_LEAF && SAH.leaf(1.0, n) <= best_cost {
-        return Decision::Leaf;
+        return Step::Leaf;
     }
     let left = bins.bounds[..best]
         .iter()
         .fold(SetBounds::EMPTY, |a, &b| a.union(b));
     let mid = partition(refs, |r| map.bin(r) < best);
     debug_assert!(mid > 0 && mid < n);
-    Decision::Split {
+    Step::Split {
         axis,
         mid,
         left,
@@ -242,28 +231,14 @@ fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Decision {
     }
 }
 
-/// In-place two-pointer partition; returns the number of elements satisfying `pred`.
-fn partition(refs: &mut [PrimRef], pred: impl Fn(&PrimRef) -> bool) -> usize {
-    let (mut i, mut j) = (0, refs.len());
-    while i < j {
-        if pred(&refs[i]) {
-            i += 1;
-        } else {
-            j -= 1;
-            refs.swap(i, j);
-        }
-    }
-    i
-}
-
 /// Object-median split along `axis` (O(n) selection), used when the SAH cannot separate.
-fn median_split(refs: &mut [PrimRef], axis: usize) -> Decision {
+fn median_split(refs: &mut [PrimRef], axis: usize) -> Step<SetBounds> {
     let mid = refs.len() / 2;
     refs.select_nth_unstable_by(mid, |a, b| {
         a.centroid()[axis].total_cmp(&b.centroid()[axis])
     });
     let (l, r) = refs.split_at(mid);
-    Decision::Split {
+    Step::Split {
         axis,
         mid,
         left: SetBounds::of(l),
@@ -271,75 +246,17 @@ fn median_split(refs: &mut [PrimRef], axis: usize) -> Decision {
     }
 }
 
-/// Builds the subtree over `refs` (which start at `offset` in the full reference array) and
-/// returns its nodes with the subtree root at index 0.
-fn build_subtree(refs: &mut [PrimRef], offset: usize, set: SetBounds, depth: usize) -> Vec<Node> {
-    if refs.len() < PAR_SUBTREE {
-        let mut out = Vec::with_capacity(refs.len());
-        out.push(Node::leaf(set.geom, 0, 0));
-        build_sequential(&mut out, 0, refs, offset, set, depth);
-        return out;
-    }
-    match decide(refs, set, depth) {
-        Decision::Leaf => vec![Node::leaf(set.geom, offset as u32, refs.len() as u32)],
-        Decision::Split {
-            axis,
-            mid,
-            left,
-            right,
-        } => {
-            let (lrefs, rrefs) = refs.split_at_mut(mid);
-            let (l, r) = rayon::join(
-                || build_subtree(lrefs, offset, left, depth + 1),
-                || build_subtree(rrefs, offset + mid, right, depth + 1),
-            );
-            // Stitch: [root, left root, right root, rest of left, rest of right]. Child links
-            // inside each subtree shift by where its nodes land.
-            let mut out = Vec::with_capacity(l.len() + r.len() + 1);
-            out.push(Node::inner(set.geom, 1, axis));
-            let shift = |n: &Node, by: u32| {
-                if n.is_leaf() {
-                    *n
-                } else {
-                    Node {
-                        offset: n.offset + by,
-                        ..*n
-                    }
-                }
-            };
-            let (lshift, rshift) = (2, l.len() as u32 + 1);
-            out.push(shift(&l[0], lshift));
-            out.push(shift(&r[0], rshift));
-            out.extend(l[1..].iter().map(|n| shift(n, lshift)));
-            out.extend(r[1..].iter().map(|n| shift(n, rshift)));
-            out
-        }
-    }
-}
+/// The binned SAH splitter; a node's state is the bounds of its primitives and centroids.
+struct Binned;
 
-fn build_sequential(
-    out: &mut Vec<Node>,
-    at: usize,
-    refs: &mut [PrimRef],
-    offset: usize,
-    set: SetBounds,
-    depth: usize,
-) {
-    match decide(refs, set, depth) {
-        Decision::Leaf => out[at] = Node::leaf(set.geom, offset as u32, refs.len() as u32),
-        Decision::Split {
-            axis,
-            mid,
-            left,
-            right,
-        } => {
-            let child = out.len();
-            out[at] = Node::inner(set.geom, child as u32, axis);
-            out.push(Node::leaf(left.geom, 0, 0));
-            out.push(Node::leaf(right.geom, 0, 0));
-            let (lrefs, rrefs) = refs.split_at_mut(mid);
-            build_sequential(out, child, lrefs, offset, left, depth + 1);
-            build_sequential(out, child + 1, rrefs, offset + mid, right, depth + 1);
-        }
+impl Splitter<PrimRef> for Binned {
+    type State = SetBounds;
+
+    fn bounds(&self, s: &SetBounds) -> Aabb {
+        s.geom
+    }
+
+    fn step(&self, refs: &mut [PrimRef], s: SetBounds, depth: usize) -> Step<SetBounds> {
+        decide(refs, s, depth)
     }
 }

@@ -1,13 +1,32 @@
-//! The BVH engine: a binary BVH built with binned SAH, refitted for deformations.
+//! The BVH engine: a binary BVH built with one of four builders (sweep SAH, binned SAH,
+//! spatial median, Morton), refitted for deformations.
 
 mod build_binned;
+mod build_median;
+mod build_morton;
+mod build_sweep;
 mod node;
+mod radix;
 mod refit;
+mod topdown;
 pub mod traverse;
 
 #[cfg(test)]
 use build_binned::MAX_LEAF;
 pub use build_binned::{build, Built};
+
+use crate::types::BuildKind;
+
+/// Builds a BVH over primitive bounds with the chosen builder (`Default` is binned SAH). Runs
+/// on the current rayon pool.
+pub fn build_with(kind: BuildKind, prim_bounds: &[Aabb]) -> Built {
+    match kind {
+        BuildKind::Default | BuildKind::BinnedSah => build_binned::build(prim_bounds),
+        BuildKind::SweepSah => build_sweep::build(prim_bounds),
+        BuildKind::SpatialMedian => build_median::build(prim_bounds),
+        BuildKind::Morton => build_morton::build(prim_bounds),
+    }
+}
 pub use node::Node;
 
 use super::{Accel, BuildCtx, ObjHit, PacketQuery, SAH};
@@ -74,13 +93,13 @@ impl Accel for Bvh {
             let bounds: Vec<Aabb> = (0..mesh.len() as u32)
                 .map(|p| mesh.triangle_bounds(p))
                 .collect();
-            Self::from_built(build(&bounds))
+            Self::from_built(build_with(ctx.build, &bounds))
         })
     }
 
-    fn updated(&self, mesh: &TriangleMesh, _ctx: &BuildCtx) -> Box<dyn Accel> {
+    fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Box<dyn Accel> {
         let mut b = self.clone();
-        b.refit(mesh);
+        ctx.pool.install(|| b.refit(mesh));
         Box::new(b)
     }
 

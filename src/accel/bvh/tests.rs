@@ -2,6 +2,14 @@ use super::*;
 use crate::accel::BuildCtx;
 use crate::geometry::TriangleMesh;
 use crate::math::Vec3;
+use crate::types::BuildKind;
+
+const ALL_BUILDS: [BuildKind; 4] = [
+    BuildKind::SweepSah,
+    BuildKind::BinnedSah,
+    BuildKind::SpatialMedian,
+    BuildKind::Morton,
+];
 
 /// Small deterministic generator (xorshift) so tests need no dependency and repeat exactly.
 pub(crate) struct Rng(u64);
@@ -85,31 +93,61 @@ fn brute(mesh: &TriangleMesh, r: &RayPre) -> Option<(f32, u32)> {
 #[test]
 fn build_invariants_on_several_sizes() {
     let pool = pool();
-    let ctx = BuildCtx { pool: &pool };
-    // Sizes straddle the sequential and parallel build paths.
-    for (n, seed) in [(1, 1), (2, 2), (7, 3), (100, 4), (5000, 5), (20000, 6)] {
-        let mesh = random_mesh(n, seed);
-        let bvh = Bvh::build(&mesh, &ctx);
-        check_invariants(&bvh, &mesh);
-        assert!(bvh.sah_cost() > 0.0);
+    for build in ALL_BUILDS {
+        let ctx = BuildCtx { pool: &pool, build };
+        // Sizes straddle the sequential and parallel build paths.
+        for (n, seed) in [(1, 1), (2, 2), (7, 3), (100, 4), (5000, 5), (20000, 6)] {
+            let mesh = random_mesh(n, seed);
+            let bvh = Bvh::build(&mesh, &ctx);
+            check_invariants(&bvh, &mesh);
+            assert!(bvh.sah_cost() > 0.0, "{build:?}");
+        }
     }
 }
 
 #[test]
+fn sah_quality_orders_the_builders() {
+    // The sweep build minimises the SAH greedily; binning comes close; the spatial median and
+    // Morton builds, with no cost function, cost more.
+    let pool = pool();
+    let mesh = random_mesh(20000, 9);
+    let cost = |build| Bvh::build(&mesh, &BuildCtx { pool: &pool, build }).sah_cost();
+    let (sweep, binned, median, morton) = (
+        cost(BuildKind::SweepSah),
+        cost(BuildKind::BinnedSah),
+        cost(BuildKind::SpatialMedian),
+        cost(BuildKind::Morton),
+    );
+    assert!(binned <= sweep * 1.10, "binned {binned} vs sweep {sweep}");
+    assert!(
+        sweep < median && sweep < morton,
+        "sweep {sweep} median {median} morton {morton}"
+    );
+}
+
+#[test]
 fn coincident_centroids_still_split() {
-    // 1000 identical triangles: SAH cannot separate them, the median fallback must.
+    // 1000 identical triangles: no cost function can separate them, the fallbacks must.
     let v = vec![Vec3::ZERO, Vec3::X, Vec3::Y];
     let t: Vec<[u32; 3]> = (0..1000).map(|_| [0, 1, 2]).collect();
     let mesh = TriangleMesh::new(v, t.into());
     let pool = pool();
-    let bvh = Bvh::build(&mesh, &BuildCtx { pool: &pool });
-    check_invariants(&bvh, &mesh);
+    for build in ALL_BUILDS {
+        let bvh = Bvh::build(&mesh, &BuildCtx { pool: &pool, build });
+        check_invariants(&bvh, &mesh);
+    }
 }
 
 #[test]
 fn traversal_matches_brute_force_and_refit_tracks_motion() {
     let pool = pool();
-    let ctx = BuildCtx { pool: &pool };
+    for build in ALL_BUILDS {
+        traversal_case(&pool, build);
+    }
+}
+
+fn traversal_case(pool: &rayon::ThreadPool, build: BuildKind) {
+    let ctx = BuildCtx { pool, build };
     let mut mesh = random_mesh(3000, 42);
     let bvh = Bvh::build(&mesh, &ctx);
     let mut rng = Rng(7);

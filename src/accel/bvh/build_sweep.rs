@@ -1,0 +1,132 @@
+//! Full sweep SAH build (reference section 6.1, Algorithm 1): for every node and every axis,
+//! sweep the primitives in centroid order, evaluating the SAH at every possible split with the
+//! real bounds of both sides. The quality baseline. The three axis orders are sorted once and
+//! partitioned stably at each split, so the build is O(N log N) with no per-node sorting.
+
+use rayon::prelude::*;
+
+use super::build_binned::{Built, MAX_LEAF};
+use super::node::Node;
+use crate::accel::SAH;
+use crate::math::Aabb;
+
+/// Past this depth splits are by median index, bounding the tree depth.
+const MAX_SAH_DEPTH: usize = 64;
+
+struct Sweep<'a> {
+    bounds: &'a [Aabb],
+    /// Primitive indices sorted by centroid along each axis; a node owns the same range
+    /// `lo..hi` of all three.
+    order: [Vec<u32>; 3],
+    /// Scratch: does a primitive go left in the split being applied?
+    left: Vec<bool>,
+    /// Scratch: area of the right side for each split position.
+    right_area: Vec<f32>,
+    tmp: Vec<u32>,
+    nodes: Vec<Node>,
+}
+
+pub fn build(prim_bounds: &[Aabb]) -> Built {
+    let n = prim_bounds.len();
+    if n == 0 {
+        return Built {
+            nodes: vec![Node::leaf(Aabb::EMPTY, 0, 0)],
+            prims: Vec::new(),
+        };
+    }
+    let sorted = |axis: usize| {
+        let mut v: Vec<u32> = (0..n as u32).collect();
+        v.par_sort_unstable_by(|&a, &b| {
+            let (ca, cb) = (
+                prim_bounds[a as usize].center()[axis],
+                prim_bounds[b as usize].center()[axis],
+            );
+            ca.total_cmp(&cb).then(a.cmp(&b))
+        });
+        v
+    };
+    let mut s = Sweep {
+        bounds: prim_bounds,
+        order: [sorted(0), sorted(1), sorted(2)],
+        left: vec![false; n],
+        right_area: vec![0.0; n + 1],
+        tmp: vec![0; n],
+        nodes: vec![Node::leaf(Aabb::EMPTY, 0, 0)],
+    };
+    s.split(0, 0, n, 0);
+    let [prims, _, _] = s.order;
+    Built {
+        nodes: s.nodes,
+        prims,
+    }
+}
+
+impl Sweep<'_> {
+    fn split(&mut self, at: usize, lo: usize, hi: usize, depth: usize) {
+        let n = hi - lo;
+        let node_bounds = self.order[0][lo..hi]
+            .iter()
+            .fold(Aabb::EMPTY, |b, &p| b.union(self.bounds[p as usize]));
+        if n == 1 {
+            self.nodes[at] = Node::leaf(node_bounds, lo as u32, 1);
+            return;
+        }
+        let parent_area = node_bounds.area().max(f32::MIN_POSITIVE);
+        // Best split over all axes: (cost, axis, number of primitives on the left).
+        let mut best = (f32::INFINITY, 0usize, n / 2);
+        if depth < MAX_SAH_DEPTH {
+            for axis in 0..3 {
+                let ord = &self.order[axis][lo..hi];
+                let mut acc = Aabb::EMPTY;
+                for i in (1..n).rev() {
+                    acc = acc.union(self.bounds[ord[i] as usize]);
+                    self.right_area[i] = acc.area();
+                }
+                let mut acc = Aabb::EMPTY;
+                for i in 1..n {
+                    acc = acc.union(self.bounds[ord[i - 1] as usize]);
+                    let cost = SAH.inner(1.0)
+                        + SAH.leaf(acc.area() / parent_area, i)
+                        + SAH.leaf(self.right_area[i] / parent_area, n - i);
+                    if cost < best.0 {
+                        best = (cost, axis, i);
+                    }
+                }
+            }
+        } else {
+            best.1 = node_bounds.largest_axis();
+        }
+        if n <= MAX_LEAF && SAH.leaf(1.0, n) <= best.0 {
+            self.nodes[at] = Node::leaf(node_bounds, lo as u32, n as u32);
+            return;
+        }
+        let (_, axis, k) = best;
+        for &p in &self.order[axis][lo..lo + k] {
+            self.left[p as usize] = true;
+        }
+        for &p in &self.order[axis][lo + k..hi] {
+            self.left[p as usize] = false;
+        }
+        // Stable partition of the other two orders, so they stay sorted within each side.
+        for a in (0..3).filter(|&a| a != axis) {
+            let (mut l, mut r) = (lo, lo + k);
+            for i in lo..hi {
+                let p = self.order[a][i];
+                if self.left[p as usize] {
+                    self.tmp[l] = p;
+                    l += 1;
+                } else {
+                    self.tmp[r] = p;
+                    r += 1;
+                }
+            }
+            self.order[a][lo..hi].copy_from_slice(&self.tmp[lo..hi]);
+        }
+        let child = self.nodes.len();
+        self.nodes[at] = Node::inner(node_bounds, child as u32, axis);
+        self.nodes.push(Node::leaf(Aabb::EMPTY, 0, 0));
+        self.nodes.push(Node::leaf(Aabb::EMPTY, 0, 0));
+        self.split(child, lo, lo + k, depth + 1);
+        self.split(child + 1, lo + k, hi, depth + 1);
+    }
+}
