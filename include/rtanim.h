@@ -14,6 +14,13 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#define WIDTH 8
+
+/*
+ Child slot of a wide node: an inner node index, a leaf, or empty.
+ */
+#define EMPTY UINT32_MAX
+
 /*
  The id no object or instance has; reported in hits that miss.
  */

@@ -15,11 +15,26 @@
 //!   statuses, the same ids and bitwise the same hits as in the session without the failure;
 //! - the object that was open across the failure numbers its triangles 0, 1, 2 exactly as if
 //!   the failed call never happened.
+//!
+//! Every snapshot of the committed frame traces the probe rays through all four tracing calls
+//! (`rta_trace`, `rta_occluded` and both packet calls) and requires them to agree bitwise, so
+//! "identical results" holds for each of them.
+//!
+//! `docs/BAD_INPUT.md` lists every (entry point, kind of bad input) pair with the status it
+//! returns and the test here that checks it.
+//!
+//! Allocation failures are provoked with a global allocator that refuses large requests on
+//! demand; those tests run the failing call in a child process (this test binary, running the
+//! ignored test `oom_child`), so that an abort is reported as a failure instead of killing the
+//! whole run.
 
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::ffi::{c_char, CStr};
 use std::mem::size_of;
+use std::process::Command;
 use std::ptr::{null, null_mut};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 mod common;
 
@@ -107,6 +122,20 @@ fn hit_bits(h: &RtaHit) -> [u32; 9] {
         h.object_id,
         h.instance_id,
     ]
+}
+
+fn hit_miss() -> RtaHit {
+    RtaHit {
+        t: INF,
+        u: 0.0,
+        v: 0.0,
+        ng_x: 0.0,
+        ng_y: 0.0,
+        ng_z: 0.0,
+        prim_id: RTA_INVALID_ID,
+        object_id: RTA_INVALID_ID,
+        instance_id: RTA_INVALID_ID,
+    }
 }
 
 fn is_junk(h: &RtaHit) -> bool {
@@ -316,6 +345,155 @@ fn trace_packets(ctx: *const RtaContext, rays: &[RtaRay]) -> (Vec<RtaHit>, Vec<u
     unsafe { trace_packet_raw(ctx, &*p, rays.len()) }
 }
 
+fn trace_with(ctx: *const RtaContext, rays: &[RtaRay], flags: u32) -> Vec<RtaHit> {
+    let mut hits = vec![JUNK_HIT; rays.len()];
+    // SAFETY: both arrays hold rays.len() elements.
+    let s = unsafe { rta_trace(ctx, rays.as_ptr(), hits.as_mut_ptr(), rays.len(), flags) };
+    ok(ctx, s, &format!("rta_trace(flags {flags})"));
+    hits
+}
+
+fn occluded_with(ctx: *const RtaContext, rays: &[RtaRay], flags: u32) -> Vec<u8> {
+    let mut out = vec![JUNK_BYTE; rays.len()];
+    // SAFETY: both arrays hold rays.len() elements.
+    let s = unsafe { rta_occluded(ctx, rays.as_ptr(), out.as_mut_ptr(), rays.len(), flags) };
+    ok(ctx, s, &format!("rta_occluded(flags {flags})"));
+    out
+}
+
+/// Traces `rays` with both packet calls, `RTA_PACKET_MAX` at a time, and requires bitwise the
+/// results `rta_trace` and `rta_occluded` gave (`hits`, `occ`).
+fn assert_packets_agree(
+    ctx: *const RtaContext,
+    rays: &[RtaRay],
+    hits: &[RtaHit],
+    occ: &[u8],
+    what: &str,
+) {
+    for (k, chunk) in rays.chunks(RTA_PACKET_MAX).enumerate() {
+        let (ph, po) = trace_packets(ctx, chunk);
+        for (j, (h, o)) in ph.iter().zip(&po).enumerate() {
+            let i = k * RTA_PACKET_MAX + j;
+            assert_eq!(
+                hit_bits(h),
+                hit_bits(&hits[i]),
+                "{what}: rta_trace_packet and rta_trace disagree on ray {i} {:?}",
+                rays[i]
+            );
+            assert_eq!(
+                *o, occ[i],
+                "{what}: rta_occluded_packet and rta_occluded disagree on ray {i} {:?}",
+                rays[i]
+            );
+        }
+    }
+}
+
+/// Why `h` is not a well-formed result for `r`, if it is not: a miss is `t = INFINITY` with
+/// every id `RTA_INVALID_ID`; a hit has a finite `t` inside `(tnear, tfar)`, finite barycentrics
+/// inside the triangle, a normal without NaN or infinity, and valid ids.
+fn malformed(h: &RtaHit, r: &RtaRay) -> Option<String> {
+    let ids = [h.prim_id, h.object_id, h.instance_id];
+    if ids.iter().all(|&i| i == RTA_INVALID_ID) {
+        return (h.t != INF).then(|| format!("a miss with t = {}", h.t));
+    }
+    if ids.contains(&RTA_INVALID_ID) {
+        return Some("some ids are RTA_INVALID_ID, some are not".into());
+    }
+    if !(h.t.is_finite() && h.t > r.tnear && h.t < r.tfar) {
+        return Some(format!("t = {} outside ({}, {})", h.t, r.tnear, r.tfar));
+    }
+    let (u, v) = (h.u, h.v);
+    if !(u.is_finite() && v.is_finite() && u >= 0.0 && v >= 0.0 && u + v <= 1.0 + 1e-4) {
+        return Some(format!("barycentrics ({u}, {v}) outside the triangle"));
+    }
+    if ![h.ng_x, h.ng_y, h.ng_z].iter().all(|c| c.is_finite()) {
+        return Some("a NaN or infinite normal".into());
+    }
+    None
+}
+
+/// Results of the four tracing calls for the same rays.
+struct Traced {
+    hits: Vec<RtaHit>,
+    occ: Vec<u8>,
+    packet_hits: Vec<RtaHit>,
+    packet_occ: Vec<u8>,
+}
+
+/// Traces `rays` through all four tracing calls (and `RTA_TRACE_COHERENT`) and requires every
+/// result to be well formed, `RTA_TRACE_COHERENT` to change nothing, and each call's occlusion
+/// to match the same kind of call's closest hits. Whether single rays and packets agree is
+/// left to the caller (see [`disagreements`]).
+fn trace_all(ctx: *const RtaContext, rays: &[RtaRay], what: &str) -> Traced {
+    let hits = trace_with(ctx, rays, 0);
+    let occ = occluded_with(ctx, rays, 0);
+    let coherent = trace_with(ctx, rays, RTA_TRACE_COHERENT);
+    assert_eq!(
+        occluded_with(ctx, rays, RTA_TRACE_COHERENT),
+        occ,
+        "{what}: rta_occluded with RTA_TRACE_COHERENT"
+    );
+    let (mut packet_hits, mut packet_occ) = (Vec::new(), Vec::new());
+    for chunk in rays.chunks(RTA_PACKET_MAX) {
+        let (h, o) = trace_packets(ctx, chunk);
+        packet_hits.extend(h);
+        packet_occ.extend(o);
+    }
+    for (i, r) in rays.iter().enumerate() {
+        assert_eq!(
+            hit_bits(&coherent[i]),
+            hit_bits(&hits[i]),
+            "{what}: RTA_TRACE_COHERENT changed ray {i}"
+        );
+        for (call, h, o) in [
+            ("rta_trace", &hits[i], occ[i]),
+            ("rta_trace_packet", &packet_hits[i], packet_occ[i]),
+        ] {
+            if let Some(why) = malformed(h, r) {
+                panic!("{what}: {call}, ray {i} {r:?}: {why}: {h:?}");
+            }
+            assert_eq!(
+                o,
+                !is_miss(h) as u8,
+                "{what}: occlusion of ray {i} {r:?} disagrees with the closest hit of {call} {h:?}"
+            );
+        }
+    }
+    Traced {
+        hits,
+        occ,
+        packet_hits,
+        packet_occ,
+    }
+}
+
+/// Rays on which the packet calls and the single-ray calls disagree: on occlusion, on the
+/// closest distance, or on the hit when the distances are not a tie (coincident surfaces may
+/// give either one).
+fn disagreements(t: &Traced) -> Vec<usize> {
+    (0..t.hits.len())
+        .filter(|&i| {
+            let (s, p) = (&t.hits[i], &t.packet_hits[i]);
+            let tie = s.t.to_bits() == p.t.to_bits();
+            t.occ[i] != t.packet_occ[i] || !tie || (hit_bits(s) != hit_bits(p) && is_miss(s))
+        })
+        .collect()
+}
+
+/// [`trace_all`], and single rays and packets must agree (bitwise, up to ties). Returns the
+/// closest hits.
+fn trace_all_sane(ctx: *const RtaContext, rays: &[RtaRay], what: &str) -> Vec<RtaHit> {
+    let t = trace_all(ctx, rays, what);
+    if let Some(&i) = disagreements(&t).first() {
+        panic!(
+            "{what}: ray {i} {:?}: rta_trace gives {:?}, rta_trace_packet {:?}",
+            rays[i], t.hits[i], t.packet_hits[i]
+        );
+    }
+    t.hits
+}
+
 // ----- probes --------------------------------------------------------------------------------
 
 /// Rays covering every place the fixture and the script put geometry.
@@ -345,6 +523,7 @@ fn snapshot(ctx: *const RtaContext) -> Vec<[u32; 10]> {
     let rays = probe_rays();
     let hits = trace(ctx, &rays);
     let occ = occluded(ctx, &rays);
+    assert_packets_agree(ctx, &rays, &hits, &occ, "probe rays");
     hits.iter()
         .zip(&occ)
         .map(|(h, &o)| {
@@ -632,6 +811,8 @@ fn null_context_every_entry_point() {
     let packet = packet_of(&rays, 0);
     let mut pout = junk_packet_hit();
     let mut out_id = JUNK_ID;
+    let mut stats = junk_stats();
+    let stats_out = &mut stats as *mut RtaObjectStats;
     let (h, o, po, oid) = (
         hits.as_mut_ptr(),
         occ.as_mut_ptr(),
@@ -707,9 +888,25 @@ fn null_context_every_entry_point() {
                 "rta_remove_instance",
                 Box::new(|| rta_remove_instance(n, fx.inst[0])),
             ),
+            (
+                "rta_object_set_build",
+                Box::new(|| rta_object_set_build(n, fx.obj_b, RTA_BUILD_MORTON)),
+            ),
+            (
+                "rta_object_set_update",
+                Box::new(|| rta_object_set_update(n, fx.obj_b, RTA_UPDATE_REBUILD)),
+            ),
+            (
+                "rta_object_set_rebuild_threshold",
+                Box::new(|| rta_object_set_rebuild_threshold(n, fx.obj_b, 2.0)),
+            ),
+            (
+                "rta_object_stats",
+                Box::new(move || rta_object_stats(n, 0, stats_out)),
+            ),
         ]
     };
-    assert_eq!(calls.len(), 21, "every entry point that takes a context");
+    assert_eq!(calls.len(), 25, "every entry point that takes a context");
     for (name, call) in &calls {
         expect_fail_null(&format!("{name}(NULL, ...)"), call);
     }
@@ -724,6 +921,7 @@ fn null_context_every_entry_point() {
         "packet hits written with a NULL context"
     );
     assert_eq!(out_id, JUNK_ID, "out id written with a NULL context");
+    assert!(is_junk_stats(&stats), "stats written with a NULL context");
     // Failures without a context are not reported through a live context.
     assert_eq!(last_error(fx.ctx), fx_sentinel);
     assert_same(&before, &snapshot(fx.ctx), "unrelated context's frame");
@@ -1659,6 +1857,58 @@ fn expect_unknown_object(fx: &Fixture, id: RtaObjectId, what: &str) {
         rta_instantiate(c, id, &mut out)
     });
     assert_eq!(out, JUNK_ID, "out_instance written by a failed instantiate");
+    for build in [RTA_BUILD_DEFAULT, RTA_BUILD_MORTON] {
+        expect_unknown(
+            c,
+            id,
+            &format!("rta_object_set_build({what} {id}, {build})"),
+            || unsafe { rta_object_set_build(c, id, build) },
+        );
+    }
+    for update in [RTA_UPDATE_DEFAULT, RTA_UPDATE_REFIT_OR_REBUILD] {
+        expect_unknown(
+            c,
+            id,
+            &format!("rta_object_set_update({what} {id}, {update})"),
+            || unsafe { rta_object_set_update(c, id, update) },
+        );
+    }
+    expect_unknown(
+        c,
+        id,
+        &format!("rta_object_set_rebuild_threshold({what} {id}, 2)"),
+        || unsafe { rta_object_set_rebuild_threshold(c, id, 2.0) },
+    );
+    let mut stats = junk_stats();
+    expect_unknown(
+        c,
+        id,
+        &format!("rta_object_stats({what} {id})"),
+        || unsafe { rta_object_stats(c, id, &mut stats) },
+    );
+    assert!(is_junk_stats(&stats), "stats written by a failed call");
+}
+
+fn junk_stats() -> RtaObjectStats {
+    RtaObjectStats {
+        accel: JUNK_ID,
+        build: JUNK_ID,
+        update: JUNK_ID,
+        triangles: JUNK_ID,
+        last_update_ms: -1.0,
+        sah_cost: -1.0,
+        sah_cost_at_build: -1.0,
+        memory_bytes: 0x5a5a_5a5a,
+    }
+}
+
+fn is_junk_stats(s: &RtaObjectStats) -> bool {
+    let j = junk_stats();
+    (s.accel, s.build, s.update, s.triangles, s.memory_bytes)
+        == (j.accel, j.build, j.update, j.triangles, j.memory_bytes)
+        && s.last_update_ms.to_bits() == j.last_update_ms.to_bits()
+        && s.sah_cost.to_bits() == j.sah_cost.to_bits()
+        && s.sah_cost_at_build.to_bits() == j.sah_cost_at_build.to_bits()
 }
 
 fn expect_unknown_instance(fx: &Fixture, id: RtaInstanceId, what: &str) {
@@ -2294,5 +2544,1789 @@ fn errors_are_per_thread_without_a_context() {
         last_error(null()),
         a_msg,
         "thread A sees thread B's failure"
+    );
+}
+
+// ----- contexts, versions ---------------------------------------------------------------------
+
+#[test]
+fn context_new_with_too_many_build_threads() {
+    let fx = fixture();
+    let fx_sentinel = arm(fx.ctx);
+    for n in [1025u32, 4096, 0x8000_0000, u32::MAX] {
+        let sentinel = expect_fail_null("rta_end_frame(NULL)", || unsafe {
+            rta_end_frame(null_mut())
+        });
+        let ctx = rta_context_new(n);
+        let msg = last_error(null());
+        assert!(ctx.is_null(), "rta_context_new({n}) gave a context");
+        assert_readable(&msg, &format!("rta_context_new({n})"));
+        assert_ne!(msg, sentinel, "rta_context_new({n}) left the old message");
+        assert!(
+            msg.contains(&n.to_string()),
+            "rta_context_new({n}): message {msg:?} does not name the count"
+        );
+    }
+    // Failures without a context are not reported through a live one, which still works.
+    assert_eq!(last_error(fx.ctx), fx_sentinel);
+    ok(fx.ctx, unsafe { rta_end_frame(fx.ctx) }, "end_frame");
+}
+
+#[test]
+fn version_is_static_and_matches_the_header() {
+    let fx = fixture();
+    let sentinel = arm(fx.ctx);
+    let null_sentinel = arm_null();
+    let p = rta_version();
+    assert!(!p.is_null(), "rta_version returned NULL");
+    assert_eq!(p, rta_version(), "rta_version is not static storage");
+    let want = format!("{RTA_VERSION_MAJOR}.{RTA_VERSION_MINOR}.{RTA_VERSION_PATCH}");
+    assert_eq!(cstr(p, "rta_version"), want);
+    // It is not a failing call: no error is touched.
+    assert_eq!(last_error(fx.ctx), sentinel);
+    assert_eq!(last_error(null()), null_sentinel);
+}
+
+// ----- huge (finite) coordinates --------------------------------------------------------------
+
+/// Triangles with coordinates up to 1e30 and f32::MAX in magnitude, all at z < -4, below
+/// everything the fixture places (so the fixture's hits stay the closest). Includes a cloud of
+/// 120 random huge triangles so that the builder really bins them.
+fn huge_mesh() -> (Vec<f32>, Vec<u32>) {
+    const MAX: f32 = f32::MAX;
+    const MIN: f32 = f32::MIN;
+    #[rustfmt::skip]
+    let mut xyz: Vec<f32> = vec![
+        -1e30, -1e30, -5.0, 1e30, -1e30, -5.0, 0.0, 1e30, -5.0, // under the whole probe area
+        MIN, MIN, -6.0, MAX, MIN, -6.0, 0.0, MAX, -6.0, // the largest finite triangle
+        0.0, 0.0, -7.0, 1e30, 0.0, -7.0, 0.0, 1.0, -7.0, // a needle, huge in x only
+        -1.0, -1.0, -1e30, 1.0, -1.0, -1e30, 0.0, 1.0, MIN, // far below
+        -3e38, 5.0, -8.0, 3e38, 5.0, -8.0, 0.0, 5.0, -3e38, // vertical, huge both ways
+    ];
+    let mut rng = common::Rng(0x5eed_1e30);
+    for k in 0..360 {
+        let s = if k % 2 == 0 { 1e30 } else { MAX };
+        xyz.push(rng.range(-1.0, 1.0) * s);
+        xyz.push(rng.range(-1.0, 1.0) * s);
+        xyz.push(-10.0 - rng.f32() * s);
+    }
+    let idx = (0..(xyz.len() / 3) as u32).collect();
+    (xyz, idx)
+}
+
+/// The probe rays, then rays from huge origins, with huge directions and toward huge geometry.
+fn huge_rays() -> Vec<RtaRay> {
+    let mut rays = probe_rays();
+    for x in [0.0, 1e6, 1e15, 1e20, 1e29, 5e29, 1e30, -3e38, f32::MAX] {
+        for y in [0.0, 0.5, -1e29, 1e20] {
+            rays.push(down(x, y));
+            rays.push(ray([x, y, -4.5], [0.0, 0.0, -1.0]));
+            rays.push(ray([x, y, f32::MAX], [0.0, 0.0, -1.0]));
+            rays.push(ray([x, y, 10.0], [1e30, -1e30, -1e30]));
+            rays.push(ray([x, y, 10.0], [f32::MAX, f32::MAX, -f32::MAX]));
+            rays.push(ray([x, y, -1e30], [0.0, 0.0, 1.0]));
+            rays.push(ray([x, y, 10.0], [-1e-30, 1e-30, -1.0]));
+        }
+    }
+    rays.push(ray([f32::MIN, f32::MIN, f32::MIN], [1.0, 1.0, 1.0]));
+    rays.push(ray([f32::MAX, f32::MAX, f32::MAX], [-1.0, -1.0, -1.0]));
+    rays
+}
+
+/// Requires every probe ray that hit something in `before` to give bitwise the same hit in
+/// `after` (the huge geometry lies behind all of it).
+fn assert_fixture_hits_kept(before: &[RtaHit], after: &[RtaHit], what: &str) {
+    for (i, h) in before.iter().enumerate() {
+        if !is_miss(h) {
+            assert_eq!(
+                hit_bits(h),
+                hit_bits(&after[i]),
+                "{what}: probe ray {i} {:?} no longer gives its hit",
+                probe_rays()[i]
+            );
+        }
+    }
+}
+
+#[test]
+fn huge_coordinates_in_push_triangles_are_accepted() {
+    let fx = fixture();
+    let c = fx.ctx;
+    ok(c, unsafe { rta_end_frame(c) }, "end_frame");
+    let before = trace(c, &probe_rays());
+    let (xyz, idx) = huge_mesh();
+    let (nv, nt) = ((xyz.len() / 3) as u32, (idx.len() / 3) as u32);
+    unsafe { ok(c, rta_load_identity(c), "load_identity") };
+    let builds = [
+        RTA_BUILD_DEFAULT,
+        RTA_BUILD_SWEEP_SAH,
+        RTA_BUILD_BINNED_SAH,
+        RTA_BUILD_SPATIAL_MEDIAN,
+        RTA_BUILD_MORTON,
+    ];
+    let motions = [RTA_MOTION_STATIC, RTA_MOTION_DEFORMABLE, RTA_MOTION_DYNAMIC];
+    for (motion, build) in motions.iter().flat_map(|&m| builds.map(|b| (m, b))) {
+        let mut id = JUNK_ID;
+        unsafe {
+            ok(
+                c,
+                rta_begin_object(c, RTA_ACCEL_BVH, motion, &mut id),
+                "begin",
+            );
+            let s = rta_object_set_build(c, id, build);
+            ok(c, s, &format!("rta_object_set_build(open object, {build})"));
+            // In two pushes: the huge ones, then a normal triangle numbered after them.
+            let s = rta_push_triangles(c, xyz.as_ptr(), nv, idx.as_ptr(), nt);
+            ok(c, s, "rta_push_triangles with coordinates up to f32::MAX");
+            let small = [9.0f32, 9.0, -4.2, 10.0, 9.0, -4.2, 9.0, 10.0, -4.2];
+            let s = rta_push_triangles(c, small.as_ptr(), 3, [0u32, 1, 2].as_ptr(), 1);
+            ok(c, s, "rta_push_triangles after the huge push");
+            ok(c, rta_end_object(c), "rta_end_object of huge triangles");
+        }
+        instantiate(c, id);
+    }
+    ok(
+        c,
+        unsafe { rta_end_frame(c) },
+        "rta_end_frame with huge objects",
+    );
+    let after = trace_all_sane(c, &huge_rays(), "huge triangles");
+    assert_fixture_hits_kept(&before, &after, "huge triangles added");
+    // The normal triangle after the huge push is hit as prim nt.
+    let h = trace(c, &[down(9.25, 9.25)])[0];
+    assert_eq!((h.prim_id, h.t), (nt, 14.2), "{h:?}");
+}
+
+#[test]
+fn huge_coordinates_in_update_vertices_are_accepted() {
+    let fx = fixture();
+    let c = fx.ctx;
+    // A dynamic object (rebuilt on update) beside the deformable B (refitted), placed rotated
+    // and scaled so that huge object-space coordinates overflow to infinity in world space.
+    let d = build_object(c, RTA_MOTION_DYNAMIC, &B_XYZ, &B_IDX);
+    unsafe {
+        ok(c, rta_load_identity(c), "load_identity");
+        ok(c, rta_translate(c, -2.0, 4.0, 0.0), "translate");
+        ok(c, rta_rotate(c, 45.0, 0.0, 0.0, 1.0), "rotate");
+        ok(c, rta_scale(c, 2.0, 2.0, 2.0), "scale");
+    }
+    instantiate(c, d);
+    // And one object per other builder and update strategy, placed like D.
+    let mut others = Vec::new();
+    for (build, update) in [
+        (RTA_BUILD_SWEEP_SAH, RTA_UPDATE_REFIT),
+        (RTA_BUILD_SPATIAL_MEDIAN, RTA_UPDATE_REBUILD),
+        (RTA_BUILD_MORTON, RTA_UPDATE_REFIT_OR_REBUILD),
+        (RTA_BUILD_BINNED_SAH, RTA_UPDATE_ASYNC_REBUILD),
+    ] {
+        let o = build_object(c, RTA_MOTION_DEFORMABLE, &B_XYZ, &B_IDX);
+        unsafe {
+            ok(c, rta_object_set_build(c, o, build), "set_build");
+            ok(c, rta_object_set_update(c, o, update), "set_update");
+        }
+        instantiate(c, o);
+        others.push(o);
+    }
+    ok(c, unsafe { rta_end_frame(c) }, "end_frame");
+    let before = trace(c, &probe_rays());
+    let rays = huge_rays();
+    trace_all_sane(c, &rays, "before the huge update");
+    const MAX: f32 = f32::MAX;
+    // Object-space z <= -10 keeps both below the static A instances in world space.
+    #[rustfmt::skip]
+    let updates: [[f32; 12]; 3] = [
+        [-MAX, -MAX, -10.0, MAX, -MAX, -10.0, -MAX, MAX, -MAX, MAX, MAX, -1e30],
+        [-1e30, -1e30, -10.0, 1e30, -1e30, -10.0, -1e30, 1e30, -1e30, 1e30, 1e30, -11.0],
+        [0.0, 0.0, -10.0, 1e30, 0.0, -10.0, 0.0, 1.0, -10.0, MAX, 1.0, -10.0],
+    ];
+    for (k, xyz) in updates.iter().enumerate() {
+        for &obj in [fx.obj_b, d].iter().chain(&others) {
+            ok(
+                c,
+                unsafe { rta_update_vertices(c, obj, xyz.as_ptr(), 4) },
+                &format!("rta_update_vertices({obj}) with huge coordinates, set {k}"),
+            );
+        }
+        ok(
+            c,
+            unsafe { rta_end_frame(c) },
+            "end_frame after huge update",
+        );
+        let after = trace_all_sane(c, &rays, &format!("huge update {k}"));
+        // Only A's instances are certain to keep their hits; B and D moved.
+        for (i, h) in before.iter().enumerate() {
+            if h.object_id == fx.obj_a {
+                assert_eq!(
+                    hit_bits(h),
+                    hit_bits(&after[i]),
+                    "huge update {k}: probe ray {i} lost its hit on A"
+                );
+            }
+        }
+    }
+    // And back to ordinary coordinates: B is hit where B_XYZ2 puts it, as in a fresh fixture.
+    for &obj in [fx.obj_b, d].iter().chain(&others) {
+        ok(
+            c,
+            unsafe { rta_update_vertices(c, obj, B_XYZ2.as_ptr(), 4) },
+            "update back",
+        );
+    }
+    ok(c, unsafe { rta_end_frame(c) }, "end_frame");
+    trace_all_sane(c, &rays, "after updating back");
+    let want = fixture();
+    ok(want.ctx, unsafe { rta_end_frame(want.ctx) }, "end_frame");
+    let (got, want) = (snapshot(c), snapshot(want.ctx));
+    for (i, w) in want.iter().enumerate() {
+        if w[7] == fx.obj_b {
+            assert_eq!(&got[i], w, "probe ray {i} on B after updating back");
+        }
+    }
+}
+
+#[test]
+fn huge_translations_are_accepted() {
+    let fx = fixture();
+    let c = fx.ctx;
+    ok(c, unsafe { rta_end_frame(c) }, "end_frame");
+    let before = trace(c, &probe_rays());
+    let mut far = Vec::new();
+    for t in [
+        [1e30f32, 0.0, 0.0],
+        [f32::MAX, 0.0, 0.0],
+        [f32::MIN, f32::MAX, f32::MIN],
+        [0.0, 0.0, -1e30],
+    ] {
+        unsafe {
+            ok(c, rta_load_identity(c), "load_identity");
+            ok(
+                c,
+                rta_translate(c, t[0], t[1], t[2]),
+                &format!("rta_translate{t:?}"),
+            );
+        }
+        far.push((t, instantiate(c, fx.obj_a)));
+    }
+    // The same through load_matrix, mult_matrix and set_transform.
+    let mut m = GOOD_M;
+    (m[3], m[7], m[11]) = (-1e30, f32::MAX, -f32::MAX);
+    unsafe {
+        ok(c, rta_load_matrix(c, m.as_ptr()), "rta_load_matrix(huge t)");
+        instantiate(c, fx.obj_a);
+        ok(c, rta_load_identity(c), "load_identity");
+        ok(c, rta_mult_matrix(c, m.as_ptr()), "rta_mult_matrix(huge t)");
+        instantiate(c, fx.obj_b);
+        let s = rta_set_transform(c, fx.inst[2], m.as_ptr());
+        ok(c, s, "rta_set_transform(huge t)");
+    }
+    ok(c, unsafe { rta_end_frame(c) }, "end_frame");
+    let mut rays = huge_rays();
+    // Straight down onto each far instance, from 10 above its translation.
+    for (t, _) in &far {
+        rays.push(ray([t[0], t[1] + 0.5, t[2] + 10.0], [0.0, 0.0, -1.0]));
+    }
+    // Well formed; whether rta_trace and the packets agree here is
+    // `rays_touching_a_box_are_never_culled`.
+    let hits = trace_all(c, &rays, "huge translations").hits;
+    // Except B's instance, moved away above, every probe hit stays.
+    let kept: Vec<RtaHit> = before
+        .iter()
+        .map(|h| {
+            if h.instance_id == fx.inst[2] {
+                hit_miss()
+            } else {
+                *h
+            }
+        })
+        .collect();
+    assert_fixture_hits_kept(&kept, &hits[..before.len()], "instances far away added");
+}
+
+/// Scales and matrices whose entries are huge but whose matrix, inverse and column lengths are
+/// still finite in single precision are accepted and place instances that trace sanely.
+#[test]
+fn huge_but_representable_scales_and_rotations_are_accepted() {
+    type Op = fn(*mut RtaContext) -> RtaStatus;
+    let ops: [(&str, Op); 7] = [
+        ("rta_scale(1e10, 1e10, 1e10)", |c| unsafe {
+            rta_scale(c, 1e10, 1e10, 1e10)
+        }),
+        ("rta_scale(1e19, 1, 1)", |c| unsafe {
+            rta_scale(c, 1e19, 1.0, 1.0)
+        }),
+        ("rta_scale(-1e12, 1e12, 1e12)", |c| unsafe {
+            rta_scale(c, -1e12, 1e12, 1e12)
+        }),
+        ("rta_scale(1, 1e-19, 1)", |c| unsafe {
+            rta_scale(c, 1.0, 1e-19, 1.0)
+        }),
+        ("rta_rotate(1e30, z)", |c| unsafe {
+            rta_rotate(c, 1e30, 0.0, 0.0, 1.0)
+        }),
+        ("rta_rotate(-f32::MAX, (1, 2, 3))", |c| unsafe {
+            rta_rotate(c, -f32::MAX, 1.0, 2.0, 3.0)
+        }),
+        ("rta_rotate(1e10, x)", |c| unsafe {
+            rta_rotate(c, 1e10, 1.0, 0.0, 0.0)
+        }),
+    ];
+    for (what, f) in ops {
+        let fx = fixture();
+        let c = fx.ctx;
+        ok(c, unsafe { rta_load_identity(c) }, "load_identity");
+        ok(c, f(c), what);
+        let inst = instantiate(c, fx.obj_a);
+        ok(c, unsafe { rta_end_frame(c) }, "end_frame");
+        let mut rays = huge_rays();
+        rays.extend((0..64).map(|k| {
+            let a = k as f32 * 0.1;
+            ray([0.0, 0.0, 0.0], [a.cos(), a.sin(), 0.3 * a.sin()])
+        }));
+        // Well formed; agreement of the calls: `rays_touching_a_box_are_never_culled`.
+        let hits = trace_all(c, &rays, what).hits;
+        for (i, h) in hits.iter().enumerate() {
+            if h.instance_id == inst {
+                let n = (h.ng_x * h.ng_x + h.ng_y * h.ng_y + h.ng_z * h.ng_z).sqrt();
+                assert!(
+                    (n - 1.0).abs() < 1e-4,
+                    "{what}: ray {i} hit with normal of length {n}: {h:?}"
+                );
+            }
+        }
+    }
+}
+
+/// A scale or matrix whose linear part has entries too large (or too small) for its column
+/// lengths, determinant or inverse to be finite and non-zero in single precision is rejected,
+/// like a singular one, and changes nothing. Huge translations are fine (see above).
+#[test]
+fn scales_and_matrices_that_overflow_are_rejected() {
+    check_no_effect(false, |fx| {
+        let c = fx.ctx;
+        for s in [
+            [1e30f32, 1e30, 1e30],
+            [1e30, 1.0, 1.0],
+            [1.0, 1.0, f32::MAX],
+            [f32::MIN, 1.0, 1.0],
+            [1e20, 1.0, 1.0],
+            [1e-30, 1e-30, 1e-30],
+        ] {
+            expect_fail(
+                c,
+                RTA_ERROR_INVALID_ARGUMENT,
+                &format!("rta_scale{s:?}"),
+                || unsafe { rta_scale(c, s[0], s[1], s[2]) },
+            );
+        }
+        let diag =
+            |a: f32, b: f32, cc: f32| [a, 0.0, 0.0, 0.0, 0.0, b, 0.0, 0.0, 0.0, 0.0, cc, 0.0];
+        let mut shear = diag(1.0, 1.0, 1.0);
+        shear[1] = 1e30;
+        for (what, m) in [
+            ("diag(1e30, 1e30, 1e30)", diag(1e30, 1e30, 1e30)),
+            (
+                "diag(1e30, 1e-30, 1) (determinant 1)",
+                diag(1e30, 1e-30, 1.0),
+            ),
+            ("diag(f32::MAX, 1, 1)", diag(f32::MAX, 1.0, 1.0)),
+            ("shear by 1e30", shear),
+        ] {
+            expect_singular_everywhere(fx, &m, what);
+        }
+    });
+}
+
+/// Each factor is fine, the product is not: rejected, and the current matrix stays.
+#[test]
+fn matrix_products_that_overflow_are_rejected() {
+    let prep = |fx: &Fixture| unsafe {
+        ok(fx.ctx, rta_load_identity(fx.ctx), "load_identity");
+        ok(
+            fx.ctx,
+            rta_translate(fx.ctx, f32::MAX, 0.0, 0.0),
+            "translate(MAX)",
+        );
+    };
+    check_no_effect_after(&prep, false, &|fx| {
+        let c = fx.ctx;
+        expect_fail(
+            c,
+            RTA_ERROR_INVALID_ARGUMENT,
+            "rta_translate(f32::MAX, 0, 0) after translate(f32::MAX, 0, 0)",
+            || unsafe { rta_translate(c, f32::MAX, 0.0, 0.0) },
+        );
+        let m = [
+            1.0f32,
+            0.0,
+            0.0,
+            f32::MAX,
+            0.0,
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+            0.0,
+        ];
+        expect_fail(
+            c,
+            RTA_ERROR_INVALID_ARGUMENT,
+            "rta_mult_matrix(translation f32::MAX) after translate(f32::MAX, 0, 0)",
+            || unsafe { rta_mult_matrix(c, m.as_ptr()) },
+        );
+        // A scale is fine on its own; a translation after it still overflows.
+        expect_fail(
+            c,
+            RTA_ERROR_INVALID_ARGUMENT,
+            "rta_scale(2, 1, 1) then translate, after translate(f32::MAX)",
+            || unsafe {
+                let s = rta_scale(c, 2.0, 1.0, 1.0);
+                assert_eq!(s, RTA_OK, "scale alone is fine");
+                let r = rta_translate(c, f32::MAX, 0.0, 0.0);
+                // Undo the scale so that the harness sees no change.
+                assert_eq!(rta_scale(c, 0.5, 1.0, 1.0), RTA_OK);
+                r
+            },
+        );
+    });
+    let prep = |fx: &Fixture| unsafe {
+        ok(fx.ctx, rta_scale(fx.ctx, 1e10, 1e10, 1e10), "scale(1e10)");
+    };
+    check_no_effect_after(&prep, false, &|fx| {
+        let c = fx.ctx;
+        expect_fail(
+            c,
+            RTA_ERROR_INVALID_ARGUMENT,
+            "rta_scale(1e10) after scale(1e10): entries 1e20",
+            || unsafe { rta_scale(c, 1e10, 1e10, 1e10) },
+        );
+        let m = [
+            1e10f32, 0.0, 0.0, 0.0, 0.0, 1e10, 0.0, 0.0, 0.0, 0.0, 1e10, 0.0,
+        ];
+        expect_fail(
+            c,
+            RTA_ERROR_INVALID_ARGUMENT,
+            "rta_mult_matrix(diag 1e10) after scale(1e10)",
+            || unsafe { rta_mult_matrix(c, m.as_ptr()) },
+        );
+    });
+}
+
+// BUG (fails at commit bd5f7d0; uncommitted work in src/scene/frame.rs addresses it):
+// hits on finite, accepted triangles whose edges are longer than about 1e10 or shorter than
+// about 1e-11 come back with the normal (0, 0, 0) instead of a unit vector: the
+// object-space geometric normal (v1 - v0) x (v2 - v0) is normalised without rescaling, so its
+// squared length overflows (or underflows) f32 and `normalize_or_zero` gives zero. E.g. the
+// triangle (0,0,0), (1e10,0,0), (0,1e10,0) instanced with the identity, rta_trace of the ray
+// (2.5e9, 2.5e9, 1) -> (0, 0, -1): t = 1, u = v = 0.25, normal (0, 0, 0); expected (0, 0, 1).
+#[test]
+fn hits_on_very_large_or_small_triangles_have_unit_normals() {
+    let mut failures = Vec::new();
+    for s in [1e10f32, 1e15, 1e19, 1e-12] {
+        let ctx = rta_context_new(1);
+        assert!(!ctx.is_null());
+        let obj = build_object(
+            ctx,
+            RTA_MOTION_STATIC,
+            &[0.0, 0.0, 0.0, s, 0.0, 0.0, 0.0, s, 0.0],
+            &[0, 1, 2],
+        );
+        instantiate(ctx, obj);
+        ok(ctx, unsafe { rta_end_frame(ctx) }, "end_frame");
+        let rays = [ray([0.25 * s, 0.25 * s, 1.0], [0.0, 0.0, -1.0])];
+        let h = trace_all_sane(ctx, &rays, &format!("triangle of size {s}"))[0];
+        assert_eq!((h.prim_id, h.t), (0, 1.0), "size {s}: {h:?}");
+        let n = [h.ng_x, h.ng_y, h.ng_z];
+        if n != [0.0, 0.0, 1.0] {
+            failures.push(format!("size {s}: normal {n:?}"));
+        }
+        unsafe { rta_context_free(ctx) };
+    }
+    assert!(
+        failures.is_empty(),
+        "hits without a unit normal:\n  {}",
+        failures.join("\n  ")
+    );
+}
+
+// ----- counts that overflow allocation sizes --------------------------------------------------
+
+/// Counts whose arrays no address space holds: the largest ones, and the first whose byte
+/// size for elements of `T` exceeds `isize::MAX`.
+fn absurd_counts<T>() -> [usize; 4] {
+    [
+        usize::MAX,
+        usize::MAX / 8,
+        isize::MAX as usize / size_of::<T>() + 1,
+        isize::MAX as usize + 1,
+    ]
+}
+
+#[test]
+fn trace_count_that_overflows_allocation_sizes() {
+    check_no_effect(false, |fx| {
+        let c = fx.ctx;
+        let rays = [down(-3.0, 0.1), down(0.0, 0.0), down(100.0, 0.0)];
+        for n in absurd_counts::<RtaRay>() {
+            for flags in [0, RTA_TRACE_COHERENT] {
+                let mut hits = [JUNK_HIT; 3];
+                let (r, h) = (rays.as_ptr(), hits.as_mut_ptr());
+                for (what, rp, hp) in [
+                    ("rays, hits", r, h),
+                    ("NULL, NULL", null(), null_mut()),
+                    ("rays, NULL", r, null_mut()),
+                    ("NULL, hits", null(), h),
+                ] {
+                    expect_fail(
+                        c,
+                        RTA_ERROR_INVALID_ARGUMENT,
+                        &format!("rta_trace({what}, count {n}, flags {flags})"),
+                        || unsafe { rta_trace(c, rp, hp, n, flags) },
+                    );
+                }
+                assert!(hits.iter().all(is_junk), "count {n}: hits written");
+            }
+        }
+    });
+}
+
+#[test]
+fn occluded_count_that_overflows_allocation_sizes() {
+    check_no_effect(false, |fx| {
+        let c = fx.ctx;
+        let rays = [down(-3.0, 0.1), down(0.0, 0.0), down(100.0, 0.0)];
+        for n in absurd_counts::<RtaRay>() {
+            for flags in [0, RTA_TRACE_COHERENT] {
+                let mut occ = [JUNK_BYTE; 3];
+                let (r, o) = (rays.as_ptr(), occ.as_mut_ptr());
+                for (what, rp, op) in [
+                    ("rays, occluded", r, o),
+                    ("NULL, NULL", null(), null_mut()),
+                    ("rays, NULL", r, null_mut()),
+                    ("NULL, occluded", null(), o),
+                ] {
+                    expect_fail(
+                        c,
+                        RTA_ERROR_INVALID_ARGUMENT,
+                        &format!("rta_occluded({what}, count {n}, flags {flags})"),
+                        || unsafe { rta_occluded(c, rp, op, n, flags) },
+                    );
+                }
+                assert!(occ.iter().all(|&b| b == JUNK_BYTE), "count {n}: written");
+            }
+        }
+    });
+}
+
+// BUG (fails at commit bd5f7d0; uncommitted work in src/ffi/frame.rs addresses it):
+// rta_trace(ctx, NULL, NULL, 3, 0) and rta_occluded(ctx, NULL, NULL, 3, 0) return
+// RTA_ERROR_INVALID_ARGUMENT (right) with the message "rays and hits overlap" / "rays and
+// occluded overlap" (wrong): the overlap check runs before the NULL checks, and two NULL
+// arrays "overlap" at address 0. The message should name the NULL pointer. (The status is
+// right, and nothing is written.)
+#[test]
+fn null_rays_and_output_together() {
+    check_no_effect(false, |fx| {
+        let c = fx.ctx;
+        for flags in [0, RTA_TRACE_COHERENT] {
+            expect_fail_null_ptr(
+                c,
+                RTA_ERROR_INVALID_ARGUMENT,
+                "rta_trace(NULL, NULL, count 3)",
+                || unsafe { rta_trace(c, null(), null_mut(), 3, flags) },
+            );
+            expect_fail_null_ptr(
+                c,
+                RTA_ERROR_INVALID_ARGUMENT,
+                "rta_occluded(NULL, NULL, count 3)",
+                || unsafe { rta_occluded(c, null(), null_mut(), 3, flags) },
+            );
+        }
+    });
+}
+
+#[test]
+fn push_triangles_counts_near_u32_max_with_null_arrays() {
+    check_no_effect(true, |fx| {
+        let c = fx.ctx;
+        let xyz = T2_XYZ.as_ptr();
+        let idx = T2_IDX.as_ptr();
+        for (xp, nv, ip, nt) in [
+            (null(), u32::MAX, null(), u32::MAX),
+            (null(), u32::MAX, idx, 1),
+            (null(), u32::MAX - 1, null(), 0),
+            (null(), 0x8000_0000, idx, 1),
+            (xyz, 3, null(), u32::MAX),
+            (null(), 0, null(), u32::MAX),
+            (xyz, 3, null(), 0x5555_5556),
+        ] {
+            let what = format!(
+                "rta_push_triangles({}, {nv}, {}, {nt})",
+                if xp.is_null() { "NULL" } else { "xyz" },
+                if ip.is_null() { "NULL" } else { "indices" }
+            );
+            expect_fail_null_ptr(c, RTA_ERROR_INVALID_ARGUMENT, &what, || unsafe {
+                rta_push_triangles(c, xp, nv, ip, nt)
+            });
+        }
+        for n in [u32::MAX, u32::MAX / 3, 0x8000_0000] {
+            expect_fail_null_ptr(
+                c,
+                RTA_ERROR_INVALID_ARGUMENT,
+                &format!("rta_update_vertices(B, NULL, {n})"),
+                || unsafe { rta_update_vertices(c, fx.obj_b, null(), n) },
+            );
+        }
+    });
+}
+
+// ----- overlapping and misaligned arrays ------------------------------------------------------
+
+/// 4-byte words per element.
+const RAY_WORDS: usize = size_of::<RtaRay>() / 4;
+const HIT_WORDS: usize = size_of::<RtaHit>() / 4;
+
+fn overlap_rays() -> Vec<RtaRay> {
+    vec![
+        down(-3.0, 0.1),
+        down(0.0, 0.0),
+        down(100.0, 0.0),
+        down(2.6, -0.4),
+        down(-2.5, 0.5),
+        down(0.3, 0.3),
+        down(3.0, -0.5),
+        down(-3.5, -0.5),
+    ]
+}
+
+#[test]
+fn overlapping_rays_and_hits_in_trace() {
+    check_no_effect(false, |fx| {
+        let c = fx.ctx;
+        let rays = overlap_rays();
+        let n = rays.len();
+        let want = trace(c, &rays);
+        let (rw, hw) = (RAY_WORDS * n, HIT_WORDS * n);
+        // Word offsets of the rays and of the hits within one buffer.
+        let overlapping = [
+            ("hits == rays", 0, 0),
+            ("hits one word into the rays", 0, 1),
+            ("hits on the last word of the rays", 0, rw - 1),
+            ("rays one word into the hits", 1, 0),
+            ("rays on the last word of the hits", hw - 1, 0),
+            ("rays inside the hits", HIT_WORDS, 0),
+        ];
+        for (what, ray_at, hit_at) in overlapping {
+            for flags in [0, RTA_TRACE_COHERENT] {
+                let mut buf = vec![0u32; rw + hw + 16];
+                let p = buf.as_mut_ptr();
+                unsafe {
+                    std::ptr::copy_nonoverlapping(rays.as_ptr(), p.add(ray_at).cast(), n);
+                }
+                let before = buf.clone();
+                let p = buf.as_mut_ptr();
+                let msg = expect_fail(
+                    c,
+                    RTA_ERROR_INVALID_ARGUMENT,
+                    &format!("rta_trace with {what}"),
+                    || unsafe {
+                        rta_trace(
+                            c,
+                            p.add(ray_at) as *const RtaRay,
+                            p.add(hit_at) as *mut RtaHit,
+                            n,
+                            flags,
+                        )
+                    },
+                );
+                assert!(msg.contains("overlap"), "{what}: message {msg:?}");
+                assert!(buf == before, "{what}: the buffer was written");
+            }
+        }
+        // Adjacent, either order: accepted, same hits as separate arrays.
+        for (what, ray_at, hit_at) in [
+            ("hits right after the rays", 0, rw),
+            ("rays right after the hits", hw, 0),
+        ] {
+            let mut buf = vec![0u32; rw + hw + 16];
+            let p = buf.as_mut_ptr();
+            let s = unsafe {
+                std::ptr::copy_nonoverlapping(rays.as_ptr(), p.add(ray_at).cast(), n);
+                rta_trace(
+                    c,
+                    p.add(ray_at) as *const RtaRay,
+                    p.add(hit_at) as *mut RtaHit,
+                    n,
+                    0,
+                )
+            };
+            ok(c, s, what);
+            let got: Vec<RtaHit> = (0..n)
+                .map(|i| unsafe { p.add(hit_at).cast::<RtaHit>().add(i).read() })
+                .collect();
+            for i in 0..n {
+                assert_eq!(hit_bits(&got[i]), hit_bits(&want[i]), "{what}: ray {i}");
+            }
+        }
+    });
+}
+
+#[test]
+fn overlapping_rays_and_output_in_occluded() {
+    check_no_effect(false, |fx| {
+        let c = fx.ctx;
+        let rays = overlap_rays();
+        let n = rays.len();
+        let want = occluded(c, &rays);
+        let rb = size_of::<RtaRay>() * n;
+        // Byte offsets of the rays (kept 4-aligned) and of the output.
+        let overlapping = [
+            ("output == rays", 0, 0),
+            ("output on the last byte of the rays", 0, rb - 1),
+            ("output in the middle of the rays", 0, 37),
+            ("rays 4 bytes into the output", 4, 0),
+        ];
+        for (what, ray_at, out_at) in overlapping {
+            for flags in [0, RTA_TRACE_COHERENT] {
+                let mut buf = vec![0u32; (rb + n) / 4 + 16];
+                let p = buf.as_mut_ptr().cast::<u8>();
+                unsafe {
+                    std::ptr::copy_nonoverlapping(rays.as_ptr(), p.add(ray_at).cast(), n);
+                }
+                let before = buf.clone();
+                let p = buf.as_mut_ptr().cast::<u8>();
+                let msg = expect_fail(
+                    c,
+                    RTA_ERROR_INVALID_ARGUMENT,
+                    &format!("rta_occluded with {what}"),
+                    || unsafe {
+                        rta_occluded(c, p.add(ray_at) as *const RtaRay, p.add(out_at), n, flags)
+                    },
+                );
+                assert!(msg.contains("overlap"), "{what}: message {msg:?}");
+                assert!(buf == before, "{what}: the buffer was written");
+            }
+        }
+        for (what, ray_at, out_at) in [
+            ("output right after the rays", 0, rb),
+            ("rays right after the output", 8, 0),
+        ] {
+            let mut buf = vec![0u32; (rb + n) / 4 + 16];
+            let p = buf.as_mut_ptr().cast::<u8>();
+            let s = unsafe {
+                std::ptr::copy_nonoverlapping(rays.as_ptr(), p.add(ray_at).cast(), n);
+                rta_occluded(c, p.add(ray_at) as *const RtaRay, p.add(out_at), n, 0)
+            };
+            ok(c, s, what);
+            let got = unsafe { std::slice::from_raw_parts(p.add(out_at), n) };
+            assert_eq!(got, &want[..], "{what}");
+        }
+    });
+}
+
+/// Packets are read in full before anything is written, so outputs that overlap the packet
+/// are accepted and give the results of separate buffers.
+#[test]
+fn packet_outputs_overlapping_the_packet() {
+    let fx = fixture();
+    let c = fx.ctx;
+    let rays = overlap_rays();
+    let (want, want_occ) = trace_packets(c, &rays);
+    assert!(want.iter().any(|h| !is_miss(h)) && want.iter().any(is_miss));
+    let n = rays.len();
+    let size = size_of::<RtaPacket>().max(size_of::<RtaPacketHit>());
+    for at in [0usize, 8, 4 * 256] {
+        let mut buf = vec![0u32; size / 4 + 256];
+        let p = buf.as_mut_ptr();
+        let packet = packet_of(&rays, 0);
+        unsafe {
+            std::ptr::copy_nonoverlapping(&*packet, p.cast::<RtaPacket>(), 1);
+            let s = rta_trace_packet(c, p.cast(), p.add(at / 4).cast());
+            ok(
+                c,
+                s,
+                &format!("rta_trace_packet, output at byte {at} of the packet"),
+            );
+            let out = p.add(at / 4).cast::<RtaPacketHit>().read_unaligned();
+            for (i, w) in want.iter().enumerate().take(n) {
+                assert_eq!(
+                    hit_bits(&packet_hit(&out, i)),
+                    hit_bits(w),
+                    "output at byte {at}: ray {i}"
+                );
+            }
+            std::ptr::copy_nonoverlapping(&*packet, p.cast::<RtaPacket>(), 1);
+            let o = p.cast::<u8>().add(at);
+            let s = rta_occluded_packet(c, p.cast(), o);
+            ok(c, s, &format!("rta_occluded_packet, output at byte {at}"));
+            assert_eq!(std::slice::from_raw_parts(o, n), &want_occ[..], "at {at}");
+        }
+    }
+}
+
+/// An odd address inside `buf` holding `bytes`.
+fn at_odd_address(buf: &mut Vec<u8>, bytes: &[u8]) -> *mut u8 {
+    buf.clear();
+    buf.resize(bytes.len() + 16, 0);
+    let base = buf.as_ptr() as usize;
+    let off = (4 - base % 4) % 4 + 1;
+    buf[off..off + bytes.len()].copy_from_slice(bytes);
+    unsafe { buf.as_mut_ptr().add(off) }
+}
+
+fn bytes_of<T>(v: &[T]) -> &[u8] {
+    // SAFETY: plain old data, read as bytes.
+    unsafe { std::slice::from_raw_parts(v.as_ptr().cast(), std::mem::size_of_val(v)) }
+}
+
+#[test]
+fn misaligned_arrays_are_rejected() {
+    check_no_effect(true, |fx| {
+        let c = fx.ctx;
+        let rays = overlap_rays();
+        let n = rays.len();
+        let (mut b1, mut b2) = (Vec::new(), Vec::new());
+        let expect_misaligned = |what: &str, call: &dyn Fn() -> RtaStatus| {
+            let msg = expect_fail(c, RTA_ERROR_INVALID_ARGUMENT, what, call);
+            assert!(msg.contains("align"), "{what}: message {msg:?}");
+        };
+        let r = at_odd_address(&mut b1, bytes_of(&rays)) as *const RtaRay;
+        let mut hits = vec![JUNK_HIT; n];
+        let mut occ = vec![JUNK_BYTE; n];
+        let (hp, op) = (hits.as_mut_ptr(), occ.as_mut_ptr());
+        expect_misaligned("rta_trace(rays at an odd address)", &|| unsafe {
+            rta_trace(c, r, hp, n, 0)
+        });
+        expect_misaligned("rta_occluded(rays at an odd address)", &|| unsafe {
+            rta_occluded(c, r, op, n, 0)
+        });
+        let h = at_odd_address(&mut b2, bytes_of(&hits)) as *mut RtaHit;
+        expect_misaligned("rta_trace(hits at an odd address)", &|| unsafe {
+            rta_trace(c, rays.as_ptr(), h, n, 0)
+        });
+        assert!(hits.iter().all(is_junk) && occ.iter().all(|&b| b == JUNK_BYTE));
+        assert!(b2
+            .iter()
+            .all(|&b| b == 0 || bytes_of(&[JUNK_HIT]).contains(&b)));
+        let x = at_odd_address(&mut b1, bytes_of(&T2_XYZ)) as *const f32;
+        expect_misaligned("rta_push_triangles(xyz at an odd address)", &|| unsafe {
+            rta_push_triangles(c, x, 3, T2_IDX.as_ptr(), 1)
+        });
+        let i = at_odd_address(&mut b2, bytes_of(&T2_IDX)) as *const u32;
+        expect_misaligned(
+            "rta_push_triangles(indices at an odd address)",
+            &|| unsafe { rta_push_triangles(c, T2_XYZ.as_ptr(), 3, i, 1) },
+        );
+        let x = at_odd_address(&mut b1, bytes_of(&B_XYZ)) as *const f32;
+        expect_misaligned(
+            "rta_update_vertices(B, xyz at an odd address)",
+            &|| unsafe { rta_update_vertices(c, fx.obj_b, x, 4) },
+        );
+    });
+}
+
+/// Matrices are read and ids and occlusion flags written without alignment demands: the same
+/// session with every such pointer at an odd address gives the same ids and frame.
+#[test]
+fn misaligned_matrices_ids_and_occlusion_output_are_accepted() {
+    let session = |odd: bool| -> (Vec<u32>, Vec<[u32; 10]>, Vec<u8>) {
+        let fx = fixture();
+        let c = fx.ctx;
+        let mut buf = Vec::new();
+        let mut m = |v: &[f32; 12]| -> *const f32 {
+            if odd {
+                at_odd_address(&mut buf, bytes_of(v)) as *const f32
+            } else {
+                v.as_ptr()
+            }
+        };
+        let mut ids = Vec::new();
+        let mut idbuf = vec![0u8; 16];
+        let base = idbuf.as_ptr() as usize;
+        let off = if odd {
+            (4 - base % 4) % 4 + 1
+        } else {
+            (4 - base % 4) % 4
+        };
+        let out = unsafe { idbuf.as_mut_ptr().add(off) } as *mut u32;
+        unsafe {
+            ok(c, rta_load_matrix(c, m(&GOOD_M)), "load_matrix");
+            ok(c, rta_mult_matrix(c, m(&GOOD_M)), "mult_matrix");
+            ok(
+                c,
+                rta_set_transform(c, fx.inst[1], m(&GOOD_M)),
+                "set_transform",
+            );
+            let s = rta_begin_object(c, RTA_ACCEL_BVH, RTA_MOTION_STATIC, out);
+            ok(c, s, "begin_object");
+            ids.push(out.read_unaligned());
+            let s = rta_push_triangles(c, T2_XYZ.as_ptr(), 3, T2_IDX.as_ptr(), 1);
+            ok(c, s, "push");
+            ok(c, rta_end_object(c), "end_object");
+            ok(c, rta_instantiate(c, ids[0], out), "instantiate");
+            ids.push(out.read_unaligned());
+            ok(c, rta_end_frame(c), "end_frame");
+        }
+        let rays = probe_rays();
+        let mut obuf = vec![JUNK_BYTE; rays.len() + 8];
+        let o = unsafe { obuf.as_mut_ptr().add(if odd { 1 } else { 0 }) };
+        let s = unsafe { rta_occluded(c, rays.as_ptr(), o, rays.len(), 0) };
+        ok(c, s, "rta_occluded");
+        let occ = unsafe { std::slice::from_raw_parts(o, rays.len()) }.to_vec();
+        (ids, snapshot(c), occ)
+    };
+    let (ids, frame, occ) = session(false);
+    let (odd_ids, odd_frame, odd_occ) = session(true);
+    assert_eq!(ids, odd_ids, "ids written at an odd address");
+    assert_same(
+        &frame,
+        &odd_frame,
+        "frame built from matrices at odd addresses",
+    );
+    assert_eq!(occ, odd_occ, "occlusion written at an odd address");
+}
+
+// ----- the matrix stack's depth -----------------------------------------------------------------
+
+#[test]
+fn push_matrix_over_the_depth_limit() {
+    // Fill the stack to its limit of 1024 with the matrix the fixture saved, so that the
+    // script's pops still restore it.
+    let prep = |fx: &Fixture| {
+        ok(fx.ctx, unsafe { rta_pop_matrix(fx.ctx) }, "pop");
+        for k in 0..1024 {
+            ok(
+                fx.ctx,
+                unsafe { rta_push_matrix(fx.ctx) },
+                &format!("push {k}"),
+            );
+        }
+    };
+    check_no_effect_after(&prep, false, &|fx| {
+        for _ in 0..3 {
+            expect_fail(
+                fx.ctx,
+                RTA_ERROR_INVALID_OPERATION,
+                "rta_push_matrix on a full stack (1024 saved)",
+                || unsafe { rta_push_matrix(fx.ctx) },
+            );
+        }
+    });
+    // The same with an object open.
+    check_no_effect_after(&prep, true, &|fx| {
+        expect_fail(
+            fx.ctx,
+            RTA_ERROR_INVALID_OPERATION,
+            "rta_push_matrix on a full stack, object open",
+            || unsafe { rta_push_matrix(fx.ctx) },
+        );
+    });
+}
+
+// ----- degenerate triangles made by vertex updates ----------------------------------------------
+
+#[test]
+fn vertex_updates_that_make_triangles_degenerate() {
+    let fx = fixture();
+    let c = fx.ctx;
+    // A fan of four triangles around (0, 0, 0) in z = 0, spanning [-1, 1]^2.
+    #[rustfmt::skip]
+    let fan: [f32; 15] = [
+        0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0,
+    ];
+    let idx = [0u32, 1, 2, 0, 2, 3, 0, 3, 4, 0, 4, 1];
+    let def = build_object(c, RTA_MOTION_DEFORMABLE, &fan, &idx);
+    let dynm = build_object(c, RTA_MOTION_DYNAMIC, &fan, &idx);
+    // Each placed plainly at y = 20 and mirrored and rotated at y = 24.
+    let mut places = Vec::new();
+    for (k, obj) in [def, dynm].into_iter().enumerate() {
+        let x = 4.0 * k as f32;
+        unsafe {
+            ok(c, rta_load_identity(c), "load_identity");
+            ok(c, rta_translate(c, x, 20.0, 0.0), "translate");
+            places.push(([x, 20.0], instantiate(c, obj)));
+            ok(c, rta_load_identity(c), "load_identity");
+            ok(c, rta_translate(c, x, 24.0, 0.0), "translate");
+            ok(c, rta_rotate(c, 30.0, 1.0, 1.0, 0.0), "rotate");
+            ok(c, rta_scale(c, -1.0, 1.0, 1.0), "mirror");
+            places.push(([x, 24.0], instantiate(c, obj)));
+        }
+    }
+    ok(c, unsafe { rta_end_frame(c) }, "end_frame");
+    // Rays at each placement: down through the fan's four triangles, and from one common
+    // origin above it (for RTA_PACKET_COMMON_ORIGIN).
+    let rays_at = |p: [f32; 2]| -> Vec<RtaRay> {
+        let mut r = Vec::new();
+        for (dx, dy) in [
+            (0.3, 0.3),
+            (-0.3, 0.3),
+            (-0.3, -0.3),
+            (0.3, -0.3),
+            (0.01, 0.02),
+        ] {
+            r.push(down(p[0] + dx, p[1] + dy));
+            r.push(ray([p[0], p[1], 5.0], [dx, dy, -5.0]));
+        }
+        r
+    };
+    let all: Vec<RtaRay> = places.iter().flat_map(|(p, _)| rays_at(*p)).collect();
+    let hits = trace_all_sane(c, &all, "proper fans");
+    assert!(hits.iter().all(|h| !is_miss(h)), "every fan ray hits first");
+    #[rustfmt::skip]
+    let collapses: [(&str, [f32; 15]); 4] = [
+        ("a point", [0.5, 0.5, 0.0, 0.5, 0.5, 0.0, 0.5, 0.5, 0.0, 0.5, 0.5, 0.0, 0.5, 0.5, 0.0]),
+        ("a line through the centre", [
+            0.0, 0.0, 0.0, 1.0, 1.0, 0.0, -1.0, -1.0, 0.0, 0.5, 0.5, 0.0, -0.5, -0.5, 0.0,
+        ]),
+        ("a vertical segment", [
+            0.0, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.5, 0.0, 0.0, -0.5, 0.0, 0.0, 0.0,
+        ]),
+        ("the origin, exactly", [0.0; 15]),
+    ];
+    for (what, xyz) in collapses {
+        for obj in [def, dynm] {
+            ok(
+                c,
+                unsafe { rta_update_vertices(c, obj, xyz.as_ptr(), 5) },
+                &format!("update to {what}"),
+            );
+        }
+        ok(c, unsafe { rta_end_frame(c) }, "end_frame");
+        let hits = trace_all_sane(c, &all, &format!("fans collapsed to {what}"));
+        for (i, h) in hits.iter().enumerate() {
+            assert!(is_miss(h), "{what}: ray {i} {:?} hit {h:?}", all[i]);
+        }
+        // Common-origin packets at each placement.
+        for (p, _) in &places {
+            let rays: Vec<RtaRay> = rays_at(*p).into_iter().skip(1).step_by(2).collect();
+            let pk = packet_of(&rays, RTA_PACKET_COMMON_ORIGIN);
+            let (h, o) = unsafe { trace_packet_raw(c, &*pk, rays.len()) };
+            assert!(h.iter().all(is_miss), "{what}: common-origin packet hit");
+            assert!(o.iter().all(|&b| b == 0), "{what}: common-origin occluded");
+        }
+    }
+    // Back to the proper fan: the refitted and the rebuilt structures recover.
+    for obj in [def, dynm] {
+        ok(
+            c,
+            unsafe { rta_update_vertices(c, obj, fan.as_ptr(), 5) },
+            "update back",
+        );
+    }
+    ok(c, unsafe { rta_end_frame(c) }, "end_frame");
+    let again = trace_all_sane(c, &all, "fans restored");
+    for i in 0..all.len() {
+        assert_eq!(hit_bits(&again[i]), hit_bits(&hits[i]), "restored ray {i}");
+    }
+}
+
+// ----- a failed rta_end_frame keeps the committed frame and the pending edits --------------------
+
+#[test]
+fn failed_end_frame_keeps_pending_instance_edits() {
+    // Uncommitted edits of every kind, on top of the fixture's pending update of B.
+    let prep = |fx: &Fixture| unsafe {
+        let c = fx.ctx;
+        ok(c, rta_set_transform(c, fx.inst[1], GOOD_M.as_ptr()), "move");
+        ok(c, rta_remove_instance(c, fx.inst[0]), "remove");
+        // A rebuild with another builder, requested for the next frame, and a new strategy.
+        ok(
+            c,
+            rta_object_set_build(c, fx.obj_b, RTA_BUILD_MORTON),
+            "set_build",
+        );
+        let s = rta_object_set_update(c, fx.obj_b, RTA_UPDATE_REBUILD);
+        ok(c, s, "set_update");
+        let i = instantiate(c, fx.obj_b);
+        assert_eq!(i, 3);
+    };
+    let fail = |fx: &Fixture| {
+        let c = fx.ctx;
+        let rays = probe_rays();
+        let before = (trace(c, &rays), occluded(c, &rays));
+        for _ in 0..3 {
+            expect_fail(
+                c,
+                RTA_ERROR_INVALID_OPERATION,
+                "rta_end_frame with an object open and edits pending",
+                || unsafe { rta_end_frame(c) },
+            );
+        }
+        // Still the old frame, through every tracing call (the pending edits are not in it).
+        let after = trace_all_sane(c, &rays, "after the failed end_frame");
+        for (i, (a, b)) in after.iter().zip(&before.0).enumerate() {
+            assert_eq!(hit_bits(a), hit_bits(b), "ray {i}");
+        }
+        assert_eq!(occluded(c, &rays), before.1);
+        assert!(after.iter().any(|h| h.instance_id == fx.inst[0]));
+        assert!(!after.iter().any(|h| h.instance_id == 3));
+    };
+    check_no_effect_after(&prep, true, &fail);
+    // And the edits were applied by the script's end_frame: the removed instance is gone and
+    // the new one is there.
+    let out = scenario(&prep, true, Some(&fail));
+    let hits_on = |i: u32| out.probes.iter().filter(|p| p[8] == i).count();
+    assert_eq!(hits_on(0), 0, "the removed instance is still hit");
+    assert!(
+        hits_on(3) > 10,
+        "the new instance is hit {} times",
+        hits_on(3)
+    );
+}
+
+// ----- a failed rta_update_vertices keeps the pending update ------------------------------------
+
+#[test]
+fn failed_update_vertices_keeps_the_pending_update() {
+    // A dynamic object D (id 2) beside the deformable B, both with an update pending.
+    let prep = |fx: &Fixture| unsafe {
+        let c = fx.ctx;
+        let d = build_object(c, RTA_MOTION_DYNAMIC, &B_XYZ, &B_IDX);
+        assert_eq!(d, 2);
+        ok(c, rta_push_matrix(c), "push");
+        ok(c, rta_load_identity(c), "load_identity");
+        ok(c, rta_translate(c, -2.5, 3.0, 0.0), "translate");
+        instantiate(c, d);
+        ok(c, rta_pop_matrix(c), "pop");
+        ok(c, rta_end_frame(c), "end_frame");
+        ok(c, rta_update_vertices(c, d, B_XYZ2.as_ptr(), 4), "update D");
+    };
+    let fail = |fx: &Fixture| {
+        let c = fx.ctx;
+        let mut buf = Vec::new();
+        let odd = at_odd_address(&mut buf, bytes_of(&B_XYZ)) as *const f32;
+        let eight = [0.25f32; 24];
+        for obj in [fx.obj_b, 2] {
+            for n in [0u32, 3, 5, 8] {
+                expect_fail(
+                    c,
+                    RTA_ERROR_INVALID_ARGUMENT,
+                    &format!("rta_update_vertices({obj}, {n} of 4 vertices)"),
+                    || unsafe { rta_update_vertices(c, obj, eight.as_ptr(), n) },
+                );
+            }
+            for (k, bad) in [(0, NAN), (5, INF), (11, -INF), (7, NAN)] {
+                let mut xyz = B_XYZ;
+                xyz[k] = bad;
+                expect_fail(
+                    c,
+                    RTA_ERROR_INVALID_ARGUMENT,
+                    &format!("rta_update_vertices({obj}) with xyz[{k}] = {bad}"),
+                    || unsafe { rta_update_vertices(c, obj, xyz.as_ptr(), 4) },
+                );
+            }
+            for (what, p, n) in [
+                ("NULL, 4", null(), 4u32),
+                ("NULL, 0xFFFFFFFF", null(), u32::MAX),
+                ("xyz at an odd address, 4", odd, 4),
+            ] {
+                expect_fail(
+                    c,
+                    RTA_ERROR_INVALID_ARGUMENT,
+                    &format!("rta_update_vertices({obj}, {what})"),
+                    || unsafe { rta_update_vertices(c, obj, p, n) },
+                );
+            }
+        }
+    };
+    check_no_effect_after(&prep, false, &fail);
+    // Directly: after the failures, end_frame applies exactly the pending B_XYZ2 to both.
+    let run = |with_failures: bool| {
+        let fx = fixture();
+        prep(&fx);
+        if with_failures {
+            fail(&fx);
+        }
+        ok(fx.ctx, unsafe { rta_end_frame(fx.ctx) }, "end_frame");
+        snapshot(fx.ctx)
+    };
+    let (got, want) = (run(true), run(false));
+    assert_same(&want, &got, "frame after the failed updates");
+    // ... and that frame has B and D where B_XYZ2 puts them, not where B_XYZ did.
+    let fx = fixture();
+    prep(&fx);
+    let old = snapshot(fx.ctx);
+    let moved = (0..got.len())
+        .filter(|&i| got[i][7] != fx.obj_a && got[i] != old[i])
+        .count();
+    assert!(
+        moved > 20,
+        "the pending updates moved only {moved} probe hits"
+    );
+    for obj in [fx.obj_b, 2] {
+        assert!(got.iter().any(|p| p[7] == obj), "object {obj} not hit");
+    }
+}
+
+// ----- failed allocations (in a child process) ------------------------------------------------
+
+/// Allocations of at least this many bytes fail while it is below `usize::MAX`; only the
+/// child processes of the `allocation_failure_*` tests lower it.
+static FAIL_ALLOCS_FROM: AtomicUsize = AtomicUsize::new(usize::MAX);
+
+/// The system allocator, refusing large requests on demand.
+struct FailingAlloc;
+
+// SAFETY: forwards to `System`, or returns NULL (a valid allocation failure).
+unsafe impl GlobalAlloc for FailingAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if layout.size() >= FAIL_ALLOCS_FROM.load(Ordering::Relaxed) {
+            return null_mut();
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        if layout.size() >= FAIL_ALLOCS_FROM.load(Ordering::Relaxed) {
+            return null_mut();
+        }
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if new_size >= FAIL_ALLOCS_FROM.load(Ordering::Relaxed) {
+            return null_mut();
+        }
+        unsafe { System.realloc(p, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(p, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: FailingAlloc = FailingAlloc;
+
+/// Every allocation of 1 MiB or more fails inside the armed section.
+const BIG_ALLOC: usize = 1 << 20;
+
+/// Runs `f` with allocations of `BIG_ALLOC` bytes or more failing, on every thread.
+fn with_big_allocations_failing<T>(f: impl FnOnce() -> T) -> T {
+    struct Disarm;
+    impl Drop for Disarm {
+        fn drop(&mut self) {
+            FAIL_ALLOCS_FROM.store(usize::MAX, Ordering::SeqCst);
+        }
+    }
+    FAIL_ALLOCS_FROM.store(BIG_ALLOC, Ordering::SeqCst);
+    let _disarm = Disarm;
+    f()
+}
+
+/// A flat n x n grid at z = -20, under everything else: 2 (n - 1)^2 triangles.
+fn grid(n: u32, z: f32) -> (Vec<f32>, Vec<u32>) {
+    let mut xyz = Vec::new();
+    let mut idx = Vec::new();
+    let step = |k: u32| k as f32 / (n - 1) as f32;
+    for j in 0..n {
+        for i in 0..n {
+            xyz.extend([-8.0 + 16.0 * step(i), -10.0 + 20.0 * step(j), z]);
+        }
+    }
+    for j in 0..n - 1 {
+        for i in 0..n - 1 {
+            let a = j * n + i;
+            idx.extend([a, a + 1, a + n, a + 1, a + n + 1, a + n]);
+        }
+    }
+    (xyz, idx)
+}
+
+/// 300 x 300: 90000 vertices (over 1 MiB as f32 triples), 178802 triangles.
+const GRID_N: u32 = 300;
+
+const OOM_CASE_VAR: &str = "RTANIM_API_MISUSE_OOM_CASE";
+
+/// Runs one allocation-failure case in a child process and requires it to pass; an abort
+/// (the process killed instead of the call returning RTA_ERROR_OUT_OF_MEMORY) fails the test.
+fn run_oom_case(case: &str) {
+    let exe = std::env::current_exe().expect("test binary path");
+    let out = Command::new(exe)
+        .args([
+            "oom_child",
+            "--exact",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(OOM_CASE_VAR, case)
+        .output()
+        .expect("start the child process");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::ExitStatusExt;
+        if let Some(sig) = out.status.signal() {
+            panic!(
+                "{case}: the process was killed by signal {sig} (6 is SIGABRT) instead of the \
+                 call failing with RTA_ERROR_OUT_OF_MEMORY\n--- child stderr\n{stderr}"
+            );
+        }
+    }
+    assert!(
+        out.status.success(),
+        "{case}: child failed ({})\n--- child stdout\n{stdout}\n--- child stderr\n{stderr}",
+        out.status
+    );
+    assert!(
+        stdout.contains(&format!("oom case {case}: done")),
+        "{case}: the child did not run the case\n{stdout}"
+    );
+}
+
+#[test]
+#[ignore = "run as a child process by the allocation_failure_* tests"]
+fn oom_child() {
+    // Run by hand (or with --include-ignored) it has nothing to do.
+    let Ok(case) = std::env::var(OOM_CASE_VAR) else {
+        return;
+    };
+    match case.as_str() {
+        "push_triangles" => oom_push_triangles(),
+        "update_vertices" => oom_update_vertices(),
+        "instantiate" => oom_instantiate(),
+        "end_object" => oom_end_object(),
+        "end_frame" => oom_end_frame(),
+        _ => panic!("unknown case {case}"),
+    }
+    println!("oom case {case}: done");
+}
+
+fn oom_push_triangles() {
+    let (xyz, idx) = grid(GRID_N, -20.0);
+    let (nv, nt) = ((xyz.len() / 3) as u32, (idx.len() / 3) as u32);
+    // Many triangles over three vertices: the vertices fit, the triangles do not; neither
+    // may be half appended.
+    let many: Vec<u32> = [0u32, 1, 2].repeat(200_000);
+    check_no_effect(true, |fx| {
+        let c = fx.ctx;
+        with_big_allocations_failing(|| {
+            expect_fail(
+                c,
+                RTA_ERROR_OUT_OF_MEMORY,
+                "rta_push_triangles(90000 vertices) with allocations failing",
+                || unsafe { rta_push_triangles(c, xyz.as_ptr(), nv, idx.as_ptr(), nt) },
+            );
+            expect_fail(
+                c,
+                RTA_ERROR_OUT_OF_MEMORY,
+                "rta_push_triangles(3 vertices, 200000 triangles) with allocations failing",
+                || unsafe { rta_push_triangles(c, T2_XYZ.as_ptr(), 3, many.as_ptr(), 200_000) },
+            );
+        });
+    });
+}
+
+fn oom_update_vertices() {
+    let (xyz, idx) = grid(GRID_N, -20.0);
+    let (moved, _) = grid(GRID_N, -19.0);
+    let nv = (xyz.len() / 3) as u32;
+    // The grid (id 2) is built and committed by the prep, in both sessions.
+    let prep = |fx: &Fixture| {
+        let g = build_object(fx.ctx, RTA_MOTION_DEFORMABLE, &xyz, &idx);
+        assert_eq!(g, 2);
+        instantiate(fx.ctx, g);
+        ok(fx.ctx, unsafe { rta_end_frame(fx.ctx) }, "end_frame");
+    };
+    check_no_effect_after(&prep, false, &|fx| {
+        let c = fx.ctx;
+        with_big_allocations_failing(|| {
+            expect_fail(
+                c,
+                RTA_ERROR_OUT_OF_MEMORY,
+                "rta_update_vertices(grid, 90000 vertices) with allocations failing",
+                || unsafe { rta_update_vertices(c, 2, moved.as_ptr(), nv) },
+            );
+        });
+    });
+}
+
+fn oom_instantiate() {
+    let fx = fixture();
+    let c = fx.ctx;
+    let before = snapshot(c);
+    let sentinel = arm(c);
+    let (mut n_ok, mut failure) = (0u32, None);
+    with_big_allocations_failing(|| {
+        for _ in 0..1_000_000 {
+            let mut id = JUNK_ID;
+            let s = unsafe { rta_instantiate(c, fx.obj_a, &mut id) };
+            if s != RTA_OK {
+                failure = Some((s, id, last_error(c)));
+                break;
+            }
+            n_ok += 1;
+        }
+    });
+    let (s, id, msg) = failure.expect("rta_instantiate never failed with allocations failing");
+    assert_eq!(
+        s, RTA_ERROR_OUT_OF_MEMORY,
+        "after {n_ok} instances: {msg:?}"
+    );
+    assert_readable(&msg, "rta_instantiate out of memory");
+    assert_ne!(msg, sentinel);
+    assert_eq!(id, JUNK_ID, "out_instance written by a failed instantiate");
+    // No id was used up, and the committed frame is as it was.
+    assert_eq!(instantiate(c, fx.obj_a), 3 + n_ok);
+    assert_same(&before, &snapshot(c), "committed frame");
+}
+
+fn oom_end_object() {
+    let (xyz, idx) = grid(GRID_N, -20.0);
+    let (nv, nt) = ((xyz.len() / 3) as u32, (idx.len() / 3) as u32);
+    let fx = fixture();
+    let c = fx.ctx;
+    let before = snapshot(c);
+    let mut id = JUNK_ID;
+    unsafe {
+        let s = rta_begin_object(c, RTA_ACCEL_BVH, RTA_MOTION_DEFORMABLE, &mut id);
+        ok(c, s, "begin");
+        let s = rta_push_triangles(c, xyz.as_ptr(), nv, idx.as_ptr(), nt);
+        ok(c, s, "push the grid");
+    }
+    with_big_allocations_failing(|| {
+        expect_fail(
+            c,
+            RTA_ERROR_OUT_OF_MEMORY,
+            "rta_end_object(grid) with allocations failing",
+            || unsafe { rta_end_object(c) },
+        );
+    });
+    assert_same(&before, &snapshot(c), "committed frame");
+    // Nothing changed: the object is still open with all its triangles.
+    ok(
+        c,
+        unsafe { rta_end_object(c) },
+        "end_object after the failure",
+    );
+    instantiate(c, id);
+    ok(c, unsafe { rta_end_frame(c) }, "end_frame");
+    let h = trace(c, &[down(-7.99, 9.99)])[0];
+    assert_eq!((h.object_id, h.prim_id), (id, nt - 1), "{h:?}");
+}
+
+fn oom_end_frame() {
+    let (xyz, idx) = grid(GRID_N, -20.0);
+    let (moved, _) = grid(GRID_N, -19.0);
+    let nv = (xyz.len() / 3) as u32;
+    let fx = fixture();
+    let c = fx.ctx;
+    let g = build_object(c, RTA_MOTION_DEFORMABLE, &xyz, &idx);
+    instantiate(c, g);
+    ok(c, unsafe { rta_end_frame(c) }, "end_frame");
+    let s = unsafe { rta_update_vertices(c, g, moved.as_ptr(), nv) };
+    ok(c, s, "update the grid");
+    let before = snapshot(c);
+    with_big_allocations_failing(|| {
+        expect_fail(
+            c,
+            RTA_ERROR_OUT_OF_MEMORY,
+            "rta_end_frame(refit of the grid) with allocations failing",
+            || unsafe { rta_end_frame(c) },
+        );
+    });
+    assert_same(&before, &snapshot(c), "committed frame");
+    // The updates are still pending and apply now.
+    ok(
+        c,
+        unsafe { rta_end_frame(c) },
+        "end_frame after the failure",
+    );
+    let h = trace(c, &[down(7.5, -9.5)])[0];
+    assert_eq!((h.object_id, h.t), (g, 29.0), "{h:?}");
+    let want = fixture();
+    ok(want.ctx, unsafe { rta_end_frame(want.ctx) }, "end_frame");
+    let (got, want) = (snapshot(c), snapshot(want.ctx));
+    for (i, w) in want.iter().enumerate() {
+        if w[7] == fx.obj_b {
+            assert_eq!(
+                &got[i], w,
+                "probe ray {i} on B: its pending update was lost"
+            );
+        }
+    }
+}
+
+#[test]
+fn allocation_failure_in_push_triangles() {
+    run_oom_case("push_triangles");
+}
+
+#[test]
+fn allocation_failure_in_update_vertices() {
+    run_oom_case("update_vertices");
+}
+
+#[test]
+fn allocation_failure_in_instantiate() {
+    run_oom_case("instantiate");
+}
+
+// BUG: rta_end_object aborts the process when an allocation fails instead of returning
+// RTA_ERROR_OUT_OF_MEMORY: begin_object, push_triangles of a 300 x 300 grid (90000 vertices,
+// 178802 triangles), then rta_end_object with allocations of 1 MiB or more failing dies with
+// "memory allocation of 2145640 bytes failed" (SIGABRT) in `Arc<[T]>::from(&[T])` for the
+// triangles (src/scene/editor.rs, `Scene::end_object`, `open.triangles.as_slice().into()`);
+// the BVH build's own allocations (`Vec::with_capacity`, `collect`) would abort next. Expected:
+// RTA_ERROR_OUT_OF_MEMORY with a message, the object still open with all its triangles, the
+// committed frame unchanged. Note that `end_object` takes the open object out of the scene
+// before building, so even a build that returned an error would lose it.
+#[test]
+#[ignore = "known bug: builds allocate infallibly, so a failed allocation in end_object aborts (issue 5 follow-up)"]
+fn allocation_failure_in_end_object() {
+    run_oom_case("end_object");
+}
+
+// BUG: rta_end_frame aborts the process when an allocation fails instead of returning
+// RTA_ERROR_OUT_OF_MEMORY: a deformable 300 x 300 grid committed, rta_update_vertices of all
+// its 90000 vertices, then rta_end_frame with allocations of 1 MiB or more failing dies with
+// "memory allocation of 1080000 bytes failed" (SIGABRT) in `Vec::clone` of the pending
+// vertices (src/scene/object.rs, `ObjectSlot::next_version`); the refit, the frame's instance
+// list and the top-level build allocate the same way. Expected: RTA_ERROR_OUT_OF_MEMORY with a
+// message, the committed frame unchanged and traceable, the update still pending.
+#[test]
+#[ignore = "known bug: updates allocate infallibly, so a failed allocation in end_frame aborts (issue 5 follow-up)"]
+fn allocation_failure_in_end_frame() {
+    run_oom_case("end_frame");
+}
+
+// ----- object settings: builder, update strategy, rebuild threshold, statistics ----------------
+
+#[test]
+fn bad_build_and_update_enum_values() {
+    check_no_effect(true, |fx| {
+        let c = fx.ctx;
+        // The open object takes a builder; built objects take both.
+        for obj in [fx.obj_a, fx.obj_b, fx.open.get()] {
+            for v in [5u32, 6, 255, 0x100, 0x8000_0000, u32::MAX] {
+                expect_fail(
+                    c,
+                    RTA_ERROR_INVALID_ARGUMENT,
+                    &format!("rta_object_set_build({obj}, {v:#x})"),
+                    || unsafe { rta_object_set_build(c, obj, v) },
+                );
+                if obj != fx.open.get() {
+                    expect_fail(
+                        c,
+                        RTA_ERROR_INVALID_ARGUMENT,
+                        &format!("rta_object_set_update({obj}, {v:#x})"),
+                        || unsafe { rta_object_set_update(c, obj, v) },
+                    );
+                }
+            }
+        }
+        // A bad value is reported as such even for an id that does not exist.
+        expect_fail(
+            c,
+            RTA_ERROR_INVALID_ARGUMENT,
+            "rta_object_set_build(unknown id, 0xffffffff)",
+            || unsafe { rta_object_set_build(c, SENTINEL_OBJECT - 1, u32::MAX) },
+        );
+    });
+}
+
+#[test]
+fn object_settings_of_the_open_object() {
+    check_no_effect(true, |fx| {
+        let c = fx.ctx;
+        let id = fx.open.get();
+        expect_fail(
+            c,
+            RTA_ERROR_INVALID_OPERATION,
+            "rta_object_set_update(open object)",
+            || unsafe { rta_object_set_update(c, id, RTA_UPDATE_REBUILD) },
+        );
+        expect_fail(
+            c,
+            RTA_ERROR_INVALID_OPERATION,
+            "rta_object_set_rebuild_threshold(open object)",
+            || unsafe { rta_object_set_rebuild_threshold(c, id, 2.0) },
+        );
+        let mut stats = junk_stats();
+        expect_fail(
+            c,
+            RTA_ERROR_INVALID_OPERATION,
+            "rta_object_stats(open object)",
+            || unsafe { rta_object_stats(c, id, &mut stats) },
+        );
+        assert!(is_junk_stats(&stats), "stats written by a failed call");
+    });
+}
+
+#[test]
+fn non_finite_or_too_small_rebuild_threshold() {
+    check_no_effect(false, |fx| {
+        let c = fx.ctx;
+        for obj in [fx.obj_a, fx.obj_b] {
+            for f in [NAN, INF, -INF, 0.999_999, 0.5, 0.0, -0.0, -1.0, f32::MIN] {
+                expect_fail(
+                    c,
+                    RTA_ERROR_INVALID_ARGUMENT,
+                    &format!("rta_object_set_rebuild_threshold({obj}, {f})"),
+                    || unsafe { rta_object_set_rebuild_threshold(c, obj, f) },
+                );
+            }
+        }
+    });
+}
+
+/// Huge (finite) thresholds are valid factors: accepted, and a refit-or-rebuild object with
+/// one never rebuilds because of it.
+#[test]
+fn huge_rebuild_threshold_is_accepted() {
+    let fx = fixture();
+    let c = fx.ctx;
+    let s = unsafe { rta_object_set_update(c, fx.obj_b, RTA_UPDATE_REFIT_OR_REBUILD) };
+    ok(c, s, "set_update");
+    for f in [1.0f32, 1e30, f32::MAX] {
+        let s = unsafe { rta_object_set_rebuild_threshold(c, fx.obj_b, f) };
+        ok(c, s, &format!("rta_object_set_rebuild_threshold(B, {f})"));
+    }
+    ok(c, unsafe { rta_end_frame(c) }, "end_frame");
+    trace_all_sane(c, &probe_rays(), "after a huge rebuild threshold");
+}
+
+#[test]
+fn null_out_stats() {
+    check_no_effect(false, |fx| {
+        for obj in [fx.obj_a, fx.obj_b] {
+            expect_fail_null_ptr(
+                fx.ctx,
+                RTA_ERROR_INVALID_ARGUMENT,
+                "rta_object_stats(obj, NULL)",
+                || unsafe { rta_object_stats(fx.ctx, obj, null_mut()) },
+            );
+        }
+    });
+}
+
+/// Settings that make no sense for a static object are accepted and change nothing: it is
+/// never updated, and its statistics keep `RTA_UPDATE_DEFAULT`.
+#[test]
+fn update_strategy_of_a_static_object_is_accepted_and_moot() {
+    check_no_effect(false, |fx| {
+        let c = fx.ctx;
+        for u in [RTA_UPDATE_REFIT, RTA_UPDATE_ASYNC_REBUILD] {
+            ok(
+                c,
+                unsafe { rta_object_set_update(c, fx.obj_a, u) },
+                "set_update(A)",
+            );
+        }
+        ok(
+            c,
+            unsafe { rta_object_set_rebuild_threshold(c, fx.obj_a, 3.0) },
+            "set_rebuild_threshold(A)",
+        );
+        let mut st = junk_stats();
+        ok(
+            c,
+            unsafe { rta_object_stats(c, fx.obj_a, &mut st) },
+            "stats(A)",
+        );
+        assert_eq!(st.update, RTA_UPDATE_DEFAULT, "static object's update");
+        expect_fail(
+            c,
+            RTA_ERROR_INVALID_OPERATION,
+            "rta_update_vertices(static A) after set_update",
+            || unsafe { rta_update_vertices(c, fx.obj_a, QUAD_XYZ.as_ptr(), 4) },
+        );
+    });
+}
+
+#[test]
+fn stats_written_at_an_odd_address() {
+    let fx = fixture();
+    let c = fx.ctx;
+    let mut want = junk_stats();
+    ok(
+        c,
+        unsafe { rta_object_stats(c, fx.obj_b, &mut want) },
+        "stats",
+    );
+    let mut buf = vec![0u8; size_of::<RtaObjectStats>() + 16];
+    let base = buf.as_ptr() as usize;
+    let off = (8 - base % 8) % 8 + 1;
+    let p = unsafe { buf.as_mut_ptr().add(off) } as *mut RtaObjectStats;
+    ok(
+        c,
+        unsafe { rta_object_stats(c, fx.obj_b, p) },
+        "stats, odd address",
+    );
+    let got = unsafe { p.read_unaligned() };
+    assert_eq!(
+        (got.accel, got.build, got.update, got.triangles),
+        (want.accel, want.build, want.update, want.triangles)
+    );
+    assert_eq!(got.memory_bytes, want.memory_bytes);
+    assert_eq!(got.sah_cost.to_bits(), want.sah_cost.to_bits());
+}
+
+// ----- single rays and packets on box faces and at huge distances ------------------------------
+
+// BUG (fails at commit bd5f7d0; uncommitted work in src/accel/bvh/node.rs and src/math/ray.rs
+// addresses it): the box test (`Node::hit`, with the huge finite reciprocal `safe_rcp` gives a zero
+// direction component) culls boxes that the ray touches, although its comment promises it never
+// does, so accepted rays miss accepted geometry, the answer depends on the sign of a zero
+// direction component, and rta_trace and rta_trace_packet disagree (a packet enters a leaf
+// when any of its rays hits the box, and then tests every ray against the triangles):
+// - a ray with a +0.0 direction component lying exactly on a box's max face in that axis gets
+//   the slab [-x, 0] and is culled (with -0.0, on the min face). E.g. the quad (-1,-1,0),
+//   (1,-1,0), (1,1,0), (-1,1,0) instanced with the identity, the ray (1, 0.3, 10) -> (0, 0, -1):
+//   rta_trace misses, while (1, 0.3, 10) -> (-0.0, -0.0, -1) hits at t = 10 (the triangle test
+//   accepts points on edges), and in a packet with other rays (1, 0.3, 10) -> (0, 0, -1) hits.
+// - a box that rounding made zero-wide (an instance translated by 1e30 or f32::MAX) gets the
+//   slab [0, 0] for a ray exactly on it: A translated by (1e30, 0, 0), the ray
+//   (1e30, 0.5, 10) -> (0, 0, -1) misses with every call; in object space it is
+//   (0, 0.5, 10) -> (0, 0, -1), exactly, and hits at t = 10.
+// - the finite reciprocal bounds the slab at |offset| * 1e30, so hits further away than that
+//   are culled: A scaled by (1e19, 1, 1), the ray (0, 0.5, -1e30) -> (0, 0, 1) misses with
+//   every call; it hits the quad at t = 1e30 (exact in object space).
+#[test]
+fn rays_touching_a_box_are_never_culled() {
+    let mut failures = Vec::new();
+    let mut check = |what: &str, place: &dyn Fn(*mut RtaContext), rays: &[(RtaRay, f32)]| {
+        let ctx = rta_context_new(1);
+        assert!(!ctx.is_null());
+        let quad = build_object(ctx, RTA_MOTION_STATIC, &QUAD_XYZ, &QUAD_IDX);
+        unsafe { ok(ctx, rta_load_identity(ctx), "load_identity") };
+        place(ctx);
+        instantiate(ctx, quad);
+        ok(ctx, unsafe { rta_end_frame(ctx) }, "end_frame");
+        let only: Vec<RtaRay> = rays.iter().map(|r| r.0).collect();
+        let t = trace_all(ctx, &only, what);
+        for (i, (r, want)) in rays.iter().enumerate() {
+            let (s, p) = (&t.hits[i], &t.packet_hits[i]);
+            if s.t != *want || p.t != *want {
+                failures.push(format!(
+                    "{what}, ray {r:?}: want t = {want}; rta_trace t = {}, rta_trace_packet t = {}",
+                    s.t, p.t
+                ));
+            }
+        }
+        unsafe { rta_context_free(ctx) };
+    };
+    // On each face of the quad's box, with +0.0 and -0.0 in the other two components.
+    let on_faces: Vec<(RtaRay, f32)> = [(0.3, 1.0), (1.0, 0.3), (0.3, -1.0), (-1.0, 0.3)]
+        .iter()
+        .flat_map(|&(x, y)| [0.0f32, -0.0].map(|z0| (ray([x, y, 10.0], [z0, z0, -1.0]), 10.0)))
+        .collect();
+    check("quad, rays on its box faces", &|_| {}, &on_faces);
+    for x in [1e30f32, f32::MAX] {
+        check(
+            &format!("quad translated by ({x:e}, 0, 0)"),
+            &|c| ok(c, unsafe { rta_translate(c, x, 0.0, 0.0) }, "translate"),
+            &[(ray([x, 0.5, 10.0], [0.0, 0.0, -1.0]), 10.0)],
+        );
+    }
+    check(
+        "quad scaled by (1e19, 1, 1)",
+        &|c| ok(c, unsafe { rta_scale(c, 1e19, 1.0, 1.0) }, "scale"),
+        &[(ray([0.0, 0.5, -1e30], [0.0, 0.0, 1.0]), 1e30)],
+    );
+    assert!(
+        failures.is_empty(),
+        "rays that touch the geometry missed:\n  {}",
+        failures.join("\n  ")
     );
 }

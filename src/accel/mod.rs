@@ -65,8 +65,8 @@ pub trait Accel: Send + Sync {
     /// Closest hits for the packet's rays `first..len` (rays with `t = -inf` are inactive).
     fn intersect_packet(&self, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize);
 
-    /// Occlusion for the packet's rays `first..len`: an occluded ray gets `t = -inf` and
-    /// `prim` set to the occluder.
+    /// Occlusion for the packet's rays `first..len`: an occluded ray gets `t = -inf` and a
+    /// `prim` other than `NO_PRIM`.
     fn occluded_packet(&self, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize);
 
     /// SAH cost under the shared cost model ([`SAH`]), comparable across engines.

@@ -1,7 +1,5 @@
 use crate::math::RayPre;
 
-use super::NO_PRIM;
-
 /// Largest packet, as `RTA_PACKET_MAX` in the C API.
 pub const PACKET_MAX: usize = 256;
 
@@ -18,17 +16,12 @@ pub struct PacketQuery {
 }
 
 impl PacketQuery {
+    /// A packet with `len = 0`. Lanes are zero: callers set every lane below the `len` they
+    /// use. Allocated zeroed in place (a 20 KB value built on the stack would be copied).
     pub fn new() -> Box<Self> {
-        let r = RayPre::new(glam::Vec3::ZERO, glam::Vec3::X);
-        Box::new(Self {
-            len: 0,
-            rays: [r; PACKET_MAX],
-            tnear: [0.0; PACKET_MAX],
-            t: [f32::NEG_INFINITY; PACKET_MAX],
-            u: [0.0; PACKET_MAX],
-            v: [0.0; PACKET_MAX],
-            prim: [NO_PRIM; PACKET_MAX],
-        })
+        // SAFETY: every field is a number or an array of numbers (RayPre: floats and bytes),
+        // for which all-zero bits are a valid value.
+        unsafe { Box::<Self>::new_zeroed().assume_init() }
     }
 
     #[inline]

@@ -4,7 +4,9 @@
 use std::ptr::{addr_of, addr_of_mut};
 
 use super::context::RtaContext;
-use super::guard::{c_slice, c_slice_mut, check_disjoint, non_null, with_context, RtaStatus};
+use super::guard::{
+    c_slice, c_slice_mut, check_array, check_disjoint, non_null, with_context, RtaStatus,
+};
 use super::types::{
     RtaHit, RtaPacket, RtaPacketHit, RtaRay, RTA_PACKET_COMMON_ORIGIN, RTA_PACKET_MAX,
     RTA_TRACE_COHERENT,
@@ -47,6 +49,9 @@ pub unsafe extern "C" fn rta_trace(
     with_context(ctx, |c| {
         check_flags(flags, RTA_TRACE_COHERENT, "flags")?;
         // SAFETY: sizes are the caller's contract.
+        // NULL and size errors first, then overlap, and only then the slices.
+        check_array(rays, count, "rays")?;
+        check_array(hits as *const RtaHit, count, "hits")?;
         check_disjoint(rays, count, hits, count, "rays and hits")?;
         let rays = unsafe { c_slice(rays, count, "rays")? };
         let hits = unsafe { c_slice_mut(hits, count, "hits")? };
@@ -74,6 +79,8 @@ pub unsafe extern "C" fn rta_occluded(
     with_context(ctx, |c| {
         check_flags(flags, RTA_TRACE_COHERENT, "flags")?;
         // SAFETY: sizes are the caller's contract.
+        check_array(rays, count, "rays")?;
+        check_array(occluded as *const u8, count, "occluded")?;
         check_disjoint(rays, count, occluded, count, "rays and occluded")?;
         let rays = unsafe { c_slice(rays, count, "rays")? };
         let out = unsafe { c_slice_mut(occluded, count, "occluded")? };

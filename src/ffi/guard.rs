@@ -102,7 +102,10 @@ pub(crate) fn non_null<T>(p: *const T, what: &str) -> Result<()> {
 
 /// Checks a C array of `count` elements: non-null, aligned for `T`, and a byte size the
 /// address space can hold.
-fn check_array<T>(p: *const T, count: usize, what: &str) -> Result<()> {
+pub(crate) fn check_array<T>(p: *const T, count: usize, what: &str) -> Result<()> {
+    if count == 0 {
+        return Ok(());
+    }
     non_null(p, what)?;
     check_size::<T>(count, what)?;
     if !(p as usize).is_multiple_of(std::mem::align_of::<T>()) {

@@ -55,14 +55,20 @@ pub struct RayPre {
     pub k: [u8; 3],
     /// Shear constants `Sx, Sy, Sz`.
     pub s: Vec3,
+    /// Bit k set: the direction's component k is (nearly) zero, so `inv_dir[k]` is only a
+    /// stand-in. Box tests then decide axis k by containment of the origin instead of slab
+    /// distances, which would wrongly close the slab (`0 * huge = 0`) for a ray lying exactly
+    /// in a box face.
+    pub parallel: u8,
 }
 
+/// Direction components below this are treated as zero by the box tests.
+const TINY: f32 = 1e-30;
+
 /// Reciprocal used for slab tests. A zero component becomes a huge finite value of the same
-/// sign, so `0 * rcp` stays 0 instead of NaN when the origin lies on a slab plane; the result
-/// is conservative (never rejects a box the ray touches).
+/// sign, so no NaN arises; box tests decide such axes by containment (`RayPre::parallel`).
 #[inline]
 fn safe_rcp(d: f32) -> f32 {
-    const TINY: f32 = 1e-30;
     if d.abs() < TINY {
         1.0 / TINY.copysign(d)
     } else {
@@ -92,6 +98,9 @@ impl RayPre {
             org,
             dir,
             inv_dir: Vec3::new(safe_rcp(dir.x), safe_rcp(dir.y), safe_rcp(dir.z)),
+            parallel: (0..3)
+                .filter(|&k| dir[k].abs() < TINY)
+                .fold(0, |m, k| m | (1 << k)),
             k: [kx as u8, ky as u8, kz as u8],
             s: Vec3::new(dir[kx] / dz, dir[ky] / dz, 1.0 / dz),
         }
@@ -124,5 +133,6 @@ mod tests {
         let q = RayPre::new(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0));
         assert!(q.inv_dir.x.is_finite() && q.inv_dir.x > 0.0);
         assert_eq!(q.k, [0, 1, 2]);
+        assert_eq!(q.parallel, 0b011);
     }
 }

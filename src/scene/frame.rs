@@ -104,7 +104,10 @@ impl Frame {
 
     fn make_hit(&self, inst: usize, h: &ObjHit) -> Hit {
         let fi = &self.instances[inst];
-        let n_obj = fi.geom.mesh.geometric_normal(h.prim);
+        // In double precision: the cross product of huge (1e20) or tiny (1e-25) edges would
+        // overflow or underflow in single precision and leave no direction.
+        let [a, b, c] = fi.geom.mesh.triangle(h.prim).map(|p| p.as_dvec3());
+        let n_obj = (b - a).cross(c - a).normalize_or_zero().as_vec3();
         let normal = Vec3::from(fi.normal_to_world * glam::Vec3A::from(n_obj)).normalize_or_zero();
         Hit {
             t: h.t,
@@ -135,7 +138,13 @@ impl Frame {
                     let fi = &self.instances[ii as usize];
                     let o = ray.transformed(&fi.to_object);
                     let opre = RayPre::new(o.org, o.dir);
-                    let mut h = ObjHit::miss(*tfar);
+                    // Equal distances go to the lowest instance, in packets too, so that results
+                    // do not depend on traversal order: a lower instance may match `tfar`.
+                    let limit = match best {
+                        Some((b, _)) if (ii as usize) < b => tfar.next_up(),
+                        _ => *tfar,
+                    };
+                    let mut h = ObjHit::miss(limit);
                     if fi
                         .geom
                         .accel
@@ -245,7 +254,12 @@ impl Frame {
                         );
                         oq.rays[i] = RayPre::new(o, d);
                         oq.tnear[i] = q.tnear[i];
-                        oq.t[i] = q.t[i];
+                        // As in `intersect`: ties go to the lowest instance.
+                        oq.t[i] = if inst_of[i] != u32::MAX && ii < inst_of[i] {
+                            q.t[i].next_up()
+                        } else {
+                            q.t[i]
+                        };
                     } else {
                         oq.tnear[i] = 0.0;
                         oq.t[i] = f32::NEG_INFINITY;

@@ -10,12 +10,16 @@ mod radix;
 mod refit;
 mod topdown;
 pub mod traverse;
+pub mod traverse_wide;
+pub mod wide;
 
 #[cfg(test)]
 use build_binned::MAX_LEAF;
 pub use build_binned::{build, Built};
 
 use crate::types::BuildKind;
+use traverse_wide::Isa;
+use wide::WideBvh;
 
 /// Builds a BVH over primitive bounds with the chosen builder (`Default` is binned SAH). Runs
 /// on the current rayon pool.
@@ -30,23 +34,45 @@ pub fn build_with(kind: BuildKind, prim_bounds: &[Aabb]) -> Built {
 pub use node::Node;
 
 use super::{Accel, BuildCtx, ObjHit, PacketQuery, SAH};
-use crate::geometry::{intersect_triangle, TriangleMesh};
+use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre};
 
-/// A BVH over the triangles of one mesh.
+/// A BVH: the binary tree (built, refitted, traversed by packets and by the top level) and,
+/// for triangle meshes, its 8-wide collapse for single rays.
 #[derive(Clone, Debug)]
 pub struct Bvh {
     pub nodes: Vec<Node>,
-    /// Triangle indices in leaf order; leaves reference ranges of this array.
+    /// Primitive indices in leaf order; leaves reference ranges of this array.
     pub prims: Vec<u32>,
+    pub wide: WideBvh,
+    /// Box-test instruction set for single rays, detected once.
+    isa: Isa,
 }
 
 impl Bvh {
+    /// A binary BVH without the wide collapse (the top level over instances).
     pub fn from_built(b: Built) -> Self {
         Self {
             nodes: b.nodes,
             prims: b.prims,
+            wide: WideBvh::default(),
+            isa: Isa::detect(),
         }
+    }
+
+    /// A BVH over `mesh`'s triangles, with the wide collapse for single rays.
+    pub fn for_mesh(b: Built, mesh: &TriangleMesh) -> Self {
+        let wide = WideBvh::collapse(&b.nodes, &b.prims, mesh);
+        Self {
+            wide,
+            ..Self::from_built(b)
+        }
+    }
+
+    /// Forces the single-ray box-test instruction set (it must be supported; for tests).
+    pub fn set_isa(&mut self, isa: Isa) {
+        assert!(Isa::all_supported().contains(&isa));
+        self.isa = isa;
     }
 
     pub fn is_empty(&self) -> bool {
@@ -93,13 +119,19 @@ impl Accel for Bvh {
             let bounds: Vec<Aabb> = (0..mesh.len() as u32)
                 .map(|p| mesh.triangle_bounds(p))
                 .collect();
-            Self::from_built(build_with(ctx.build, &bounds))
+            Self::for_mesh(build_with(ctx.build, &bounds), mesh)
         })
     }
 
     fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Box<dyn Accel> {
-        let mut b = self.clone();
+        let mut b = Bvh {
+            nodes: self.nodes.clone(),
+            prims: self.prims.clone(),
+            wide: WideBvh::default(),
+            isa: self.isa,
+        };
         ctx.pool.install(|| b.refit(mesh));
+        b.wide = WideBvh::collapse(&b.nodes, &b.prims, mesh);
         Box::new(b)
     }
 
@@ -111,85 +143,36 @@ impl Accel for Bvh {
         }
     }
 
-    fn intersect(&self, mesh: &TriangleMesh, ray: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
-        if self.is_empty() {
-            return false;
-        }
-        let mut found = false;
-        let mut best = *hit;
-        traverse::closest(
-            &self.nodes,
-            ray,
-            tnear,
-            &mut best.t,
-            |first, count, tfar| {
-                for &p in &self.prims[first as usize..(first + count) as usize] {
-                    let [a, b, c] = mesh.triangle(p);
-                    if let Some(h) = intersect_triangle(ray, a, b, c, tnear, *tfar) {
-                        *tfar = h.t;
-                        best.u = h.u;
-                        best.v = h.v;
-                        best.prim = p;
-                        found = true;
-                    }
-                }
-            },
-        );
-        if found {
-            *hit = best;
-        }
-        found
+    fn intersect(&self, _mesh: &TriangleMesh, ray: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+        traverse_wide::closest(self.isa, &self.wide, ray, tnear, hit)
     }
 
-    fn occluded(&self, mesh: &TriangleMesh, ray: &RayPre, tnear: f32, tfar: f32) -> bool {
-        if self.is_empty() {
-            return false;
-        }
-        traverse::any(&self.nodes, ray, tnear, tfar, |first, count| {
-            self.prims[first as usize..(first + count) as usize]
-                .iter()
-                .any(|&p| {
-                    let [a, b, c] = mesh.triangle(p);
-                    intersect_triangle(ray, a, b, c, tnear, tfar).is_some()
-                })
-        })
+    fn occluded(&self, _mesh: &TriangleMesh, ray: &RayPre, tnear: f32, tfar: f32) -> bool {
+        traverse_wide::any(self.isa, &self.wide, ray, tnear, tfar)
     }
 
-    fn intersect_packet(&self, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
-        if self.is_empty() {
-            return;
-        }
-        traverse::packet(&self.nodes, q, first, false, |q, pfirst, pcount, rfirst| {
-            for &p in &self.prims[pfirst as usize..(pfirst + pcount) as usize] {
-                let [a, b, c] = mesh.triangle(p);
-                for i in rfirst..q.len {
-                    if !q.active(i) {
-                        continue;
-                    }
-                    if let Some(h) = intersect_triangle(&q.rays[i], a, b, c, q.tnear[i], q.t[i]) {
-                        q.record(i, h.t, h.u, h.v, p);
-                    }
+    /// Each active ray through the wide tree. Until the SIMD-over-rays (DynBVH) traversal
+    /// lands, this beats the binary first-active packet walk by far (measured with callgrind:
+    /// about 1,300 vs 11,000 instructions per primary ray on the bunny).
+    fn intersect_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
+        for i in first..q.len {
+            if q.active(i) {
+                let mut h = ObjHit::miss(q.t[i]);
+                if traverse_wide::closest(self.isa, &self.wide, &q.rays[i], q.tnear[i], &mut h) {
+                    q.record(i, h.t, h.u, h.v, h.prim);
                 }
             }
-        });
+        }
     }
 
-    fn occluded_packet(&self, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
-        if self.is_empty() {
-            return;
-        }
-        traverse::packet(&self.nodes, q, first, true, |q, pfirst, pcount, rfirst| {
-            for &p in &self.prims[pfirst as usize..(pfirst + pcount) as usize] {
-                let [a, b, c] = mesh.triangle(p);
-                for i in rfirst..q.len {
-                    if q.active(i)
-                        && intersect_triangle(&q.rays[i], a, b, c, q.tnear[i], q.t[i]).is_some()
-                    {
-                        q.record(i, f32::NEG_INFINITY, 0.0, 0.0, p);
-                    }
-                }
+    fn occluded_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
+        for i in first..q.len {
+            if q.active(i)
+                && traverse_wide::any(self.isa, &self.wide, &q.rays[i], q.tnear[i], q.t[i])
+            {
+                q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
             }
-        });
+        }
     }
 
     fn sah_cost(&self) -> f32 {
@@ -197,7 +180,9 @@ impl Accel for Bvh {
     }
 
     fn memory_bytes(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<Node>() + self.prims.capacity() * 4
+        self.nodes.capacity() * std::mem::size_of::<Node>()
+            + self.prims.capacity() * 4
+            + self.wide.memory_bytes()
     }
 }
 

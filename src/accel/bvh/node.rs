@@ -69,11 +69,29 @@ impl Node {
     pub fn hit(&self, r: &RayPre, tnear: f32, tfar: f32) -> Option<f32> {
         const WIDEN: f32 =
             1.0 + 2.0 * (3.0 * f32::EPSILON * 0.5) / (1.0 - 3.0 * f32::EPSILON * 0.5);
-        let t0 = (self.min - r.org) * r.inv_dir;
-        let t1 = (self.max - r.org) * r.inv_dir;
-        let tmin = t0.min(t1).max_element().max(tnear);
-        let tmax = (t0.max(t1).min_element() * WIDEN).min(tfar);
-        (tmin <= tmax).then_some(tmin)
+        if r.parallel == 0 {
+            let t0 = (self.min - r.org) * r.inv_dir;
+            let t1 = (self.max - r.org) * r.inv_dir;
+            let tmin = t0.min(t1).max_element().max(tnear);
+            let tmax = (t0.max(t1).min_element() * WIDEN).min(tfar);
+            return (tmin <= tmax).then_some(tmin);
+        }
+        // Axis-parallel ray: parallel axes by containment (see `RayPre::parallel`).
+        let (mut lo, mut exit) = (tnear, f32::INFINITY);
+        for k in 0..3 {
+            if r.parallel & (1 << k) != 0 {
+                if r.org[k] < self.min[k] || r.org[k] > self.max[k] {
+                    return None;
+                }
+                continue;
+            }
+            let a = (self.min[k] - r.org[k]) * r.inv_dir[k];
+            let b = (self.max[k] - r.org[k]) * r.inv_dir[k];
+            lo = lo.max(a.min(b));
+            exit = exit.min(a.max(b));
+        }
+        let hi = (exit * WIDEN).min(tfar);
+        (lo <= hi).then_some(lo)
     }
 }
 
@@ -94,9 +112,13 @@ mod tests {
     #[test]
     fn slab_test_handles_axis_parallel_rays_on_faces() {
         let n = Node::leaf(Aabb::new(Vec3::ZERO, Vec3::ONE), 0, 1);
-        // Ray in the plane x = 0 (a face of the box), parallel to it.
+        // Rays in the planes x = 0 and x = 1 (faces of the box), parallel to them.
         let r = RayPre::new(Vec3::new(0.0, 0.5, -1.0), Vec3::new(0.0, 0.0, 1.0));
         assert!(n.hit(&r, 0.0, f32::INFINITY).is_some());
+        let r = RayPre::new(Vec3::new(1.0, 1.0, -1.0), Vec3::new(0.0, 0.0, 1.0));
+        assert_eq!(n.hit(&r, 0.0, f32::INFINITY), Some(1.0));
+        let r = RayPre::new(Vec3::new(1.0 + 1e-6, 0.5, -1.0), Vec3::new(0.0, 0.0, 1.0));
+        assert!(n.hit(&r, 0.0, f32::INFINITY).is_none());
         // Flat box (zero thickness in z), ray through it.
         let flat = Node::leaf(Aabb::new(Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0)), 0, 1);
         let r = RayPre::new(Vec3::new(0.3, 0.3, 1.0), Vec3::new(0.0, 0.0, -1.0));

@@ -1,6 +1,6 @@
 use super::*;
 use crate::accel::BuildCtx;
-use crate::geometry::TriangleMesh;
+use crate::geometry::{intersect_triangle, TriangleMesh};
 use crate::math::Vec3;
 use crate::types::BuildKind;
 
@@ -177,4 +177,56 @@ fn traversal_case(pool: &rayon::ThreadPool, build: BuildKind) {
     }
     let refit = bvh.updated(&mesh, &ctx);
     check(refit.as_ref(), &mesh, &mut rng);
+}
+
+#[test]
+fn every_instruction_set_gives_bit_identical_results() {
+    let pool = pool();
+    let mesh = random_mesh(4000, 77);
+    let base = Bvh::build(
+        &mesh,
+        &BuildCtx {
+            pool: &pool,
+            build: BuildKind::BinnedSah,
+        },
+    );
+    let mut rng = Rng(99);
+    let rays: Vec<RayPre> = (0..2000)
+        .map(|i| {
+            let mut d = rng.vec() - 0.5;
+            if i % 7 == 0 {
+                d.x = 0.0; // axis-parallel components take the huge-reciprocal path
+            }
+            RayPre::new(rng.vec() * 14.0 - 2.0, d)
+        })
+        .collect();
+    let answers = |isa| {
+        let mut b = base.clone();
+        b.set_isa(isa);
+        rays.iter()
+            .map(|r| {
+                let mut h = ObjHit::miss(f32::INFINITY);
+                let found = b.intersect(&mesh, r, 0.0, &mut h);
+                (
+                    found,
+                    h.t.to_bits(),
+                    h.u.to_bits(),
+                    h.v.to_bits(),
+                    h.prim,
+                    b.occluded(&mesh, r, 0.0, 5.0),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let isas = traverse_wide::Isa::all_supported();
+    let reference = answers(isas[0]);
+    assert!(reference.iter().filter(|a| a.0).count() > 100);
+    for &isa in &isas[1..] {
+        assert_eq!(
+            answers(isa),
+            reference,
+            "{isa:?} differs from {:?}",
+            isas[0]
+        );
+    }
 }

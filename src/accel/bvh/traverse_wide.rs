@@ -1,0 +1,527 @@
+//! Single-ray traversal of the 8-wide BVH with the box test of all eight children in one go,
+//! in the instruction set chosen at run time (AVX2, SSE2 (two halves), or scalar). Every path
+//! performs the same IEEE operations in the same order (no fused multiply-add), so all give
+//! bit-identical results. Children are visited nearest first (ordered by entry distance).
+
+use std::mem::MaybeUninit;
+use std::sync::OnceLock;
+
+use super::wide::{is_leaf, leaf_range, TriBlock, WideBvh, WideNode, EMPTY, WIDTH};
+use crate::accel::ObjHit;
+use crate::geometry::intersect_triangle;
+use crate::math::RayPre;
+
+/// Box exits are widened by `1 + 2 gamma(3)` (Ize 2013), as in the binary traversal.
+const WIDEN: f32 = 1.0 + 2.0 * (3.0 * f32::EPSILON * 0.5) / (1.0 - 3.0 * f32::EPSILON * 0.5);
+/// Deep enough for any tree the builders make (depth <= 97 binary levels) with up to seven
+/// entries pushed per wide level.
+const STACK: usize = 7 * 100 + 1;
+
+/// Instruction set of the box test.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    Scalar,
+    Sse2,
+    Avx2,
+}
+
+impl Isa {
+    /// The best one this CPU supports; `RTANIM_SIMD=scalar|sse2|avx2` narrows it (for testing
+    /// and comparisons; a request the CPU cannot honour falls back to the detected one).
+    pub fn detect() -> Isa {
+        static ISA: OnceLock<Isa> = OnceLock::new();
+        *ISA.get_or_init(|| {
+            let best = best_supported();
+            match std::env::var("RTANIM_SIMD").as_deref() {
+                Ok("scalar") => Isa::Scalar,
+                Ok("sse2") if best != Isa::Scalar => Isa::Sse2,
+                _ => best,
+            }
+        })
+    }
+
+    pub fn all_supported() -> Vec<Isa> {
+        let best = best_supported();
+        [Isa::Scalar, Isa::Sse2, Isa::Avx2]
+            .into_iter()
+            .filter(|&i| i as u8 <= best as u8)
+            .collect()
+    }
+}
+
+fn best_supported() -> Isa {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Isa::Avx2;
+        }
+        Isa::Sse2
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    Isa::Scalar
+}
+
+/// Per-ray values for the box test, splatted once.
+struct BoxRay {
+    org: [f32; 3],
+    inv: [f32; 3],
+    /// Axes decided by containment (`RayPre::parallel`).
+    parallel: u8,
+}
+
+/// Entry distances of the eight children into `t` and a bit mask of those hit within
+/// `(tnear, tfar)`. `tfar` must be finite (callers clamp it to `f32::MAX`): empty slots enter
+/// at +infinity and must compare as missed.
+trait BoxTest {
+    fn hits(n: &WideNode, r: &BoxRay, tnear: f32, tfar: f32, t: &mut [f32; WIDTH]) -> u32;
+
+    /// Closest hit among the first `count` triangles of a leaf block, as the scalar test of
+    /// each lane in order would find it.
+    #[inline(always)]
+    fn leaf_closest(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+        scalar_leaf_closest(b, count, r, tnear, hit)
+    }
+
+    #[inline(always)]
+    fn leaf_any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+        (0..count).any(|lane| {
+            let [a, bb, c] = b.triangle(lane);
+            intersect_triangle(r, a, bb, c, tnear, tfar).is_some()
+        })
+    }
+}
+
+#[inline(always)]
+fn scalar_leaf_closest(
+    b: &TriBlock,
+    count: usize,
+    r: &RayPre,
+    tnear: f32,
+    hit: &mut ObjHit,
+) -> bool {
+    let mut found = false;
+    for lane in 0..count {
+        let [a, bb, c] = b.triangle(lane);
+        if let Some(h) = intersect_triangle(r, a, bb, c, tnear, hit.t) {
+            *hit = ObjHit {
+                t: h.t,
+                u: h.u,
+                v: h.v,
+                prim: b.prim[lane],
+            };
+            found = true;
+        }
+    }
+    found
+}
+
+struct Scalar;
+impl BoxTest for Scalar {
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // lane i of several SoA arrays
+    fn hits(n: &WideNode, r: &BoxRay, tnear: f32, tfar: f32, t: &mut [f32; WIDTH]) -> u32 {
+        let mut mask = 0;
+        for i in 0..WIDTH {
+            let mut lo = tnear;
+            let mut hi = tfar;
+            let mut exit = f32::INFINITY;
+            let mut outside = false;
+            for k in 0..3 {
+                if r.parallel & (1 << k) != 0 {
+                    outside |= r.org[k] < n.min[k][i] || r.org[k] > n.max[k][i];
+                    continue;
+                }
+                let a = (n.min[k][i] - r.org[k]) * r.inv[k];
+                let b = (n.max[k][i] - r.org[k]) * r.inv[k];
+                lo = lo.max(a.min(b));
+                exit = exit.min(a.max(b));
+            }
+            hi = hi.min(exit * WIDEN);
+            t[i] = lo;
+            mask |= ((lo <= hi && !outside) as u32) << i;
+        }
+        mask
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::*;
+    use std::arch::x86_64::*;
+
+    /// Note on operand order: `min_ps(a, b)` returns `b` when either is NaN; no NaN can occur
+    /// here (finite origins, finite reciprocals, boxes finite or at +infinity), so these match
+    /// `f32::min`/`max` exactly.
+    pub struct Sse2;
+    impl BoxTest for Sse2 {
+        #[inline(always)]
+        fn hits(n: &WideNode, r: &BoxRay, tnear: f32, tfar: f32, t: &mut [f32; WIDTH]) -> u32 {
+            // SAFETY: SSE2 is part of x86_64; loads stay inside the node's arrays.
+            unsafe {
+                let mut mask = 0;
+                for half in 0..2 {
+                    let o = half * 4;
+                    let mut lo = _mm_set1_ps(tnear);
+                    let mut exit = _mm_set1_ps(f32::INFINITY);
+                    let mut outside = _mm_setzero_ps();
+                    for k in 0..3 {
+                        let ok = _mm_set1_ps(r.org[k]);
+                        let (mn, mx) = (
+                            _mm_loadu_ps(n.min[k].as_ptr().add(o)),
+                            _mm_loadu_ps(n.max[k].as_ptr().add(o)),
+                        );
+                        if r.parallel & (1 << k) != 0 {
+                            outside = _mm_or_ps(
+                                outside,
+                                _mm_or_ps(_mm_cmplt_ps(ok, mn), _mm_cmpgt_ps(ok, mx)),
+                            );
+                            continue;
+                        }
+                        let ik = _mm_set1_ps(r.inv[k]);
+                        let a = _mm_mul_ps(_mm_sub_ps(mn, ok), ik);
+                        let b = _mm_mul_ps(_mm_sub_ps(mx, ok), ik);
+                        lo = _mm_max_ps(lo, _mm_min_ps(a, b));
+                        exit = _mm_min_ps(exit, _mm_max_ps(a, b));
+                    }
+                    let hi = _mm_min_ps(_mm_set1_ps(tfar), _mm_mul_ps(exit, _mm_set1_ps(WIDEN)));
+                    _mm_storeu_ps(t.as_mut_ptr().add(o), lo);
+                    mask |=
+                        (_mm_movemask_ps(_mm_andnot_ps(outside, _mm_cmple_ps(lo, hi))) as u32) << o;
+                }
+                mask
+            }
+        }
+    }
+
+    pub struct Avx2;
+    impl BoxTest for Avx2 {
+        #[inline(always)]
+        fn hits(n: &WideNode, r: &BoxRay, tnear: f32, tfar: f32, t: &mut [f32; WIDTH]) -> u32 {
+            // SAFETY: only reached through `*_avx2` entry points, which require AVX2; the node
+            // is 32-byte aligned and each array holds exactly eight floats.
+            unsafe {
+                let mut lo = _mm256_set1_ps(tnear);
+                let mut exit = _mm256_set1_ps(f32::INFINITY);
+                let mut outside = _mm256_setzero_ps();
+                for k in 0..3 {
+                    let ok = _mm256_set1_ps(r.org[k]);
+                    let (mn, mx) = (
+                        _mm256_load_ps(n.min[k].as_ptr()),
+                        _mm256_load_ps(n.max[k].as_ptr()),
+                    );
+                    if r.parallel & (1 << k) != 0 {
+                        outside = _mm256_or_ps(
+                            outside,
+                            _mm256_or_ps(
+                                _mm256_cmp_ps::<_CMP_LT_OQ>(ok, mn),
+                                _mm256_cmp_ps::<_CMP_GT_OQ>(ok, mx),
+                            ),
+                        );
+                        continue;
+                    }
+                    let ik = _mm256_set1_ps(r.inv[k]);
+                    let a = _mm256_mul_ps(_mm256_sub_ps(mn, ok), ik);
+                    let b = _mm256_mul_ps(_mm256_sub_ps(mx, ok), ik);
+                    lo = _mm256_max_ps(lo, _mm256_min_ps(a, b));
+                    exit = _mm256_min_ps(exit, _mm256_max_ps(a, b));
+                }
+                let hi = _mm256_min_ps(
+                    _mm256_set1_ps(tfar),
+                    _mm256_mul_ps(exit, _mm256_set1_ps(WIDEN)),
+                );
+                _mm256_storeu_ps(t.as_mut_ptr(), lo);
+                _mm256_movemask_ps(_mm256_andnot_ps(
+                    outside,
+                    _mm256_cmp_ps::<_CMP_LE_OQ>(lo, hi),
+                )) as u32
+            }
+        }
+
+        #[inline(always)]
+        fn leaf_closest(
+            b: &TriBlock,
+            count: usize,
+            r: &RayPre,
+            tnear: f32,
+            hit: &mut ObjHit,
+        ) -> bool {
+            // SAFETY: as for `hits`.
+            let Some(l) = (unsafe { woop8(b, count, r, tnear, hit.t) }) else {
+                return scalar_leaf_closest(b, count, r, tnear, hit);
+            };
+            if l.mask == 0 {
+                return false;
+            }
+            // Nearest lane; on equal distances the lowest lane, as the scalar loop keeps.
+            let mut best = l.mask.trailing_zeros() as usize;
+            let mut m = l.mask & (l.mask - 1);
+            while m != 0 {
+                let i = m.trailing_zeros() as usize;
+                m &= m - 1;
+                if l.t[i] < l.t[best] {
+                    best = i;
+                }
+            }
+            *hit = ObjHit {
+                t: l.t[best],
+                u: l.u[best],
+                v: l.v[best],
+                prim: b.prim[best],
+            };
+            true
+        }
+
+        #[inline(always)]
+        fn leaf_any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+            // SAFETY: as for `hits`.
+            match unsafe { woop8(b, count, r, tnear, tfar) } {
+                Some(l) => l.mask != 0,
+                None => (0..count).any(|lane| {
+                    let [a, bb, c] = b.triangle(lane);
+                    intersect_triangle(r, a, bb, c, tnear, tfar).is_some()
+                }),
+            }
+        }
+    }
+
+    pub struct Lanes {
+        pub mask: u32,
+        pub t: [f32; WIDTH],
+        pub u: [f32; WIDTH],
+        pub v: [f32; WIDTH],
+    }
+
+    /// The watertight test (`geometry::triangle`) on eight triangles at once, with the same
+    /// operations in the same order per lane. Returns `None` when an edge function of a live
+    /// lane is exactly zero: the scalar test then re-evaluates in double precision.
+    #[inline(always)]
+    unsafe fn woop8(
+        b: &TriBlock,
+        count: usize,
+        r: &RayPre,
+        tnear: f32,
+        tfar: f32,
+    ) -> Option<Lanes> {
+        let [kx, ky, kz] = [r.k[0] as usize, r.k[1] as usize, r.k[2] as usize];
+        let o = r.org.to_array();
+        let live = _mm256_castsi256_ps(_mm256_cmpgt_epi32(
+            _mm256_set1_epi32(count as i32),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        ));
+        let (sx, sy, sz) = (
+            _mm256_set1_ps(r.s.x),
+            _mm256_set1_ps(r.s.y),
+            _mm256_set1_ps(r.s.z),
+        );
+        // Closures would not inherit AVX2 from the caller and would leave the intrinsics as
+        // calls; macros inline them. Sheared, translated vertex `vi`: (x, y) and unscaled z.
+        macro_rules! vert {
+            ($vi:expr) => {{
+                let x = _mm256_sub_ps(_mm256_load_ps(b.v[$vi][kx].as_ptr()), _mm256_set1_ps(o[kx]));
+                let y = _mm256_sub_ps(_mm256_load_ps(b.v[$vi][ky].as_ptr()), _mm256_set1_ps(o[ky]));
+                let z = _mm256_sub_ps(_mm256_load_ps(b.v[$vi][kz].as_ptr()), _mm256_set1_ps(o[kz]));
+                (
+                    _mm256_sub_ps(x, _mm256_mul_ps(sx, z)),
+                    _mm256_sub_ps(y, _mm256_mul_ps(sy, z)),
+                    z,
+                )
+            }};
+        }
+        let (ax, ay, az) = vert!(0);
+        let (bx, by, bz) = vert!(1);
+        let (cx, cy, cz) = vert!(2);
+        let u = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
+        let v = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
+        let w = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
+        let zero = _mm256_setzero_ps();
+        macro_rules! cmp3 {
+            ($op:ident) => {
+                _mm256_or_ps(
+                    _mm256_or_ps(_mm256_cmp_ps::<$op>(u, zero), _mm256_cmp_ps::<$op>(v, zero)),
+                    _mm256_cmp_ps::<$op>(w, zero),
+                )
+            };
+        }
+        if _mm256_movemask_ps(_mm256_and_ps(cmp3!(_CMP_EQ_OQ), live)) != 0 {
+            return None;
+        }
+        let neg = cmp3!(_CMP_LT_OQ);
+        let pos = cmp3!(_CMP_GT_OQ);
+        let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
+        let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
+        let det_ok = _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_NEQ_OQ>(det, zero),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(abs, _mm256_set1_ps(f32::INFINITY)),
+        );
+        let inv = _mm256_div_ps(_mm256_set1_ps(1.0), det);
+        let t = _mm256_mul_ps(
+            _mm256_add_ps(
+                _mm256_add_ps(
+                    _mm256_mul_ps(u, _mm256_mul_ps(sz, az)),
+                    _mm256_mul_ps(v, _mm256_mul_ps(sz, bz)),
+                ),
+                _mm256_mul_ps(w, _mm256_mul_ps(sz, cz)),
+            ),
+            inv,
+        );
+        let in_range = _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(tnear)),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(tfar)),
+        );
+        let ok = _mm256_and_ps(
+            _mm256_and_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), det_ok), in_range),
+            live,
+        );
+        let mut l = Lanes {
+            mask: _mm256_movemask_ps(ok) as u32,
+            t: [0.0; WIDTH],
+            u: [0.0; WIDTH],
+            v: [0.0; WIDTH],
+        };
+        _mm256_storeu_ps(l.t.as_mut_ptr(), t);
+        _mm256_storeu_ps(l.u.as_mut_ptr(), _mm256_mul_ps(v, inv));
+        _mm256_storeu_ps(l.v.as_mut_ptr(), _mm256_mul_ps(w, inv));
+        Some(l)
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn closest_avx2(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+        closest_with::<Avx2>(w, r, tnear, hit)
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn any_avx2(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+        any_with::<Avx2>(w, r, tnear, tfar)
+    }
+}
+
+/// Closest hit with `tnear < t < hit.t`; updates `hit` and returns whether one was found.
+pub fn closest(isa: Isa, w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Isa::Avx2` is only chosen when the CPU supports AVX2.
+        Isa::Avx2 => unsafe { x86::closest_avx2(w, r, tnear, hit) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Sse2 => closest_with::<x86::Sse2>(w, r, tnear, hit),
+        _ => closest_with::<Scalar>(w, r, tnear, hit),
+    }
+}
+
+/// Whether anything lies in `(tnear, tfar)`; stops at the first hit.
+pub fn any(isa: Isa, w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Isa::Avx2 => unsafe { x86::any_avx2(w, r, tnear, tfar) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Sse2 => any_with::<x86::Sse2>(w, r, tnear, tfar),
+        _ => any_with::<Scalar>(w, r, tnear, tfar),
+    }
+}
+
+#[inline(always)]
+fn box_ray(r: &RayPre) -> BoxRay {
+    BoxRay {
+        org: r.org.to_array(),
+        inv: r.inv_dir.to_array(),
+        parallel: r.parallel,
+    }
+}
+
+/// Pushes the hit children of `n` so that the nearest ends on top.
+#[inline(always)]
+fn push_ordered(
+    n: &WideNode,
+    mask: u32,
+    t: &[f32; WIDTH],
+    stack: &mut [MaybeUninit<(u32, f32)>],
+    sp: &mut usize,
+) {
+    // Insertion sort of the (at most eight) hits by entry distance, farthest first; ties keep
+    // lane order, identically on every instruction set.
+    let mut order = [(0u32, 0f32); WIDTH];
+    let mut k = 0;
+    let mut m = mask;
+    while m != 0 {
+        let i = m.trailing_zeros() as usize;
+        m &= m - 1;
+        let e = (n.child[i], t[i]);
+        let mut j = k;
+        while j > 0 && order[j - 1].1 < e.1 {
+            order[j] = order[j - 1];
+            j -= 1;
+        }
+        order[j] = e;
+        k += 1;
+    }
+    for (slot, e) in stack[*sp..*sp + k].iter_mut().zip(&order[..k]) {
+        slot.write(*e);
+    }
+    *sp += k;
+}
+
+#[inline(always)]
+fn closest_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+    if w.root == EMPTY {
+        return false;
+    }
+    let br = box_ray(r);
+    // Not zero-filled: a few kilobytes per ray would cost more than the traversal of a small
+    // mesh. Only entries below `sp` are ever read.
+    let mut stack = [MaybeUninit::<(u32, f32)>::uninit(); STACK];
+    stack[0].write((w.root, tnear));
+    let mut sp = 1;
+    let mut found = false;
+    let mut t = [0f32; WIDTH];
+    while sp > 0 {
+        sp -= 1;
+        // SAFETY: entries below `sp` were written by the push above or `push_ordered`.
+        let (node, entry) = unsafe { stack[sp].assume_init() };
+        if entry > hit.t {
+            continue; // a closer hit was found since this entry was pushed
+        }
+        if is_leaf(node) {
+            let (block, count) = leaf_range(node);
+            found |= B::leaf_closest(&w.blocks[block], count, r, tnear, hit);
+            continue;
+        }
+        let n = &w.nodes[node as usize];
+        let mask = B::hits(n, &br, tnear, hit.t.min(f32::MAX), &mut t);
+        push_ordered(n, mask, &t, &mut stack, &mut sp);
+    }
+    found
+}
+
+#[inline(always)]
+fn any_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+    if w.root == EMPTY {
+        return false;
+    }
+    let br = box_ray(r);
+    let mut stack = [MaybeUninit::<u32>::uninit(); STACK];
+    stack[0].write(w.root);
+    let mut sp = 1;
+    let mut t = [0f32; WIDTH];
+    while sp > 0 {
+        sp -= 1;
+        // SAFETY: entries below `sp` were written.
+        let node = unsafe { stack[sp].assume_init() };
+        if is_leaf(node) {
+            let (block, count) = leaf_range(node);
+            if B::leaf_any(&w.blocks[block], count, r, tnear, tfar) {
+                return true;
+            }
+            continue;
+        }
+        let n = &w.nodes[node as usize];
+        // Shadow rays want any occluder, not the nearest: skip the sorting.
+        let mut m = B::hits(n, &br, tnear, tfar.min(f32::MAX), &mut t);
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            stack[sp].write(n.child[i]);
+            sp += 1;
+        }
+    }
+    false
+}
