@@ -124,14 +124,9 @@ impl Accel for Bvh {
     }
 
     fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Box<dyn Accel> {
-        let mut b = Bvh {
-            nodes: self.nodes.clone(),
-            prims: self.prims.clone(),
-            wide: WideBvh::default(),
-            isa: self.isa,
-        };
+        let mut b = self.clone();
         ctx.pool.install(|| b.refit(mesh));
-        b.wide = WideBvh::collapse(&b.nodes, &b.prims, mesh);
+        b.wide.refit(&b.nodes, mesh);
         Box::new(b)
     }
 

@@ -110,6 +110,11 @@ pub struct WideBvh {
     pub nodes: Vec<WideNode>,
     pub root: u32,
     pub blocks: Vec<TriBlock>,
+    /// The binary node behind each lane (`EMPTY` for empty lanes), so a refit of the binary
+    /// tree carries over by copying boxes instead of collapsing again.
+    src: Vec<[u32; WIDTH]>,
+    /// Triangle count of each block.
+    counts: Vec<u8>,
 }
 
 impl WideBvh {
@@ -120,7 +125,9 @@ impl WideBvh {
         let mut w = WideBvh {
             nodes: Vec::with_capacity(bin.len() / 4 + 1),
             root: EMPTY,
-            blocks: Vec::new(),
+            blocks: Vec::with_capacity(bin.len() / 2 + 1),
+            src: Vec::with_capacity(bin.len() / 4 + 1),
+            counts: Vec::with_capacity(bin.len() / 2 + 1),
         };
         if prims.is_empty() {
             return w;
@@ -140,6 +147,7 @@ impl WideBvh {
             "builders make leaves of at most {WIDTH} triangles"
         );
         self.blocks.push(TriBlock::new(range, mesh));
+        self.counts.push(range.len() as u8);
         leaf_ref(self.blocks.len() as u32 - 1, n.count())
     }
 
@@ -147,37 +155,68 @@ impl WideBvh {
     fn open(&mut self, bin: &[Node], i: usize, prims: &[u32], mesh: &TriangleMesh) -> u32 {
         let at = self.nodes.len();
         self.nodes.push(WideNode::EMPTY_NODE);
-        let mut kids: Vec<usize> = vec![bin[i].offset as usize, bin[i].offset as usize + 1];
-        while kids.len() < WIDTH {
-            let best = kids
-                .iter()
-                .enumerate()
-                .filter(|(_, &k)| !bin[k].is_leaf())
-                .max_by(|a, b| {
-                    bin[*a.1]
-                        .bounds()
-                        .area()
-                        .total_cmp(&bin[*b.1].bounds().area())
-                });
-            let Some((slot, &k)) = best else { break };
-            kids.swap_remove(slot);
-            kids.push(bin[k].offset as usize);
-            kids.push(bin[k].offset as usize + 1);
+        self.src.push([EMPTY; WIDTH]);
+        let mut kids = [0usize; WIDTH];
+        kids[0] = bin[i].offset as usize;
+        kids[1] = kids[0] + 1;
+        let mut n = 2;
+        while n < WIDTH {
+            // Open the inner child of largest surface area.
+            let mut best: Option<(usize, f32)> = None;
+            for (slot, &k) in kids[..n].iter().enumerate() {
+                let area = bin[k].bounds().area();
+                if !bin[k].is_leaf() && best.is_none_or(|b| area > b.1) {
+                    best = Some((slot, area));
+                }
+            }
+            let Some((slot, _)) = best else { break };
+            let k = kids[slot];
+            kids[slot] = bin[k].offset as usize;
+            kids[n] = bin[k].offset as usize + 1;
+            n += 1;
         }
-        for (lane, &k) in kids.iter().enumerate() {
-            let n = &bin[k];
-            let r = if n.is_leaf() {
-                self.leaf(n, prims, mesh)
+        for (lane, &k) in kids[..n].iter().enumerate() {
+            let node = &bin[k];
+            let r = if node.is_leaf() {
+                self.leaf(node, prims, mesh)
             } else {
                 self.open(bin, k, prims, mesh)
             };
-            self.nodes[at].set(lane, n.bounds(), r);
+            self.nodes[at].set(lane, node.bounds(), r);
+            self.src[at][lane] = k as u32;
         }
         at as u32
+    }
+
+    /// Carries a refit of the binary tree over: boxes from the lanes' binary nodes, and the
+    /// moved vertices into the triangle blocks. O(n), no allocation.
+    pub fn refit(&mut self, bin: &[Node], mesh: &TriangleMesh) {
+        for (node, src) in self.nodes.iter_mut().zip(&self.src) {
+            for (lane, &k) in src.iter().enumerate() {
+                if k != EMPTY {
+                    let b = bin[k as usize].bounds();
+                    for a in 0..3 {
+                        node.min[a][lane] = b.min[a];
+                        node.max[a][lane] = b.max[a];
+                    }
+                }
+            }
+        }
+        for (block, &count) in self.blocks.iter_mut().zip(&self.counts) {
+            for lane in 0..count as usize {
+                for (vi, vert) in mesh.triangle(block.prim[lane]).iter().enumerate() {
+                    for a in 0..3 {
+                        block.v[vi][a][lane] = vert[a];
+                    }
+                }
+            }
+        }
     }
 
     pub fn memory_bytes(&self) -> usize {
         self.nodes.capacity() * std::mem::size_of::<WideNode>()
             + self.blocks.capacity() * std::mem::size_of::<TriBlock>()
+            + self.src.capacity() * std::mem::size_of::<[u32; WIDTH]>()
+            + self.counts.capacity()
     }
 }

@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Benchmark rtanim against Intel Embree 3 on the same rays: bench/embree_vs_rtanim.c.
+#
+# Usage: scripts/bench-embree.sh [--quick] [extra args for the bench program]
+#   --quick   3 runs, 256x256 image, 4 bunny copies: under a minute on the 2-core machines
+#   extra     passed on, e.g. --runs 9, --only bunny,tiled, --robust, --verbose, --ppm DIR
+#             (bench/README.md lists them)
+#
+# Installs Debian's libembree-dev (Embree 3.13.5) when /usr/include/embree3/rtcore.h is missing
+# (needs root, as on the project machines), builds the release library, compiles the bench
+# against target/release/librtanim.a, finds the meshes with scripts/scenes.sh and runs it.
+# The Markdown tables go to stdout and to target/bench/embree-vs-rtanim[-quick].md; progress
+# goes to stderr. A benchmark, never a test: it exits non-zero only if something fails to
+# build or run, never because of a timing.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+log() { printf 'bench-embree.sh: %s\n' "$*" >&2; }
+
+need_apt=()
+[[ -f /usr/include/embree3/rtcore.h ]] || need_apt+=(libembree-dev)
+command -v cc >/dev/null || need_apt+=(gcc)
+if [[ ${#need_apt[@]} -gt 0 ]]; then
+    if [[ $(id -u) -ne 0 ]]; then
+        log "error: ${need_apt[*]} missing and not root; install them (apt-get install -y ${need_apt[*]})"
+        exit 1
+    fi
+    log "installing ${need_apt[*]}"
+    apt-get update >&2
+    DEBIAN_FRONTEND=noninteractive apt-get install -y "${need_apt[@]}" >&2
+fi
+
+log "building the release library"
+cargo build --release >&2
+
+mkdir -p target/bench
+bin=target/bench/embree_vs_rtanim
+# x86-64-v2 only: nothing here may assume AVX; Embree picks its own ISA at run time.
+cc -std=c11 -O3 -march=x86-64-v2 -Wall -Wextra -I include bench/embree_vs_rtanim.c \
+    target/release/librtanim.a -lembree3 -lpthread -ldl -lm -o "$bin"
+
+scenes=$(scripts/scenes.sh)
+
+out=target/bench/embree-vs-rtanim.md
+for a in "$@"; do [[ $a == --quick ]] && out=target/bench/embree-vs-rtanim-quick.md; done
+
+log "running $bin --scenes $scenes $* (load average now: $(cut -d' ' -f1-3 /proc/loadavg))"
+start=$(date +%s)
+"$bin" --scenes "$scenes" "$@" | tee "$out.part"
+mv -f -- "$out.part" "$out"
+log "done in $(( $(date +%s) - start )) s (load average now: $(cut -d' ' -f1-3 /proc/loadavg)); tables in $out"
