@@ -303,26 +303,8 @@ fn every_builder_matches_brute_force_on_the_bunny() {
         (RTA_BUILD_MORTON, "morton"),
     ] {
         let ctx = Ctx::new(2);
-        let mut id = RTA_INVALID_ID;
-        unsafe {
-            ctx.ok(
-                rta_begin_object(ctx.0, RTA_ACCEL_BVH, RTA_MOTION_STATIC, &mut id),
-                "begin",
-            );
-            // Chosen while the object is open: applies at end_object.
-            ctx.ok(rta_object_set_build(ctx.0, id, build), "set_build");
-            ctx.ok(
-                rta_push_triangles(
-                    ctx.0,
-                    mesh.vertices.as_ptr() as *const f32,
-                    mesh.vertices.len() as u32,
-                    mesh.triangles.as_ptr() as *const u32,
-                    mesh.triangles.len() as u32,
-                ),
-                "push",
-            );
-            ctx.ok(rta_end_object(ctx.0), "end_object");
-        }
+        // Chosen while the object is open: applies at end_object.
+        let id = ctx.add_mesh_built(RTA_ACCEL_BVH, RTA_MOTION_STATIC, build, &mesh);
         let s = stats(&ctx, id);
         assert_eq!(
             (s.build, s.accel, s.triangles as usize),
