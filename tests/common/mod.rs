@@ -455,12 +455,24 @@ impl Ctx {
     }
 
     pub fn add_mesh(&self, accel: RtaAccel, motion: RtaMotion, mesh: &MeshData) -> RtaObjectId {
+        self.add_mesh_built(accel, motion, RTA_BUILD_DEFAULT, mesh)
+    }
+
+    /// As `add_mesh`, with the builder chosen while the object is open.
+    pub fn add_mesh_built(
+        &self,
+        accel: RtaAccel,
+        motion: RtaMotion,
+        build: RtaBuild,
+        mesh: &MeshData,
+    ) -> RtaObjectId {
         let mut id = RTA_INVALID_ID;
         unsafe {
             self.ok(
                 rta_begin_object(self.0, accel, motion, &mut id),
                 "begin_object",
             );
+            self.ok(rta_object_set_build(self.0, id, build), "object_set_build");
             self.ok(
                 rta_push_triangles(
                     self.0,
