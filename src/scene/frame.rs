@@ -46,8 +46,13 @@ impl FrameInstance {
         }
     }
 
+    /// World box of the instance, padded by a few ulps of its coordinates: the transformed
+    /// corners are rounded, and a box tighter than the object-space test would cull rays that
+    /// graze the instance at its corners.
     fn world_bounds(&self) -> Aabb {
-        self.geom.accel.bounds().transformed(&self.to_world)
+        let b = self.geom.accel.bounds().transformed(&self.to_world);
+        let pad = b.min.abs().max(b.max.abs()) * (8.0 * f32::EPSILON);
+        Aabb::new(b.min - pad, b.max + pad)
     }
 }
 

@@ -67,13 +67,18 @@ impl Node {
     /// watertightness at the edges of flat or axis-aligned geometry.
     #[inline]
     pub fn hit(&self, r: &RayPre, tnear: f32, tfar: f32) -> Option<f32> {
+        // Finite bounds for the comparisons (empty slots and infinite intervals).
+        let (tnear, tfar) = (tnear.max(-f32::MAX), tfar.min(f32::MAX));
         const WIDEN: f32 =
             1.0 + 2.0 * (3.0 * f32::EPSILON * 0.5) / (1.0 - 3.0 * f32::EPSILON * 0.5);
         if r.parallel == 0 {
             let t0 = (self.min - r.org) * r.inv_dir;
             let t1 = (self.max - r.org) * r.inv_dir;
             let tmin = t0.min(t1).max_element().max(tnear);
-            let tmax = (t0.max(t1).min_element() * WIDEN).min(tfar);
+            let exit = t0.max(t1).min_element();
+            // Widen away from zero: a negative exit (box behind the origin, tnear < 0) must
+            // grow too, or flat boxes behind the origin are culled.
+            let tmax = (exit * WIDEN).max(exit * (2.0 - WIDEN)).min(tfar);
             return (tmin <= tmax).then_some(tmin);
         }
         // Axis-parallel ray: parallel axes by containment (see `RayPre::parallel`).
@@ -90,7 +95,7 @@ impl Node {
             lo = lo.max(a.min(b));
             exit = exit.min(a.max(b));
         }
-        let hi = (exit * WIDEN).min(tfar);
+        let hi = (exit * WIDEN).max(exit * (2.0 - WIDEN)).min(tfar);
         (lo <= hi).then_some(lo)
     }
 }

@@ -11,7 +11,8 @@ use crate::accel::ObjHit;
 use crate::geometry::intersect_triangle;
 use crate::math::RayPre;
 
-/// Box exits are widened by `1 + 2 gamma(3)` (Ize 2013), as in the binary traversal.
+/// Box exits are widened by `1 + 2 gamma(3)` (Ize 2013) away from zero, as in the binary
+/// traversal.
 const WIDEN: f32 = 1.0 + 2.0 * (3.0 * f32::EPSILON * 0.5) / (1.0 - 3.0 * f32::EPSILON * 0.5);
 /// Deep enough for any tree the builders make (depth <= 97 binary levels) with up to seven
 /// entries pushed per wide level.
@@ -70,8 +71,8 @@ struct BoxRay {
 }
 
 /// Entry distances of the eight children into `t` and a bit mask of those hit within
-/// `(tnear, tfar)`. `tfar` must be finite (callers clamp it to `f32::MAX`): empty slots enter
-/// at +infinity and must compare as missed.
+/// `(tnear, tfar)`. Both must be finite (callers clamp them to `+-f32::MAX`): empty slots sit
+/// at +infinity and must compare as missed whatever the ray's direction.
 trait BoxTest {
     fn hits(n: &WideNode, r: &BoxRay, tnear: f32, tfar: f32, t: &mut [f32; WIDTH]) -> u32;
 
@@ -84,10 +85,12 @@ trait BoxTest {
 
     #[inline(always)]
     fn leaf_any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
-        (0..count).any(|lane| {
-            let [a, bb, c] = b.triangle(lane);
-            intersect_triangle(r, a, bb, c, tnear, tfar).is_some()
-        })
+        (0..count)
+            .filter(|&l| b.degenerate & (1 << l) == 0)
+            .any(|lane| {
+                let [a, bb, c] = b.triangle(lane);
+                intersect_triangle(r, a, bb, c, tnear, tfar).is_some()
+            })
     }
 }
 
@@ -100,7 +103,7 @@ fn scalar_leaf_closest(
     hit: &mut ObjHit,
 ) -> bool {
     let mut found = false;
-    for lane in 0..count {
+    for lane in (0..count).filter(|&l| b.degenerate & (1 << l) == 0) {
         let [a, bb, c] = b.triangle(lane);
         if let Some(h) = intersect_triangle(r, a, bb, c, tnear, hit.t) {
             *hit = ObjHit {
@@ -136,7 +139,7 @@ impl BoxTest for Scalar {
                 lo = lo.max(a.min(b));
                 exit = exit.min(a.max(b));
             }
-            hi = hi.min(exit * WIDEN);
+            hi = hi.min((exit * WIDEN).max(exit * (2.0 - WIDEN)));
             t[i] = lo;
             mask |= ((lo <= hi && !outside) as u32) << i;
         }
@@ -183,7 +186,11 @@ mod x86 {
                         lo = _mm_max_ps(lo, _mm_min_ps(a, b));
                         exit = _mm_min_ps(exit, _mm_max_ps(a, b));
                     }
-                    let hi = _mm_min_ps(_mm_set1_ps(tfar), _mm_mul_ps(exit, _mm_set1_ps(WIDEN)));
+                    let wide = _mm_max_ps(
+                        _mm_mul_ps(exit, _mm_set1_ps(WIDEN)),
+                        _mm_mul_ps(exit, _mm_set1_ps(2.0 - WIDEN)),
+                    );
+                    let hi = _mm_min_ps(_mm_set1_ps(tfar), wide);
                     _mm_storeu_ps(t.as_mut_ptr().add(o), lo);
                     mask |=
                         (_mm_movemask_ps(_mm_andnot_ps(outside, _mm_cmple_ps(lo, hi))) as u32) << o;
@@ -227,7 +234,10 @@ mod x86 {
                 }
                 let hi = _mm256_min_ps(
                     _mm256_set1_ps(tfar),
-                    _mm256_mul_ps(exit, _mm256_set1_ps(WIDEN)),
+                    _mm256_max_ps(
+                        _mm256_mul_ps(exit, _mm256_set1_ps(WIDEN)),
+                        _mm256_mul_ps(exit, _mm256_set1_ps(2.0 - WIDEN)),
+                    ),
                 );
                 _mm256_storeu_ps(t.as_mut_ptr(), lo);
                 _mm256_movemask_ps(_mm256_andnot_ps(
@@ -276,10 +286,12 @@ mod x86 {
             // SAFETY: as for `hits`.
             match unsafe { woop8(b, count, r, tnear, tfar) } {
                 Some(l) => l.mask != 0,
-                None => (0..count).any(|lane| {
-                    let [a, bb, c] = b.triangle(lane);
-                    intersect_triangle(r, a, bb, c, tnear, tfar).is_some()
-                }),
+                None => (0..count)
+                    .filter(|&l| b.degenerate & (1 << l) == 0)
+                    .any(|lane| {
+                        let [a, bb, c] = b.triangle(lane);
+                        intersect_triangle(r, a, bb, c, tnear, tfar).is_some()
+                    }),
             }
         }
     }
@@ -304,9 +316,17 @@ mod x86 {
     ) -> Option<Lanes> {
         let [kx, ky, kz] = [r.k[0] as usize, r.k[1] as usize, r.k[2] as usize];
         let o = r.org.to_array();
-        let live = _mm256_castsi256_ps(_mm256_cmpgt_epi32(
-            _mm256_set1_epi32(count as i32),
-            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        // Lanes below `count` that are not degenerate.
+        let lanes = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+        let live = _mm256_castsi256_ps(_mm256_and_si256(
+            _mm256_cmpgt_epi32(
+                _mm256_set1_epi32(count as i32),
+                _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+            ),
+            _mm256_cmpeq_epi32(
+                _mm256_and_si256(_mm256_set1_epi32(b.degenerate as i32), lanes),
+                _mm256_setzero_si256(),
+            ),
         ));
         let (sx, sy, sz) = (
             _mm256_set1_ps(r.s.x),
@@ -486,7 +506,7 @@ fn closest_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHi
             continue;
         }
         let n = &w.nodes[node as usize];
-        let mask = B::hits(n, &br, tnear, hit.t.min(f32::MAX), &mut t);
+        let mask = B::hits(n, &br, tnear.max(-f32::MAX), hit.t.min(f32::MAX), &mut t);
         push_ordered(n, mask, &t, &mut stack, &mut sp);
     }
     found
@@ -515,7 +535,7 @@ fn any_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool 
         }
         let n = &w.nodes[node as usize];
         // Shadow rays want any occluder, not the nearest: skip the sorting.
-        let mut m = B::hits(n, &br, tnear, tfar.min(f32::MAX), &mut t);
+        let mut m = B::hits(n, &br, tnear.max(-f32::MAX), tfar.min(f32::MAX), &mut t);
         while m != 0 {
             let i = m.trailing_zeros() as usize;
             m &= m - 1;

@@ -70,6 +70,16 @@ impl WideNode {
 pub struct TriBlock {
     pub v: [[[f32; WIDTH]; 3]; 3],
     pub prim: [u32; WIDTH],
+    /// Bit per lane: the triangle has zero area (its edges' cross product is exactly zero in
+    /// double precision). Such triangles are never hit, even where rounding in the single
+    /// precision test would find a non-zero determinant.
+    pub degenerate: u8,
+}
+
+/// Whether a triangle has exactly zero area in double precision.
+fn is_degenerate(t: &[Vec3; 3]) -> bool {
+    let [a, b, c] = t.map(|p| p.as_dvec3());
+    (b - a).cross(c - a) == glam::DVec3::ZERO
 }
 
 impl TriBlock {
@@ -77,9 +87,12 @@ impl TriBlock {
         let mut b = TriBlock {
             v: [[[0.0; WIDTH]; 3]; 3],
             prim: [u32::MAX; WIDTH],
+            degenerate: 0,
         };
         for (lane, &p) in prims.iter().enumerate() {
-            for (vi, vert) in mesh.triangle(p).iter().enumerate() {
+            let tri = mesh.triangle(p);
+            b.degenerate |= (is_degenerate(&tri) as u8) << lane;
+            for (vi, vert) in tri.iter().enumerate() {
                 for k in 0..3 {
                     b.v[vi][k][lane] = vert[k];
                 }
@@ -203,8 +216,11 @@ impl WideBvh {
             }
         }
         for (block, &count) in self.blocks.iter_mut().zip(&self.counts) {
+            block.degenerate = 0;
             for lane in 0..count as usize {
-                for (vi, vert) in mesh.triangle(block.prim[lane]).iter().enumerate() {
+                let tri = mesh.triangle(block.prim[lane]);
+                block.degenerate |= (is_degenerate(&tri) as u8) << lane;
+                for (vi, vert) in tri.iter().enumerate() {
                     for a in 0..3 {
                         block.v[vi][a][lane] = vert[a];
                     }
