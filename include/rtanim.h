@@ -14,13 +14,6 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define WIDTH 8
-
-/*
- Child slot of a wide node: an inner node index, a leaf, or empty.
- */
-#define EMPTY UINT32_MAX
-
 /*
  The id no object or instance has; reported in hits that miss.
  */
@@ -47,12 +40,6 @@
 #define RTA_VERSION_MINOR 1
 
 #define RTA_VERSION_PATCH 0
-
-/*
- Default growth of the SAH cost, relative to the last build, past which `RefitOrRebuild`
- rebuilds.
- */
-#define DEFAULT_REBUILD_THRESHOLD 1.5
 
 /*
  Outcome of a C API call.

@@ -25,3 +25,27 @@ fn header_is_current() {
         "include/rtanim.h is stale: regenerate it with `RTANIM_BLESS=1 cargo test --test header` and commit it"
     );
 }
+
+/// Only the C API's names reach the header: internal Rust constants must not leak as macros
+/// that would clash in users' code (as `WIDTH` once did with a C example).
+#[test]
+fn header_exports_only_prefixed_names() {
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("include/rtanim.h"))
+            .unwrap();
+    for line in text.lines() {
+        let name = if let Some(rest) = line.strip_prefix("#define ") {
+            rest.split_whitespace().next()
+        } else if line.starts_with("typedef") {
+            line.trim_end_matches(';').split_whitespace().last()
+        } else {
+            None
+        };
+        if let Some(n) = name.filter(|n| !n.is_empty() && *n != "{" && *n != "RTANIM_H") {
+            assert!(
+                n.starts_with("RTA_") || n.starts_with("Rta"),
+                "unprefixed name in the header: {line}"
+            );
+        }
+    }
+}

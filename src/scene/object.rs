@@ -39,7 +39,7 @@ pub fn build_accel(kind: AccelKind, mesh: &TriangleMesh, ctx: &BuildCtx) -> Resu
 
 /// Default growth of the SAH cost, relative to the last build, past which `RefitOrRebuild`
 /// rebuilds.
-pub const DEFAULT_REBUILD_THRESHOLD: f32 = 1.5;
+pub(crate) const DEFAULT_REBUILD_THRESHOLD: f32 = 1.5;
 
 /// A background rebuild in flight (asynchronous rebuild): the result appears in `done`.
 pub(crate) struct AsyncJob {

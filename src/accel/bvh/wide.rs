@@ -8,10 +8,10 @@ use super::node::Node;
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, Vec3};
 
-pub const WIDTH: usize = 8;
+pub(crate) const WIDTH: usize = 8;
 
 /// Child slot of a wide node: an inner node index, a leaf, or empty.
-pub const EMPTY: u32 = u32::MAX;
+pub(crate) const EMPTY: u32 = u32::MAX;
 const LEAF_BIT: u32 = 1 << 31;
 const COUNT_SHIFT: u32 = 27;
 /// Leaves may reference at most 16 triangles starting below 2^27.
