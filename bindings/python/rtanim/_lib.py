@@ -47,11 +47,25 @@ RTA_MOTION_STATIC = 0
 RTA_MOTION_DEFORMABLE = 1
 RTA_MOTION_DYNAMIC = 2
 
+RTA_BUILD_DEFAULT = 0
+RTA_BUILD_SWEEP_SAH = 1
+RTA_BUILD_BINNED_SAH = 2
+RTA_BUILD_SPATIAL_MEDIAN = 3
+RTA_BUILD_MORTON = 4
+
+RTA_UPDATE_DEFAULT = 0
+RTA_UPDATE_REFIT = 1
+RTA_UPDATE_REBUILD = 2
+RTA_UPDATE_REFIT_OR_REBUILD = 3
+RTA_UPDATE_ASYNC_REBUILD = 4
+
 # ----- types --------------------------------------------------------------------------------------
 
 RtaStatus = c_int  # a C enum: int-sized on every ABI librtanim targets
 RtaAccel = c_uint32
 RtaMotion = c_uint32
+RtaBuild = c_uint32
+RtaUpdate = c_uint32
 RtaObjectId = c_uint32
 RtaInstanceId = c_uint32
 
@@ -122,6 +136,19 @@ class RtaPacketHit(ctypes.Structure):
     ]
 
 
+class RtaObjectStats(ctypes.Structure):
+    _fields_ = [
+        ("accel", RtaAccel),
+        ("build", RtaBuild),
+        ("update", RtaUpdate),
+        ("triangles", c_uint32),
+        ("last_update_ms", ctypes.c_double),
+        ("sah_cost", c_float),
+        ("sah_cost_at_build", c_float),
+        ("memory_bytes", ctypes.c_uint64),
+    ]
+
+
 _ctx_p = POINTER(RtaContext)
 _f32_p = POINTER(c_float)
 _u32_p = POINTER(c_uint32)
@@ -142,6 +169,10 @@ PROTOTYPES = {
     "rta_end_object": (RtaStatus, [_ctx_p]),
     "rta_update_vertices": (RtaStatus, [_ctx_p, RtaObjectId, _f32_p, c_uint32]),
     "rta_delete_object": (RtaStatus, [_ctx_p, RtaObjectId]),
+    "rta_object_set_build": (RtaStatus, [_ctx_p, RtaObjectId, RtaBuild]),
+    "rta_object_set_update": (RtaStatus, [_ctx_p, RtaObjectId, RtaUpdate]),
+    "rta_object_set_rebuild_threshold": (RtaStatus, [_ctx_p, RtaObjectId, c_float]),
+    "rta_object_stats": (RtaStatus, [_ctx_p, RtaObjectId, POINTER(RtaObjectStats)]),
     "rta_load_identity": (RtaStatus, [_ctx_p]),
     "rta_load_matrix": (RtaStatus, [_ctx_p, _f32_p]),
     "rta_mult_matrix": (RtaStatus, [_ctx_p, _f32_p]),
