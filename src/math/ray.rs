@@ -62,8 +62,9 @@ pub struct RayPre {
     pub parallel: u8,
 }
 
-/// Direction components below this are treated as zero by the box tests.
-const TINY: f32 = 1e-30;
+/// Direction components below this (zero or subnormal, whose reciprocal would overflow) are
+/// treated as zero by the box tests.
+const TINY: f32 = f32::MIN_POSITIVE;
 
 /// Reciprocal used for slab tests. A zero component becomes a huge finite value of the same
 /// sign, so no NaN arises; box tests decide such axes by containment (`RayPre::parallel`).

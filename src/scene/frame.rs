@@ -11,7 +11,7 @@ use super::object::ObjectGeom;
 use crate::accel::bvh::{traverse, Bvh};
 use crate::accel::{ObjHit, PacketQuery, NO_PRIM, PACKET_MAX};
 use crate::error::{Error, Result};
-use crate::math::{Aabb, Ray, RayPre, Vec3};
+use crate::math::{Aabb, Ray, RayPre};
 use crate::types::{Hit, InstanceId, ObjectId};
 
 /// One instance as the frame sees it.
@@ -113,7 +113,10 @@ impl Frame {
         // overflow or underflow in single precision and leave no direction.
         let [a, b, c] = fi.geom.mesh.triangle(h.prim).map(|p| p.as_dvec3());
         let n_obj = (b - a).cross(c - a).normalize_or_zero().as_vec3();
-        let normal = Vec3::from(fi.normal_to_world * glam::Vec3A::from(n_obj)).normalize_or_zero();
+        // Also in double precision: a strongly uneven (accepted) scale makes the squared
+        // length of the transformed normal overflow single precision.
+        let m = glam::Mat3::from(fi.normal_to_world).as_dmat3();
+        let normal = (m * n_obj.as_dvec3()).normalize_or_zero().as_vec3();
         Hit {
             t: h.t,
             u: h.u,

@@ -82,14 +82,19 @@ impl Bvh {
     /// SAH cost of the tree under the shared model (sum over nodes of area relative to the
     /// root times node cost).
     pub fn sah_cost(&self) -> f32 {
-        let root = self.nodes[0].bounds().area();
-        if self.is_empty() || root <= 0.0 {
+        // Areas in double precision: boxes of huge objects overflow single precision.
+        let area = |n: &Node| {
+            let e = (n.max - n.min).as_dvec3();
+            2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
+        };
+        let root = area(&self.nodes[0]);
+        if self.is_empty() || !(root > 0.0 && root.is_finite()) {
             return 0.0;
         }
         self.nodes
             .iter()
             .map(|n| {
-                let a = n.bounds().area() / root;
+                let a = (area(n) / root) as f32;
                 if n.is_leaf() {
                     SAH.leaf(a, n.count() as usize)
                 } else {
