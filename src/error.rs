@@ -54,3 +54,33 @@ impl From<std::collections::TryReserveError> for Error {
         Self::out_of_memory(format!("allocation failed: {e}"))
     }
 }
+
+// ----- fallible allocation -----------------------------------------------------------------
+//
+// Every buffer whose size grows with the input (builds, refits, frames) is allocated through
+// these, so that a failed allocation becomes `Status::OutOfMemory` at the entry point instead of
+// aborting the process. Small fixed-size allocations stay infallible.
+
+/// An empty vector with room for exactly `n` elements.
+pub(crate) fn try_vec<T>(n: usize) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n)?;
+    Ok(v)
+}
+
+/// A copy of `s` (exact capacity).
+pub(crate) fn try_copy<T: Clone>(s: &[T]) -> Result<Vec<T>> {
+    let mut v = try_vec(s.len())?;
+    v.extend_from_slice(s);
+    Ok(v)
+}
+
+/// `v.push(x)`, growing the vector fallibly (amortised doubling, as `push`).
+#[inline]
+pub(crate) fn try_push<T>(v: &mut Vec<T>, x: T) -> Result<()> {
+    if v.len() == v.capacity() {
+        v.try_reserve(1)?;
+    }
+    v.push(x);
+    Ok(())
+}

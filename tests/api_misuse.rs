@@ -3999,9 +3999,12 @@ fn oom_end_object() {
         unsafe { rta_end_object(c) },
         "end_object after the failure",
     );
+    // Untransformed (the fixture leaves a rotation current), so that the ray at the grid's
+    // (+x, +y) corner finds its last triangle.
+    ok(c, unsafe { rta_load_identity(c) }, "load_identity");
     instantiate(c, id);
     ok(c, unsafe { rta_end_frame(c) }, "end_frame");
-    let h = trace(c, &[down(-7.99, 9.99)])[0];
+    let h = trace(c, &[down(7.99, 9.99)])[0];
     assert_eq!((h.object_id, h.prim_id), (id, nt - 1), "{h:?}");
 }
 
@@ -4012,6 +4015,8 @@ fn oom_end_frame() {
     let fx = fixture();
     let c = fx.ctx;
     let g = build_object(c, RTA_MOTION_DEFORMABLE, &xyz, &idx);
+    // Untransformed (the fixture leaves a rotation current), under everything else.
+    ok(c, unsafe { rta_load_identity(c) }, "load_identity");
     instantiate(c, g);
     ok(c, unsafe { rta_end_frame(c) }, "end_frame");
     let s = unsafe { rta_update_vertices(c, g, moved.as_ptr(), nv) };
@@ -4062,30 +4067,21 @@ fn allocation_failure_in_instantiate() {
     run_oom_case("instantiate");
 }
 
-// BUG: rta_end_object aborts the process when an allocation fails instead of returning
-// RTA_ERROR_OUT_OF_MEMORY: begin_object, push_triangles of a 300 x 300 grid (90000 vertices,
-// 178802 triangles), then rta_end_object with allocations of 1 MiB or more failing dies with
-// "memory allocation of 2145640 bytes failed" (SIGABRT) in `Arc<[T]>::from(&[T])` for the
-// triangles (src/scene/editor.rs, `Scene::end_object`, `open.triangles.as_slice().into()`);
-// the BVH build's own allocations (`Vec::with_capacity`, `collect`) would abort next. Expected:
-// RTA_ERROR_OUT_OF_MEMORY with a message, the object still open with all its triangles, the
-// committed frame unchanged. Note that `end_object` takes the open object out of the scene
-// before building, so even a build that returned an error would lose it.
+// A build that runs out of memory: the 300 x 300 grid's build needs buffers of several MiB
+// (the triangle list, primitive bounds, references, nodes), and every one is allocated
+// fallibly. Fixed in issue 5; before, rta_end_object aborted (SIGABRT) in
+// `Arc<[T]>::from(&[T])` for the triangles, and took the object out of the scene before
+// building.
 #[test]
-#[ignore = "known bug: builds allocate infallibly, so a failed allocation in end_object aborts (issue 5 follow-up)"]
 fn allocation_failure_in_end_object() {
     run_oom_case("end_object");
 }
 
-// BUG: rta_end_frame aborts the process when an allocation fails instead of returning
-// RTA_ERROR_OUT_OF_MEMORY: a deformable 300 x 300 grid committed, rta_update_vertices of all
-// its 90000 vertices, then rta_end_frame with allocations of 1 MiB or more failing dies with
-// "memory allocation of 1080000 bytes failed" (SIGABRT) in `Vec::clone` of the pending
-// vertices (src/scene/object.rs, `ObjectSlot::next_version`); the refit, the frame's instance
-// list and the top-level build allocate the same way. Expected: RTA_ERROR_OUT_OF_MEMORY with a
-// message, the committed frame unchanged and traceable, the update still pending.
+// An update that runs out of memory: the copy of the grid's 90000 pending vertices, the refit's
+// copy of the tree, the frame's instance list and the top level are all allocated fallibly.
+// Fixed in issue 5; before, rta_end_frame aborted (SIGABRT) in `Vec::clone` of the pending
+// vertices.
 #[test]
-#[ignore = "known bug: updates allocate infallibly, so a failed allocation in end_frame aborts (issue 5 follow-up)"]
 fn allocation_failure_in_end_frame() {
     run_oom_case("end_frame");
 }

@@ -8,6 +8,7 @@ mod sah;
 pub use packet::{PacketQuery, PACKET_MAX};
 pub use sah::{SahCosts, SAH};
 
+use crate::error::Result;
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre};
 
@@ -44,14 +45,14 @@ pub struct BuildCtx<'a> {
 /// The internal engine interface. Engines are immutable once built: an update returns a new
 /// structure, because frames still being traced keep the old one (frame pipelining).
 pub trait Accel: Send + Sync {
-    /// Builds the structure over all triangles of `mesh`.
-    fn build(mesh: &TriangleMesh, ctx: &BuildCtx) -> Self
+    /// Builds the structure over all triangles of `mesh`; fails only with `OutOfMemory`.
+    fn build(mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Self>
     where
         Self: Sized;
 
     /// A structure for `mesh`, which has the connectivity this one was built for and moved
-    /// vertices (refit for a BVH).
-    fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Box<dyn Accel>;
+    /// vertices (refit for a BVH); fails only with `OutOfMemory`, leaving `self` as it was.
+    fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Box<dyn Accel>>;
 
     /// Bounds of everything the structure holds (empty for an empty mesh).
     fn bounds(&self) -> Aabb;

@@ -12,7 +12,7 @@ use super::frame::{Frame, FrameInstance, FrameSource};
 use super::matrix_stack::{check_matrix, MatrixStack};
 use super::object::{build_accel, check_supported, NewVersion, ObjectGeom, ObjectSlot};
 use crate::accel::BuildCtx;
-use crate::error::{Error, Result};
+use crate::error::{try_vec, Error, Result};
 use crate::geometry::TriangleMesh;
 use crate::types::{AccelKind, BuildKind, InstanceId, Motion, ObjectId, UpdateKind, INVALID_ID};
 
@@ -61,6 +61,16 @@ pub struct Scene {
     matrices: MatrixStack,
     frames: FrameSource,
     committed: u64,
+}
+
+/// `Arc::from(s)`, which aborts when its allocation fails; stable Rust has no fallible way to
+/// make an `Arc<[T]>`. So a block of the same size is allocated fallibly first and freed just
+/// before the copy: the copy can then only fail if another thread takes that memory in between.
+fn try_arc_slice<T: Clone>(s: &[T]) -> Result<Arc<[T]>> {
+    // The Arc's block: two reference counts, then the elements.
+    let bytes = std::mem::size_of_val(s) + 2 * std::mem::size_of::<usize>();
+    drop(try_vec::<u8>(bytes)?);
+    Ok(Arc::from(s))
 }
 
 fn check_finite(xyz: &[[f32; 3]], what: &str) -> Result<()> {
@@ -196,22 +206,31 @@ impl Scene {
         Ok(())
     }
 
-    /// Closes the open object and builds its acceleration structure.
+    /// Closes the open object and builds its acceleration structure. On failure (out of
+    /// memory) the object stays open with all its triangles.
     pub fn end_object(&mut self) -> Result<ObjectId> {
-        let Some(open) = self.open.as_ref() else {
+        let Some(open) = self.open.as_mut() else {
             return Err(Error::invalid_operation("end_object without begin_object"));
         };
-        // The only way a build fails; checked while the object is still open.
         check_supported(open.kind)?;
-        let open = self.open.take().expect("checked above");
+        self.objects.try_reserve(1)?;
         let start = std::time::Instant::now();
-        let mesh = TriangleMesh::new(open.vertices, open.triangles.as_slice().into());
+        let triangles = try_arc_slice(&open.triangles)?;
+        // The vertices move into the mesh, and back into the open object if the build fails.
+        let mesh = TriangleMesh::new(std::mem::take(&mut open.vertices), triangles);
         let ctx = BuildCtx {
             pool: &self.pool,
             build: open.build,
         };
-        let accel = build_accel(open.kind, &mesh, &ctx)?;
+        let accel = match build_accel(open.kind, &mesh, &ctx) {
+            Ok(a) => a,
+            Err(e) => {
+                open.vertices = mesh.vertices;
+                return Err(e);
+            }
+        };
         let ms = start.elapsed().as_secs_f64() * 1e3;
+        let open = self.open.take().expect("checked above");
         debug_assert_eq!(open.id as usize, self.objects.len());
         let geom = ObjectGeom { mesh, accel };
         self.objects.push(Some(ObjectSlot::new(
@@ -379,19 +398,32 @@ impl Scene {
             )));
         }
         // New object versions, computed without touching the slots so a failure changes nothing.
-        let pending: Vec<(usize, &ObjectSlot)> = self
+        // Every list here grows with the scene, so each is reserved fallibly up front (counted
+        // first: deleted objects and removed instances keep their slots).
+        let stale = self
             .objects
             .iter()
-            .enumerate()
-            .filter_map(|(i, o)| o.as_ref().filter(|o| o.needs_new_version()).map(|o| (i, o)))
-            .collect();
+            .flatten()
+            .filter(|o| o.needs_new_version());
+        let mut pending: Vec<(usize, &ObjectSlot)> = try_vec(stale.count())?;
+        pending.extend(
+            self.objects
+                .iter()
+                .enumerate()
+                .filter_map(|(i, o)| o.as_ref().filter(|o| o.needs_new_version()).map(|o| (i, o))),
+        );
         let pool = &self.pool;
-        let updated: Vec<(usize, NewVersion)> = pool.install(|| {
+        let mut results: Vec<Result<(usize, NewVersion)>> = try_vec(pending.len())?;
+        pool.install(|| {
             pending
                 .par_iter()
                 .map(|&(i, o)| o.next_version(pool).map(|v| (i, v)))
-                .collect::<Result<_>>()
-        })?;
+                .collect_into_vec(&mut results)
+        });
+        let mut updated: Vec<(usize, NewVersion)> = try_vec(results.len())?;
+        for r in results {
+            updated.push(r?);
+        }
         // `updated` is in object order (collect keeps the order of `pending`).
         let geom_of = |id: ObjectId| -> Arc<ObjectGeom> {
             match updated.binary_search_by_key(&(id as usize), |(i, _)| *i) {
@@ -403,17 +435,19 @@ impl Scene {
                     .clone(),
             }
         };
-        let instances: Vec<FrameInstance> = self
-            .instances
-            .iter()
-            .enumerate()
-            .filter_map(|(id, s)| s.as_ref().map(|s| (id, s)))
-            .map(|(id, s)| {
-                FrameInstance::new(geom_of(s.object), s.object, id as InstanceId, s.transform)
-            })
-            .collect();
+        let live = self.instances.iter().flatten().count();
+        let mut instances: Vec<FrameInstance> = try_vec(live)?;
+        instances.extend(
+            self.instances
+                .iter()
+                .enumerate()
+                .filter_map(|(id, s)| s.as_ref().map(|s| (id, s)))
+                .map(|(id, s)| {
+                    FrameInstance::new(geom_of(s.object), s.object, id as InstanceId, s.transform)
+                }),
+        );
         let number = self.committed + 1;
-        let frame = self.pool.install(|| Frame::new(number, instances));
+        let frame = self.pool.install(|| Frame::new(number, instances))?;
         self.frames.publish(frame);
         self.committed = number;
         let background = &mut self.background;

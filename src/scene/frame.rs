@@ -8,9 +8,9 @@ use arc_swap::ArcSwap;
 use glam::{Affine3A, Mat3A};
 
 use super::object::ObjectGeom;
-use crate::accel::bvh::{traverse, Bvh};
+use crate::accel::bvh::{traverse, Built, Bvh};
 use crate::accel::{ObjHit, PacketQuery, NO_PRIM, PACKET_MAX};
-use crate::error::{Error, Result};
+use crate::error::{try_vec, Error, Result};
 use crate::math::{Aabb, Ray, RayPre};
 use crate::types::{Hit, InstanceId, ObjectId};
 
@@ -69,23 +69,21 @@ impl Frame {
         Self {
             number: 0,
             instances: Vec::new(),
-            top: Bvh::from_built(crate::accel::bvh::build(&[])),
+            top: Bvh::from_built(Built::empty()),
         }
     }
 
-    /// Builds the top level over `instances` (those of empty objects are left out). Runs on the
-    /// current rayon pool.
-    pub(crate) fn new(number: u64, instances: Vec<FrameInstance>) -> Self {
-        let instances: Vec<FrameInstance> = instances
-            .into_iter()
-            .filter(|i| !i.geom.accel.bounds().is_empty())
-            .collect();
-        let bounds: Vec<Aabb> = instances.iter().map(FrameInstance::world_bounds).collect();
-        Self {
+    /// Builds the top level over `instances` (those of empty objects are left out); fails only
+    /// with `OutOfMemory`. Runs on the current rayon pool.
+    pub(crate) fn new(number: u64, mut instances: Vec<FrameInstance>) -> Result<Self> {
+        instances.retain(|i| !i.geom.accel.bounds().is_empty());
+        let mut bounds: Vec<Aabb> = try_vec(instances.len())?;
+        bounds.extend(instances.iter().map(FrameInstance::world_bounds));
+        Ok(Self {
             number,
             instances,
-            top: Bvh::from_built(crate::accel::bvh::build(&bounds)),
-        }
+            top: Bvh::from_built(crate::accel::bvh::build(&bounds)?),
+        })
     }
 
     /// Commit counter: 0 for the initial empty frame, then 1, 2, ... per `end_frame`.

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use crate::accel::bvh::Bvh;
 use crate::accel::{Accel, BuildCtx};
-use crate::error::{Error, Result};
+use crate::error::{try_copy, Error, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::Vec3;
 use crate::types::{AccelKind, BuildKind, Motion, UpdateKind};
@@ -34,17 +34,20 @@ pub fn check_supported(kind: AccelKind) -> Result<()> {
 /// Builds the structure of `kind` over `mesh`.
 pub fn build_accel(kind: AccelKind, mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Box<dyn Accel>> {
     check_supported(kind)?;
-    Ok(Box::new(Bvh::build(mesh, ctx)))
+    Ok(Box::new(Bvh::build(mesh, ctx)?))
 }
 
 /// Default growth of the SAH cost, relative to the last build, past which `RefitOrRebuild`
 /// rebuilds.
 pub(crate) const DEFAULT_REBUILD_THRESHOLD: f32 = 1.5;
 
-/// A background rebuild in flight (asynchronous rebuild): the result appears in `done`.
+/// A background rebuild in flight (asynchronous rebuild): the result appears in `done` (an
+/// error if the build ran out of memory; the next frame then starts another).
 pub(crate) struct AsyncJob {
-    done: Arc<Mutex<Option<Box<dyn Accel>>>>,
+    done: Arc<Mutex<Option<BuildResult>>>,
 }
+
+type BuildResult = Result<Box<dyn Accel>>;
 
 /// An object as the editor keeps it.
 pub(crate) struct ObjectSlot {
@@ -118,17 +121,18 @@ impl ObjectSlot {
             pool,
             build: self.build,
         };
-        let mesh = match &self.pending {
-            Some(v) => TriangleMesh::new(v.clone(), self.geom.mesh.triangles.clone()),
-            None => self.geom.mesh.clone(),
-        };
+        // Copied, not taken: `pending` must survive a failure. The connectivity is shared.
+        let vertices = self.pending.as_ref().unwrap_or(&self.geom.mesh.vertices);
+        let mesh = TriangleMesh::new(try_copy(vertices)?, self.geom.mesh.triangles.clone());
         let rebuild = |mesh: TriangleMesh| -> Result<ObjectGeom> {
             let accel = build_accel(self.kind, &mesh, &ctx)?;
             Ok(ObjectGeom { mesh, accel })
         };
-        let refit = |mesh: TriangleMesh, from: &dyn Accel| ObjectGeom {
-            accel: from.updated(&mesh, &ctx),
-            mesh,
+        let refit = |mesh: TriangleMesh, from: &dyn Accel| -> Result<ObjectGeom> {
+            Ok(ObjectGeom {
+                accel: from.updated(&mesh, &ctx)?,
+                mesh,
+            })
         };
         let mut out = NewVersion {
             geom: self.geom.clone(),
@@ -147,7 +151,7 @@ impl ObjectSlot {
                     rebuild(mesh)?
                 }
                 UpdateKind::RefitOrRebuild => {
-                    let g = refit(mesh, self.geom.accel.as_ref());
+                    let g = refit(mesh, self.geom.accel.as_ref())?;
                     if g.accel.sah_cost() > self.rebuild_threshold * self.sah_at_build {
                         out.rebuilt = true;
                         rebuild(g.mesh)?
@@ -158,18 +162,21 @@ impl ObjectSlot {
                 UpdateKind::AsyncRebuild => {
                     // A finished background tree is refitted to the current vertices and
                     // replaces the old one; otherwise the old one is refitted. Never waits.
-                    let finished = self.job.as_ref().and_then(|j| j.done.lock().ok()?.take());
-                    out.job_taken = finished.is_some();
+                    // The result is only looked at, not taken: if this frame fails, the next
+                    // one still finds it (`adopt` drops the job once the frame is published).
+                    let done = self.job.as_ref().and_then(|j| j.done.lock().ok());
+                    let result = done.as_ref().and_then(|d| d.as_ref());
+                    out.job_taken = result.is_some();
                     out.start_job = self.job.is_none() || out.job_taken;
-                    match finished {
+                    match result.and_then(|r| r.as_ref().ok()) {
                         Some(fresh) => {
                             out.rebuilt = true;
-                            refit(mesh, fresh.as_ref())
+                            refit(mesh, fresh.as_ref())?
                         }
-                        None => refit(mesh, self.geom.accel.as_ref()),
+                        None => refit(mesh, self.geom.accel.as_ref())?,
                     }
                 }
-                UpdateKind::Refit | UpdateKind::Default => refit(mesh, self.geom.accel.as_ref()),
+                UpdateKind::Refit | UpdateKind::Default => refit(mesh, self.geom.accel.as_ref())?,
             }
         };
         out.geom = Arc::new(geom);
@@ -192,16 +199,17 @@ impl ObjectSlot {
         }
         if v.start_job && self.job.is_none() {
             let done = Arc::new(Mutex::new(None));
-            let (slot, mesh, kind, build) =
-                (done.clone(), self.geom.mesh.clone(), self.kind, self.build);
+            // The job shares this version's mesh rather than copying it (no allocation here,
+            // after the frame is published, that could fail).
+            let (slot, geom, kind, build) =
+                (done.clone(), self.geom.clone(), self.kind, self.build);
             let pool = background();
             let p = pool.clone();
             pool.spawn(move || {
                 let ctx = BuildCtx { pool: &p, build };
-                if let Ok(a) = build_accel(kind, &mesh, &ctx) {
-                    if let Ok(mut s) = slot.lock() {
-                        *s = Some(a);
-                    }
+                let a = build_accel(kind, &geom.mesh, &ctx);
+                if let Ok(mut s) = slot.lock() {
+                    *s = Some(a);
                 }
             });
             self.job = Some(AsyncJob { done });

@@ -11,6 +11,7 @@ use rayon::prelude::*;
 use super::node::Node;
 use super::topdown::{build_tree, partition, Splitter, Step};
 use crate::accel::SAH;
+use crate::error::{try_vec, Result};
 use crate::math::{Aabb, Vec3};
 
 /// Number of bins; the reference reports 8-16 bins give near full-SAH quality.
@@ -118,28 +119,38 @@ pub struct Built {
     pub prims: Vec<u32>,
 }
 
-/// Builds a BVH over primitives with the given bounds. Runs on the current rayon pool (the
-/// caller installs the context's pool).
-pub fn build(prim_bounds: &[Aabb]) -> Built {
-    // Checked before any parallel iterator: outside a pool, rayon would start its global one.
-    if prim_bounds.is_empty() {
-        return Built {
+impl Built {
+    /// The tree of no primitives: one empty leaf.
+    pub fn empty() -> Self {
+        Built {
             nodes: vec![Node::leaf(Aabb::EMPTY, 0, 0)],
             prims: Vec::new(),
-        };
+        }
     }
-    let mut refs: Vec<PrimRef> = prim_bounds
+}
+
+/// Builds a BVH over primitives with the given bounds; fails only with `OutOfMemory`. Runs on
+/// the current rayon pool (the caller installs the context's pool).
+pub fn build(prim_bounds: &[Aabb]) -> Result<Built> {
+    // Checked before any parallel iterator: outside a pool, rayon would start its global one.
+    if prim_bounds.is_empty() {
+        return Ok(Built::empty());
+    }
+    // `collect_into_vec` fills the reserved room without allocating again.
+    let mut refs: Vec<PrimRef> = try_vec(prim_bounds.len())?;
+    prim_bounds
         .par_iter()
         .enumerate()
         .map(|(i, &b)| PrimRef {
             bounds: b,
             prim: i as u32,
         })
-        .collect();
+        .collect_into_vec(&mut refs);
     let set = SetBounds::of(&refs);
-    let nodes = build_tree(&Binned, &mut refs, set);
-    let prims = refs.iter().map(|r| r.prim).collect();
-    Built { nodes, prims }
+    let nodes = build_tree(&Binned, &mut refs, set)?;
+    let mut prims = try_vec(refs.len())?;
+    prims.extend(refs.iter().map(|r| r.prim));
+    Ok(Built { nodes, prims })
 }
 
 /// Chooses how to treat a node: leaf, SAH split between bins, or median split by index when the

@@ -8,8 +8,8 @@
 use rayon::prelude::*;
 
 use super::build_binned::Built;
-use super::node::Node;
 use super::topdown::{build_tree, partition, Splitter, Step};
+use crate::error::{try_vec, Result};
 use crate::math::{Aabb, Vec3};
 
 /// Small leaves: without a cost function, splitting further is the better default.
@@ -74,24 +74,23 @@ impl Splitter<CentRef> for SpatialMedian {
     }
 }
 
-pub fn build(prim_bounds: &[Aabb]) -> Built {
+pub fn build(prim_bounds: &[Aabb]) -> Result<Built> {
     if prim_bounds.is_empty() {
-        return Built {
-            nodes: vec![Node::leaf(Aabb::EMPTY, 0, 0)],
-            prims: Vec::new(),
-        };
+        return Ok(Built::empty());
     }
-    let mut refs: Vec<CentRef> = prim_bounds
+    let mut refs: Vec<CentRef> = try_vec(prim_bounds.len())?;
+    prim_bounds
         .par_iter()
         .enumerate()
         .map(|(i, b)| CentRef {
             c: b.center(),
             prim: i as u32,
         })
-        .collect();
+        .collect_into_vec(&mut refs);
     let root = refs.iter().fold(Aabb::EMPTY, |a, r| a.grow(r.c));
-    let mut nodes = build_tree(&SpatialMedian, &mut refs, root);
-    let prims: Vec<u32> = refs.iter().map(|r| r.prim).collect();
+    let mut nodes = build_tree(&SpatialMedian, &mut refs, root)?;
+    let mut prims: Vec<u32> = try_vec(refs.len())?;
+    prims.extend(refs.iter().map(|r| r.prim));
     super::refit::fit(&mut nodes, &prims, &|p| prim_bounds[p as usize]);
-    Built { nodes, prims }
+    Ok(Built { nodes, prims })
 }

@@ -7,9 +7,9 @@
 use rayon::prelude::*;
 
 use super::build_binned::Built;
-use super::node::Node;
 use super::radix;
 use super::topdown::{build_tree, Splitter, Step};
+use crate::error::{try_vec, Result};
 use crate::math::Aabb;
 
 const LEAF_SIZE: usize = 4;
@@ -68,12 +68,9 @@ impl Splitter<(u32, u32)> for Morton {
     }
 }
 
-pub fn build(prim_bounds: &[Aabb]) -> Built {
+pub fn build(prim_bounds: &[Aabb]) -> Result<Built> {
     if prim_bounds.is_empty() {
-        return Built {
-            nodes: vec![Node::leaf(Aabb::EMPTY, 0, 0)],
-            prims: Vec::new(),
-        };
+        return Ok(Built::empty());
     }
     let cb = prim_bounds
         .par_iter()
@@ -82,7 +79,8 @@ pub fn build(prim_bounds: &[Aabb]) -> Built {
     let ext = cb.extent();
     let inv = |e: f32| if e > 0.0 { 1.0 / e } else { 0.0 };
     let scale = [inv(ext.x), inv(ext.y), inv(ext.z)];
-    let mut refs: Vec<(u32, u32)> = prim_bounds
+    let mut refs: Vec<(u32, u32)> = try_vec(prim_bounds.len())?;
+    prim_bounds
         .par_iter()
         .enumerate()
         .map(|(i, b)| {
@@ -92,12 +90,13 @@ pub fn build(prim_bounds: &[Aabb]) -> Built {
                 i as u32,
             )
         })
-        .collect();
-    radix::sort_by_key(&mut refs);
-    let mut nodes = build_tree(&Morton, &mut refs, ());
-    let prims: Vec<u32> = refs.iter().map(|r| r.1).collect();
+        .collect_into_vec(&mut refs);
+    radix::sort_by_key(&mut refs)?;
+    let mut nodes = build_tree(&Morton, &mut refs, ())?;
+    let mut prims: Vec<u32> = try_vec(refs.len())?;
+    prims.extend(refs.iter().map(|r| r.1));
     super::refit::fit(&mut nodes, &prims, &|p| prim_bounds[p as usize]);
-    Built { nodes, prims }
+    Ok(Built { nodes, prims })
 }
 
 #[cfg(test)]

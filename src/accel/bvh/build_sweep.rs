@@ -8,6 +8,7 @@ use rayon::prelude::*;
 use super::build_binned::{Built, MAX_LEAF};
 use super::node::Node;
 use crate::accel::SAH;
+use crate::error::{try_push, try_vec, Result};
 use crate::math::Aabb;
 
 /// Past this depth splits are by median index, bounding the tree depth.
@@ -26,16 +27,15 @@ struct Sweep<'a> {
     nodes: Vec<Node>,
 }
 
-pub fn build(prim_bounds: &[Aabb]) -> Built {
+pub fn build(prim_bounds: &[Aabb]) -> Result<Built> {
     let n = prim_bounds.len();
     if n == 0 {
-        return Built {
-            nodes: vec![Node::leaf(Aabb::EMPTY, 0, 0)],
-            prims: Vec::new(),
-        };
+        return Ok(Built::empty());
     }
-    let sorted = |axis: usize| {
-        let mut v: Vec<u32> = (0..n as u32).collect();
+    let sorted = |axis: usize| -> Result<Vec<u32>> {
+        let mut v = try_vec(n)?;
+        v.extend(0..n as u32);
+        // The unstable parallel sort works in place (the stable one would allocate).
         v.par_sort_unstable_by(|&a, &b| {
             let (ca, cb) = (
                 prim_bounds[a as usize].center()[axis],
@@ -43,33 +43,40 @@ pub fn build(prim_bounds: &[Aabb]) -> Built {
             );
             ca.total_cmp(&cb).then(a.cmp(&b))
         });
-        v
+        Ok(v)
     };
+    fn filled<T: Clone>(len: usize, x: T) -> Result<Vec<T>> {
+        let mut v = try_vec(len)?;
+        v.resize(len, x);
+        Ok(v)
+    }
+    let mut nodes = try_vec(1)?;
+    nodes.push(Node::leaf(Aabb::EMPTY, 0, 0));
     let mut s = Sweep {
         bounds: prim_bounds,
-        order: [sorted(0), sorted(1), sorted(2)],
-        left: vec![false; n],
-        right_area: vec![0.0; n + 1],
-        tmp: vec![0; n],
-        nodes: vec![Node::leaf(Aabb::EMPTY, 0, 0)],
+        order: [sorted(0)?, sorted(1)?, sorted(2)?],
+        left: filled(n, false)?,
+        right_area: filled(n + 1, 0.0)?,
+        tmp: filled(n, 0)?,
+        nodes,
     };
-    s.split(0, 0, n, 0);
+    s.split(0, 0, n, 0)?;
     let [prims, _, _] = s.order;
-    Built {
+    Ok(Built {
         nodes: s.nodes,
         prims,
-    }
+    })
 }
 
 impl Sweep<'_> {
-    fn split(&mut self, at: usize, lo: usize, hi: usize, depth: usize) {
+    fn split(&mut self, at: usize, lo: usize, hi: usize, depth: usize) -> Result<()> {
         let n = hi - lo;
         let node_bounds = self.order[0][lo..hi]
             .iter()
             .fold(Aabb::EMPTY, |b, &p| b.union(self.bounds[p as usize]));
         if n == 1 {
             self.nodes[at] = Node::leaf(node_bounds, lo as u32, 1);
-            return;
+            return Ok(());
         }
         let parent_area = node_bounds.area().max(f32::MIN_POSITIVE);
         // Best split over all axes: (cost, axis, number of primitives on the left).
@@ -98,7 +105,7 @@ impl Sweep<'_> {
         }
         if n <= MAX_LEAF && SAH.leaf(1.0, n) <= best.0 {
             self.nodes[at] = Node::leaf(node_bounds, lo as u32, n as u32);
-            return;
+            return Ok(());
         }
         let (_, axis, k) = best;
         for &p in &self.order[axis][lo..lo + k] {
@@ -124,9 +131,9 @@ impl Sweep<'_> {
         }
         let child = self.nodes.len();
         self.nodes[at] = Node::inner(node_bounds, child as u32, axis);
-        self.nodes.push(Node::leaf(Aabb::EMPTY, 0, 0));
-        self.nodes.push(Node::leaf(Aabb::EMPTY, 0, 0));
-        self.split(child, lo, lo + k, depth + 1);
-        self.split(child + 1, lo + k, hi, depth + 1);
+        try_push(&mut self.nodes, Node::leaf(Aabb::EMPTY, 0, 0))?;
+        try_push(&mut self.nodes, Node::leaf(Aabb::EMPTY, 0, 0))?;
+        self.split(child, lo, lo + k, depth + 1)?;
+        self.split(child + 1, lo + k, hi, depth + 1)
     }
 }

@@ -17,13 +17,14 @@ pub mod wide;
 use build_binned::MAX_LEAF;
 pub use build_binned::{build, Built};
 
+use crate::error::{try_vec, Result};
 use crate::types::BuildKind;
 use traverse_wide::Isa;
 use wide::WideBvh;
 
 /// Builds a BVH over primitive bounds with the chosen builder (`Default` is binned SAH). Runs
 /// on the current rayon pool.
-pub fn build_with(kind: BuildKind, prim_bounds: &[Aabb]) -> Built {
+pub fn build_with(kind: BuildKind, prim_bounds: &[Aabb]) -> Result<Built> {
     match kind {
         BuildKind::Default | BuildKind::BinnedSah => build_binned::build(prim_bounds),
         BuildKind::SweepSah => build_sweep::build(prim_bounds),
@@ -61,12 +62,12 @@ impl Bvh {
     }
 
     /// A BVH over `mesh`'s triangles, with the wide collapse for single rays.
-    pub fn for_mesh(b: Built, mesh: &TriangleMesh) -> Self {
-        let wide = WideBvh::collapse(&b.nodes, &b.prims, mesh);
-        Self {
+    pub fn for_mesh(b: Built, mesh: &TriangleMesh) -> Result<Self> {
+        let wide = WideBvh::collapse(&b.nodes, &b.prims, mesh)?;
+        Ok(Self {
             wide,
             ..Self::from_built(b)
-        }
+        })
     }
 
     /// Forces the single-ray box-test instruction set (it must be supported; for tests).
@@ -119,20 +120,19 @@ impl Bvh {
 }
 
 impl Accel for Bvh {
-    fn build(mesh: &TriangleMesh, ctx: &BuildCtx) -> Self {
+    fn build(mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Self> {
         ctx.pool.install(|| {
-            let bounds: Vec<Aabb> = (0..mesh.len() as u32)
-                .map(|p| mesh.triangle_bounds(p))
-                .collect();
-            Self::for_mesh(build_with(ctx.build, &bounds), mesh)
+            let mut bounds: Vec<Aabb> = try_vec(mesh.len())?;
+            bounds.extend((0..mesh.len() as u32).map(|p| mesh.triangle_bounds(p)));
+            Self::for_mesh(build_with(ctx.build, &bounds)?, mesh)
         })
     }
 
-    fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Box<dyn Accel> {
-        let mut b = self.clone();
+    fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Box<dyn Accel>> {
+        let mut b = self.try_clone()?;
         ctx.pool.install(|| b.refit(mesh));
         b.wide.refit(&b.nodes, mesh);
-        Box::new(b)
+        Ok(Box::new(b))
     }
 
     fn bounds(&self) -> Aabb {

@@ -5,6 +5,8 @@
 
 use rayon::prelude::*;
 
+use crate::error::{try_vec, Result};
+
 const CHUNK: usize = 1 << 14;
 
 struct Out(*mut (u32, u32));
@@ -18,18 +20,22 @@ impl Out {
     }
 }
 
-/// Sorts `v` by `.0`, stably. Runs on the current rayon pool.
-pub(crate) fn sort_by_key(v: &mut Vec<(u32, u32)>) {
+/// Sorts `v` by `.0`, stably; fails only with `OutOfMemory`, leaving `v` as it was. Runs on
+/// the current rayon pool.
+pub(crate) fn sort_by_key(v: &mut Vec<(u32, u32)>) -> Result<()> {
     let n = v.len();
     if n < 2 {
-        return;
+        return Ok(());
     }
-    let mut tmp: Vec<(u32, u32)> = vec![(0, 0); n];
+    let mut tmp: Vec<(u32, u32)> = try_vec(n)?;
+    tmp.resize(n, (0, 0));
+    let chunks = n.div_ceil(CHUNK);
+    let mut counts: Vec<[usize; 256]> = try_vec(chunks)?;
+    let mut offsets: Vec<[usize; 256]> = try_vec(chunks)?;
     for pass in 0..4 {
         let shift = 8 * pass;
         let digit = |k: u32| ((k >> shift) & 0xFF) as usize;
-        let counts: Vec<[usize; 256]> = v
-            .par_chunks(CHUNK)
+        v.par_chunks(CHUNK)
             .map(|c| {
                 let mut h = [0usize; 256];
                 for &(k, _) in c {
@@ -37,7 +43,7 @@ pub(crate) fn sort_by_key(v: &mut Vec<(u32, u32)>) {
                 }
                 h
             })
-            .collect();
+            .collect_into_vec(&mut counts);
         let mut total = [0usize; 256];
         for h in &counts {
             for d in 0..256 {
@@ -54,16 +60,14 @@ pub(crate) fn sort_by_key(v: &mut Vec<(u32, u32)>) {
             start[d] = acc;
             acc += total[d];
         }
-        let offsets: Vec<[usize; 256]> = counts
-            .iter()
-            .map(|h| {
-                let o = start;
-                for d in 0..256 {
-                    start[d] += h[d];
-                }
-                o
-            })
-            .collect();
+        offsets.clear();
+        offsets.extend(counts.iter().map(|h| {
+            let o = start;
+            for d in 0..256 {
+                start[d] += h[d];
+            }
+            o
+        }));
         let out = Out(tmp.as_mut_ptr());
         v.par_chunks(CHUNK)
             .zip(offsets.par_iter())
@@ -80,6 +84,7 @@ pub(crate) fn sort_by_key(v: &mut Vec<(u32, u32)>) {
             });
         std::mem::swap(v, &mut tmp);
     }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -103,10 +108,10 @@ mod tests {
             .num_threads(2)
             .build()
             .unwrap();
-        pool.install(|| sort_by_key(&mut v));
+        pool.install(|| sort_by_key(&mut v)).unwrap();
         assert_eq!(v, want);
         let mut same = vec![(7u32, 1u32), (7, 0)];
-        sort_by_key(&mut same);
+        sort_by_key(&mut same).unwrap();
         assert_eq!(same, vec![(7, 1), (7, 0)]);
     }
 }

@@ -4,6 +4,7 @@
 
 use super::node::Node;
 use super::Bvh;
+use crate::error::{try_copy, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::Aabb;
 
@@ -80,6 +81,16 @@ fn fit_subtree(
 }
 
 impl Bvh {
+    /// A copy to refit, made fallibly (frames still tracing keep the original).
+    pub(crate) fn try_clone(&self) -> Result<Bvh> {
+        Ok(Bvh {
+            nodes: try_copy(&self.nodes)?,
+            prims: try_copy(&self.prims)?,
+            wide: self.wide.try_clone()?,
+            isa: self.isa,
+        })
+    }
+
     /// Refits to `mesh`, which must have the connectivity the tree was built for. Runs on the
     /// current rayon pool (the caller installs the context's).
     pub fn refit(&mut self, mesh: &TriangleMesh) {

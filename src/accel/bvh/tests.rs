@@ -98,7 +98,7 @@ fn build_invariants_on_several_sizes() {
         // Sizes straddle the sequential and parallel build paths.
         for (n, seed) in [(1, 1), (2, 2), (7, 3), (100, 4), (5000, 5), (20000, 6)] {
             let mesh = random_mesh(n, seed);
-            let bvh = Bvh::build(&mesh, &ctx);
+            let bvh = Bvh::build(&mesh, &ctx).unwrap();
             check_invariants(&bvh, &mesh);
             assert!(bvh.sah_cost() > 0.0, "{build:?}");
         }
@@ -111,7 +111,11 @@ fn sah_quality_orders_the_builders() {
     // Morton builds, with no cost function, cost more.
     let pool = pool();
     let mesh = random_mesh(20000, 9);
-    let cost = |build| Bvh::build(&mesh, &BuildCtx { pool: &pool, build }).sah_cost();
+    let cost = |build| {
+        Bvh::build(&mesh, &BuildCtx { pool: &pool, build })
+            .unwrap()
+            .sah_cost()
+    };
     let (sweep, binned, median, morton) = (
         cost(BuildKind::SweepSah),
         cost(BuildKind::BinnedSah),
@@ -133,7 +137,7 @@ fn coincident_centroids_still_split() {
     let mesh = TriangleMesh::new(v, t.into());
     let pool = pool();
     for build in ALL_BUILDS {
-        let bvh = Bvh::build(&mesh, &BuildCtx { pool: &pool, build });
+        let bvh = Bvh::build(&mesh, &BuildCtx { pool: &pool, build }).unwrap();
         check_invariants(&bvh, &mesh);
     }
 }
@@ -149,7 +153,7 @@ fn traversal_matches_brute_force_and_refit_tracks_motion() {
 fn traversal_case(pool: &rayon::ThreadPool, build: BuildKind) {
     let ctx = BuildCtx { pool, build };
     let mut mesh = random_mesh(3000, 42);
-    let bvh = Bvh::build(&mesh, &ctx);
+    let bvh = Bvh::build(&mesh, &ctx).unwrap();
     let mut rng = Rng(7);
     let check = |bvh: &dyn Accel, mesh: &TriangleMesh, rng: &mut Rng| {
         for _ in 0..500 {
@@ -175,7 +179,7 @@ fn traversal_case(pool: &rayon::ThreadPool, build: BuildKind) {
             v.z * 1.5,
         );
     }
-    let refit = bvh.updated(&mesh, &ctx);
+    let refit = bvh.updated(&mesh, &ctx).unwrap();
     check(refit.as_ref(), &mesh, &mut rng);
 }
 
@@ -189,7 +193,8 @@ fn every_instruction_set_gives_bit_identical_results() {
             pool: &pool,
             build: BuildKind::BinnedSah,
         },
-    );
+    )
+    .unwrap();
     let mut rng = Rng(99);
     let rays: Vec<RayPre> = (0..2000)
         .map(|i| {

@@ -4,6 +4,7 @@
 //! with the root first, children adjacent and after their parent (what refit relies on).
 
 use super::node::Node;
+use crate::error::{try_push, try_vec, Result};
 use crate::math::Aabb;
 
 /// Below this size a subtree is built sequentially (task overhead outweighs the gain).
@@ -31,12 +32,13 @@ pub(crate) trait Splitter<R>: Sync {
     fn step(&self, refs: &mut [R], s: Self::State, depth: usize) -> Step<Self::State>;
 }
 
-/// Builds the tree over `refs` (permuting them into leaf order).
+/// Builds the tree over `refs` (permuting them into leaf order); fails only with
+/// `OutOfMemory`.
 pub(crate) fn build_tree<R: Send, P: Splitter<R>>(
     p: &P,
     refs: &mut [R],
     root: P::State,
-) -> Vec<Node> {
+) -> Result<Vec<Node>> {
     subtree(p, refs, 0, root, 0)
 }
 
@@ -46,15 +48,20 @@ fn subtree<R: Send, P: Splitter<R>>(
     offset: usize,
     s: P::State,
     depth: usize,
-) -> Vec<Node> {
+) -> Result<Vec<Node>> {
     if refs.len() < PAR_SUBTREE {
-        let mut out = Vec::with_capacity(refs.len());
+        // Room for the root at least, so that this push cannot allocate.
+        let mut out = try_vec(refs.len().max(1))?;
         out.push(Node::leaf(Aabb::EMPTY, 0, 0));
-        sequential(p, &mut out, 0, refs, offset, s, depth);
-        return out;
+        sequential(p, &mut out, 0, refs, offset, s, depth)?;
+        return Ok(out);
     }
     match p.step(refs, s, depth) {
-        Step::Leaf => vec![Node::leaf(p.bounds(&s), offset as u32, refs.len() as u32)],
+        Step::Leaf => Ok(vec![Node::leaf(
+            p.bounds(&s),
+            offset as u32,
+            refs.len() as u32,
+        )]),
         Step::Split {
             axis,
             mid,
@@ -66,9 +73,10 @@ fn subtree<R: Send, P: Splitter<R>>(
                 || subtree(p, lrefs, offset, left, depth + 1),
                 || subtree(p, rrefs, offset + mid, right, depth + 1),
             );
+            let (l, r) = (l?, r?);
             // Stitch: [root, left root, right root, rest of left, rest of right]. Child links
             // inside each subtree shift by where its nodes land.
-            let mut out = Vec::with_capacity(l.len() + r.len() + 1);
+            let mut out = try_vec(l.len() + r.len() + 1)?;
             out.push(Node::inner(p.bounds(&s), 1, axis));
             let shift = |n: &Node, by: u32| {
                 if n.is_leaf() {
@@ -85,7 +93,7 @@ fn subtree<R: Send, P: Splitter<R>>(
             out.push(shift(&r[0], rshift));
             out.extend(l[1..].iter().map(|n| shift(n, lshift)));
             out.extend(r[1..].iter().map(|n| shift(n, rshift)));
-            out
+            Ok(out)
         }
     }
 }
@@ -98,7 +106,7 @@ fn sequential<R, P: Splitter<R>>(
     offset: usize,
     s: P::State,
     depth: usize,
-) {
+) -> Result<()> {
     match p.step(refs, s, depth) {
         Step::Leaf => out[at] = Node::leaf(p.bounds(&s), offset as u32, refs.len() as u32),
         Step::Split {
@@ -109,13 +117,14 @@ fn sequential<R, P: Splitter<R>>(
         } => {
             let child = out.len();
             out[at] = Node::inner(p.bounds(&s), child as u32, axis);
-            out.push(Node::leaf(Aabb::EMPTY, 0, 0));
-            out.push(Node::leaf(Aabb::EMPTY, 0, 0));
+            try_push(out, Node::leaf(Aabb::EMPTY, 0, 0))?;
+            try_push(out, Node::leaf(Aabb::EMPTY, 0, 0))?;
             let (lrefs, rrefs) = refs.split_at_mut(mid);
-            sequential(p, out, child, lrefs, offset, left, depth + 1);
-            sequential(p, out, child + 1, rrefs, offset + mid, right, depth + 1);
+            sequential(p, out, child, lrefs, offset, left, depth + 1)?;
+            sequential(p, out, child + 1, rrefs, offset + mid, right, depth + 1)?;
         }
     }
+    Ok(())
 }
 
 /// In-place two-pointer partition; returns the number of elements satisfying `pred`.

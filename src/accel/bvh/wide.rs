@@ -5,6 +5,7 @@
 //! refit, in O(n).
 
 use super::node::Node;
+use crate::error::{try_copy, try_push, try_vec, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, Vec3};
 
@@ -134,41 +135,53 @@ impl WideBvh {
     /// Collapses a binary tree (reference section 6: wide BVHs as in Embree and Dammertz et al.
     /// 2008): each wide node takes a binary node's children and repeatedly opens the inner child
     /// of largest surface area until it has eight children or only leaves.
-    pub fn collapse(bin: &[Node], prims: &[u32], mesh: &TriangleMesh) -> WideBvh {
+    /// Fails only with `OutOfMemory`.
+    pub fn collapse(bin: &[Node], prims: &[u32], mesh: &TriangleMesh) -> Result<WideBvh> {
         let mut w = WideBvh {
-            nodes: Vec::with_capacity(bin.len() / 4 + 1),
+            nodes: try_vec(bin.len() / 4 + 1)?,
             root: EMPTY,
-            blocks: Vec::with_capacity(bin.len() / 2 + 1),
-            src: Vec::with_capacity(bin.len() / 4 + 1),
-            counts: Vec::with_capacity(bin.len() / 2 + 1),
+            blocks: try_vec(bin.len() / 2 + 1)?,
+            src: try_vec(bin.len() / 4 + 1)?,
+            counts: try_vec(bin.len() / 2 + 1)?,
         };
         if prims.is_empty() {
-            return w;
+            return Ok(w);
         }
         w.root = if bin[0].is_leaf() {
-            w.leaf(&bin[0], prims, mesh)
+            w.leaf(&bin[0], prims, mesh)?
         } else {
-            w.open(bin, 0, prims, mesh)
+            w.open(bin, 0, prims, mesh)?
         };
-        w
+        Ok(w)
     }
 
-    fn leaf(&mut self, n: &Node, prims: &[u32], mesh: &TriangleMesh) -> u32 {
+    /// A copy to refit, made fallibly.
+    pub(crate) fn try_clone(&self) -> Result<WideBvh> {
+        Ok(WideBvh {
+            nodes: try_copy(&self.nodes)?,
+            root: self.root,
+            blocks: try_copy(&self.blocks)?,
+            src: try_copy(&self.src)?,
+            counts: try_copy(&self.counts)?,
+        })
+    }
+
+    fn leaf(&mut self, n: &Node, prims: &[u32], mesh: &TriangleMesh) -> Result<u32> {
         let range = &prims[n.offset as usize..(n.offset + n.count()) as usize];
         assert!(
             range.len() <= WIDTH,
             "builders make leaves of at most {WIDTH} triangles"
         );
-        self.blocks.push(TriBlock::new(range, mesh));
-        self.counts.push(range.len() as u8);
-        leaf_ref(self.blocks.len() as u32 - 1, n.count())
+        try_push(&mut self.blocks, TriBlock::new(range, mesh))?;
+        try_push(&mut self.counts, range.len() as u8)?;
+        Ok(leaf_ref(self.blocks.len() as u32 - 1, n.count()))
     }
 
     /// Emits the wide node for binary inner node `i`, returning its index.
-    fn open(&mut self, bin: &[Node], i: usize, prims: &[u32], mesh: &TriangleMesh) -> u32 {
+    fn open(&mut self, bin: &[Node], i: usize, prims: &[u32], mesh: &TriangleMesh) -> Result<u32> {
         let at = self.nodes.len();
-        self.nodes.push(WideNode::EMPTY_NODE);
-        self.src.push([EMPTY; WIDTH]);
+        try_push(&mut self.nodes, WideNode::EMPTY_NODE)?;
+        try_push(&mut self.src, [EMPTY; WIDTH])?;
         let mut kids = [0usize; WIDTH];
         kids[0] = bin[i].offset as usize;
         kids[1] = kids[0] + 1;
@@ -191,14 +204,14 @@ impl WideBvh {
         for (lane, &k) in kids[..n].iter().enumerate() {
             let node = &bin[k];
             let r = if node.is_leaf() {
-                self.leaf(node, prims, mesh)
+                self.leaf(node, prims, mesh)?
             } else {
-                self.open(bin, k, prims, mesh)
+                self.open(bin, k, prims, mesh)?
             };
             self.nodes[at].set(lane, node.bounds(), r);
             self.src[at][lane] = k as u32;
         }
-        at as u32
+        Ok(at as u32)
     }
 
     /// Carries a refit of the binary tree over: boxes from the lanes' binary nodes, and the
