@@ -382,6 +382,23 @@ static double rt_trace1(Engines *e, const RaySet *rs, const uint32_t *order, int
     return t1 - t0;
 }
 
+/* The same with RTA_TRACE_COHERENT: the library groups the rays into packets itself. */
+static double rt_trace_coh(Engines *e, const RaySet *rs, const uint32_t *order, int chunk,
+                           Result *out) {
+    (void)order;
+    double t0 = now_s();
+    for (size_t i = 0; i < rs->n; i += (size_t)chunk) {
+        size_t n = rs->n - i < (size_t)chunk ? rs->n - i : (size_t)chunk;
+        RTA_CHECK(rta_trace(e->rt, rs->r + i, e->hits + i, n, RTA_TRACE_COHERENT));
+    }
+    double t1 = now_s();
+    for (size_t i = 0; i < rs->n; i++) {
+        out->prim[i] = e->hits[i].prim_id;
+        out->t[i] = e->hits[i].t;
+    }
+    return t1 - t0;
+}
+
 static double rt_occluded1(Engines *e, const RaySet *rs, const uint32_t *order, int chunk,
                            Result *out) {
     (void)order;
@@ -389,6 +406,17 @@ static double rt_occluded1(Engines *e, const RaySet *rs, const uint32_t *order, 
     for (size_t i = 0; i < rs->n; i += (size_t)chunk) {
         size_t n = rs->n - i < (size_t)chunk ? rs->n - i : (size_t)chunk;
         RTA_CHECK(rta_occluded(e->rt, rs->r + i, out->occ + i, n, 0));
+    }
+    return now_s() - t0;
+}
+
+static double rt_occluded_coh(Engines *e, const RaySet *rs, const uint32_t *order, int chunk,
+                              Result *out) {
+    (void)order;
+    double t0 = now_s();
+    for (size_t i = 0; i < rs->n; i += (size_t)chunk) {
+        size_t n = rs->n - i < (size_t)chunk ? rs->n - i : (size_t)chunk;
+        RTA_CHECK(rta_occluded(e->rt, rs->r + i, out->occ + i, n, RTA_TRACE_COHERENT));
     }
     return now_s() - t0;
 }
@@ -1009,9 +1037,11 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
     /* 3. Primary rays --------------------------------------------------------------------- */
     note("%s: primary rays", m->name);
     Result prim_em = result_new(npix);
-    Pair pp[3] = {
+    Pair pp[4] = {
         {"primary: rta_trace (rows of 1024) vs rtcIntersect1 (same order)", rt_trace1, W,
          ord_row, em_intersect1, ord_row, 0, 0},
+        {"primary: rta_trace COHERENT (16 rows per call) vs rtcIntersect1", rt_trace_coh,
+         16 * W, ord_row, em_intersect1, ord_row, 0, 1},
         {"primary: rta_trace_packet 8x8 tiles vs rtcIntersect16 4x4 tiles", rt_trace_pkt, 64,
          ord8, em_intersect16, ord4, 0, 0},
         {"primary: rta_trace_packet 16x16 tiles vs rtcIntersect16 4x4 tiles", rt_trace_pkt, 256,
@@ -1023,7 +1053,7 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
                  W);
         pp[0].label = lbl0;
     }
-    run_pairs(&e, &prim, pp, 3, runs, &tab, &ag, &prim_em);
+    run_pairs(&e, &prim, pp, 4, runs, &tab, &ag, &prim_em);
 
     /* Secondary rays: one per pixel whose primary ray hit (Embree's rtcIntersect1 answer),
      * in Morton order of the pixels so consecutive rays stay close; same arrays for both. */
@@ -1082,15 +1112,17 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
 
     if (nsec) {
         note("%s: shadow rays", m->name);
-        Pair sp[3] = {
+        Pair sp[4] = {
             {"shadow: rta_occluded (1024 per call) vs rtcOccluded1", rt_occluded1, 1024,
              ord_sec, em_occluded1, ord_sec, 1, 0},
+            {"shadow: rta_occluded COHERENT (16384 per call) vs rtcOccluded1", rt_occluded_coh,
+             16384, ord_sec, em_occluded1, ord_sec, 1, 1},
             {"shadow: rta_occluded_packet 64 vs rtcOccluded16", rt_occluded_pkt, 64, ord_sec,
              em_occluded16, ord_sec, 1, 0},
             {"shadow: rta_occluded_packet 256 vs rtcOccluded16", rt_occluded_pkt, 256, ord_sec,
              em_occluded16, ord_sec, 1, 1},
         };
-        run_pairs(&e, &shadow, sp, 3, runs, &tab, &ag, NULL);
+        run_pairs(&e, &shadow, sp, 4, runs, &tab, &ag, NULL);
         note("%s: diffuse rays", m->name);
         Pair dp[3] = {
             {"diffuse: rta_trace (1024 per call) vs rtcIntersect1", rt_trace1, 1024, ord_sec,

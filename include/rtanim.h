@@ -26,7 +26,9 @@
 
 /*
  Hint for `rta_trace` / `rta_occluded`: the rays are coherent (neighbouring pixels, say), so
- the library may trace them in packets. Accepted; this version still traces them one by one.
+ the library groups them into packets of neighbouring directions (any order will do; each
+ batch of 4096 rays is sorted by direction) and traces those with the packet traversal.
+ Results are those of single rays, except which triangle wins an exact tie.
  */
 #define RTA_TRACE_COHERENT 1
 

@@ -18,14 +18,18 @@ fn check_all_paths(label: &str, ctx: &Ctx, tris: &[RefTri], rays: &[RtaRay]) {
         a.hits,
         rays.len()
     );
-    for size in [64, 256] {
-        let packed = ctx.trace_packets(rays, size);
-        compare(
-            &format!("{label}: rta_trace_packet x{size}"),
-            tris,
-            rays,
-            &packed,
-        );
+    let coherent = ctx.trace_with(rays, RTA_TRACE_COHERENT);
+    let grouped = [
+        (64, ctx.trace_packets(rays, 64)),
+        (256, ctx.trace_packets(rays, 256)),
+    ];
+    for (size, packed) in grouped.into_iter().chain([(0, coherent)]) {
+        let what = if size == 0 {
+            "rta_trace with RTA_TRACE_COHERENT".to_string()
+        } else {
+            format!("rta_trace_packet x{size}")
+        };
+        compare(&format!("{label}: {what}"), tris, rays, &packed);
         // The closest distance is the minimum over all triangles the ray hits, whatever the
         // traversal order, so it must agree bit for bit (the primitive only differs on exact ties).
         for (i, (s, p)) in single.iter().zip(&packed).enumerate() {
@@ -61,6 +65,11 @@ fn check_all_paths(label: &str, ctx: &Ctx, tris: &[RefTri], rays: &[RtaRay]) {
             "{label}: rta_occluded_packet x{size} differs from rta_occluded"
         );
     }
+    assert_eq!(
+        occ,
+        ctx.occluded_with(&cut, RTA_TRACE_COHERENT),
+        "{label}: rta_occluded with RTA_TRACE_COHERENT differs from rta_occluded"
+    );
     let blocked = occ.iter().filter(|&&o| o == 1).count();
     assert!(
         blocked > 0 && blocked < cut.len(),

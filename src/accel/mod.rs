@@ -5,7 +5,7 @@ pub mod bvh;
 mod packet;
 mod sah;
 
-pub use packet::{PacketQuery, PACKET_MAX};
+pub use packet::{PacketQuery, PooledPacket, PACKET_MAX};
 pub use sah::{SahCosts, SAH};
 
 use crate::geometry::TriangleMesh;

@@ -56,11 +56,15 @@ pub unsafe extern "C" fn rta_trace(
         let rays = unsafe { c_slice(rays, count, "rays")? };
         let hits = unsafe { c_slice_mut(hits, count, "hits")? };
         c.frames.with(|f| {
-            for (r, h) in rays.iter().zip(hits.iter_mut()) {
-                *h = RtaHit::from(&f.intersect(&Ray::from(r)));
+            if flags & RTA_TRACE_COHERENT != 0 {
+                trace_coherent(f, rays, hits)
+            } else {
+                for (r, h) in rays.iter().zip(hits.iter_mut()) {
+                    *h = RtaHit::from(&f.intersect(&Ray::from(r)));
+                }
+                Ok(())
             }
-        });
-        Ok(())
+        })
     })
 }
 
@@ -85,12 +89,63 @@ pub unsafe extern "C" fn rta_occluded(
         let rays = unsafe { c_slice(rays, count, "rays")? };
         let out = unsafe { c_slice_mut(occluded, count, "occluded")? };
         c.frames.with(|f| {
-            for (r, o) in rays.iter().zip(out.iter_mut()) {
-                *o = f.occluded(&Ray::from(r)) as u8;
+            if flags & RTA_TRACE_COHERENT != 0 {
+                occluded_coherent(f, rays, out)
+            } else {
+                for (r, o) in rays.iter().zip(out.iter_mut()) {
+                    *o = f.occluded(&Ray::from(r)) as u8;
+                }
+                Ok(())
             }
-        });
-        Ok(())
+        })
     })
+}
+
+/// Rays converted per `Frame::intersect_coherent` call: bounds the temporary memory of a call
+/// with millions of rays.
+const COHERENT_CHUNK: usize = 1 << 14;
+
+/// `RTA_TRACE_COHERENT`: grouped into packets by the frame (see `Frame::intersect_coherent`).
+fn trace_coherent(f: &crate::Frame, rays: &[RtaRay], hits: &mut [RtaHit]) -> Result<()> {
+    let n = COHERENT_CHUNK.min(rays.len());
+    let (mut rs, mut hs) = (Vec::new(), Vec::new());
+    rs.try_reserve_exact(n)?;
+    hs.try_reserve_exact(n)?;
+    for (rc, hc) in rays
+        .chunks(COHERENT_CHUNK)
+        .zip(hits.chunks_mut(COHERENT_CHUNK))
+    {
+        rs.clear();
+        rs.extend(rc.iter().map(Ray::from));
+        hs.clear();
+        hs.resize(rc.len(), Hit::MISS);
+        f.intersect_coherent(&rs, &mut hs)?;
+        for (o, h) in hc.iter_mut().zip(&hs) {
+            *o = RtaHit::from(h);
+        }
+    }
+    Ok(())
+}
+
+fn occluded_coherent(f: &crate::Frame, rays: &[RtaRay], out: &mut [u8]) -> Result<()> {
+    let n = COHERENT_CHUNK.min(rays.len());
+    let (mut rs, mut os) = (Vec::new(), Vec::new());
+    rs.try_reserve_exact(n)?;
+    os.try_reserve_exact(n)?;
+    for (rc, oc) in rays
+        .chunks(COHERENT_CHUNK)
+        .zip(out.chunks_mut(COHERENT_CHUNK))
+    {
+        rs.clear();
+        rs.extend(rc.iter().map(Ray::from));
+        os.clear();
+        os.resize(rc.len(), false);
+        f.occluded_coherent(&rs, &mut os)?;
+        for (o, &b) in oc.iter_mut().zip(&os) {
+            *o = b as u8;
+        }
+    }
+    Ok(())
 }
 
 /// Reads and validates a packet into rays, without requiring any alignment.

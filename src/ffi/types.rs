@@ -15,7 +15,9 @@ const _: () = assert!(RTA_INVALID_ID == INVALID_ID);
 pub const RTA_PACKET_MAX: usize = 256;
 const _: () = assert!(RTA_PACKET_MAX == PACKET_MAX);
 /// Hint for `rta_trace` / `rta_occluded`: the rays are coherent (neighbouring pixels, say), so
-/// the library may trace them in packets. Accepted; this version still traces them one by one.
+/// the library groups them into packets of neighbouring directions (any order will do; each
+/// batch of 4096 rays is sorted by direction) and traces those with the packet traversal.
+/// Results are those of single rays, except which triangle wins an exact tie.
 pub const RTA_TRACE_COHERENT: u32 = 1;
 /// Hint in `RtaPacket.flags`: all rays share the origin of ray 0.
 pub const RTA_PACKET_COMMON_ORIGIN: u32 = 1;

@@ -5,11 +5,11 @@
 use std::sync::Arc;
 
 use arc_swap::ArcSwap;
-use glam::{Affine3A, Mat3A};
+use glam::{Affine3A, Mat3A, Vec3};
 
 use super::object::ObjectGeom;
 use crate::accel::bvh::{traverse, Bvh};
-use crate::accel::{ObjHit, PacketQuery, NO_PRIM, PACKET_MAX};
+use crate::accel::{ObjHit, PacketQuery, PooledPacket, NO_PRIM, PACKET_MAX};
 use crate::error::{Error, Result};
 use crate::math::{Aabb, Ray, RayPre};
 use crate::types::{Hit, InstanceId, ObjectId};
@@ -25,6 +25,9 @@ pub(crate) struct FrameInstance {
     /// transpose, negated for mirroring transforms so that the orientation stays
     /// `(w1 - w0) x (w2 - w0)` of the transformed vertices.
     pub normal_to_world: Mat3A,
+    /// The transform is the identity: rays enter the object unchanged (no transform and no
+    /// second precomputation, in single rays and packets alike).
+    pub identity: bool,
 }
 
 impl FrameInstance {
@@ -43,6 +46,7 @@ impl FrameInstance {
             to_world,
             to_object,
             normal_to_world: to_object.matrix3.transpose() * mirror,
+            identity: to_world == Affine3A::IDENTITY,
         }
     }
 
@@ -144,8 +148,12 @@ impl Frame {
             |first, count, tfar| {
                 for &ii in &self.top.prims[first as usize..(first + count) as usize] {
                     let fi = &self.instances[ii as usize];
-                    let o = ray.transformed(&fi.to_object);
-                    let opre = RayPre::new(o.org, o.dir);
+                    let opre = if fi.identity {
+                        pre
+                    } else {
+                        let o = ray.transformed(&fi.to_object);
+                        RayPre::new(o.org, o.dir)
+                    };
                     // Equal distances go to the lowest instance, in packets too, so that results
                     // do not depend on traversal order: a lower instance may match `tfar`.
                     let limit = match best {
@@ -186,13 +194,15 @@ impl Frame {
                     .iter()
                     .any(|&ii| {
                         let fi = &self.instances[ii as usize];
-                        let o = ray.transformed(&fi.to_object);
-                        fi.geom.accel.occluded(
-                            &fi.geom.mesh,
-                            &RayPre::new(o.org, o.dir),
-                            ray.tnear,
-                            ray.tfar,
-                        )
+                        let opre = if fi.identity {
+                            pre
+                        } else {
+                            let o = ray.transformed(&fi.to_object);
+                            RayPre::new(o.org, o.dir)
+                        };
+                        fi.geom
+                            .accel
+                            .occluded(&fi.geom.mesh, &opre, ray.tnear, ray.tfar)
                     })
             },
         )
@@ -215,21 +225,73 @@ impl Frame {
         Ok(())
     }
 
+    /// Closest hits of many coherent rays (`RTA_TRACE_COHERENT`): the rays are grouped into
+    /// packets of neighbouring directions and traced with the packet traversal. Rays may come
+    /// in any order (rows of pixels, say): each batch of up to [`COHERENT_BATCH`] rays is
+    /// sorted by the Morton code of its directions, so a packet takes a compact bundle.
+    pub fn intersect_coherent(&self, rays: &[Ray], hits: &mut [Hit]) -> Result<()> {
+        check_lengths(rays.len(), hits.len())?;
+        let mut pr = [Ray::new(Vec3::ZERO, Vec3::Z); PACKET_MAX];
+        let mut ph = [Hit::MISS; PACKET_MAX];
+        for (rb, hb) in rays
+            .chunks(COHERENT_BATCH)
+            .zip(hits.chunks_mut(COHERENT_BATCH))
+        {
+            for group in coherent_order(rb).chunks(PACKET_MAX) {
+                for (p, &i) in pr.iter_mut().zip(group) {
+                    *p = rb[i as usize];
+                }
+                let n = group.len();
+                self.intersect_packet(&pr[..n], &mut ph[..n])?;
+                for (h, &i) in ph.iter().zip(group) {
+                    hb[i as usize] = *h;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Occlusion of many coherent rays, grouped as in [`Frame::intersect_coherent`].
+    pub fn occluded_coherent(&self, rays: &[Ray], out: &mut [bool]) -> Result<()> {
+        check_lengths(rays.len(), out.len())?;
+        let mut pr = [Ray::new(Vec3::ZERO, Vec3::Z); PACKET_MAX];
+        let mut po = [false; PACKET_MAX];
+        for (rb, ob) in rays
+            .chunks(COHERENT_BATCH)
+            .zip(out.chunks_mut(COHERENT_BATCH))
+        {
+            for group in coherent_order(rb).chunks(PACKET_MAX) {
+                for (p, &i) in pr.iter_mut().zip(group) {
+                    *p = rb[i as usize];
+                }
+                let n = group.len();
+                self.occluded_packet(&pr[..n], &mut po[..n])?;
+                for (o, &i) in po.iter().zip(group) {
+                    ob[i as usize] = *o;
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Loads rays into a world-space packet; untraceable rays start inactive.
-    fn load_packet(rays: &[Ray]) -> Result<Box<PacketQuery>> {
+    fn load_packet(rays: &[Ray]) -> Result<PooledPacket> {
         if rays.is_empty() || rays.len() > PACKET_MAX {
             return Err(Error::invalid_argument(format!(
                 "packet holds {} rays; it must hold 1..={PACKET_MAX}",
                 rays.len()
             )));
         }
-        let mut q = PacketQuery::new();
+        let mut q = PooledPacket::take();
         q.len = rays.len();
         for (i, r) in rays.iter().enumerate() {
             if r.is_traceable() {
                 q.rays[i] = RayPre::new(r.org, r.dir);
                 q.tnear[i] = r.tnear;
                 q.t[i] = r.tfar;
+            } else {
+                q.tnear[i] = 0.0;
+                q.t[i] = f32::NEG_INFINITY;
             }
         }
         Ok(q)
@@ -248,7 +310,7 @@ impl Frame {
         if self.instances.is_empty() {
             return;
         }
-        let mut oq = PacketQuery::new();
+        let mut oq = PooledPacket::take();
         traverse::packet(&self.top.nodes, q, 0, any_hit, |q, first, count, rfirst| {
             for &ii in &self.top.prims[first as usize..(first + count) as usize] {
                 let fi = &self.instances[ii as usize];
@@ -256,11 +318,15 @@ impl Frame {
                 for i in rfirst..q.len {
                     if q.active(i) {
                         let r = &q.rays[i];
-                        let (o, d) = (
-                            fi.to_object.transform_point3(r.org),
-                            fi.to_object.transform_vector3(r.dir),
-                        );
-                        oq.rays[i] = RayPre::new(o, d);
+                        oq.rays[i] = if fi.identity {
+                            *r
+                        } else {
+                            let (o, d) = (
+                                fi.to_object.transform_point3(r.org),
+                                fi.to_object.transform_vector3(r.dir),
+                            );
+                            RayPre::new(o, d)
+                        };
                         oq.tnear[i] = q.tnear[i];
                         // As in `intersect`: ties go to the lowest instance.
                         oq.t[i] = if inst_of[i] != u32::MAX && ii < inst_of[i] {
@@ -326,6 +392,70 @@ impl Frame {
         }
         Ok(())
     }
+}
+
+/// Rays grouped per sort by `intersect_coherent`: large enough that a batch of pixel rows
+/// makes square-ish packets, small enough that the sort stays cheap.
+pub(crate) const COHERENT_BATCH: usize = 4096;
+
+/// Indices of `rays` (at most `COHERENT_BATCH`) sorted by the Morton code of their directions
+/// on the octahedron, quantized over the batch's own range, so runs of the result are bundles
+/// of nearby directions. Untraceable rays sort last; packets skip them.
+fn coherent_order(rays: &[Ray]) -> Vec<u16> {
+    debug_assert!(rays.len() <= COHERENT_BATCH);
+    fn spread(x: u32) -> u64 {
+        let mut x = x as u64 & 0xFFFF;
+        x = (x | (x << 8)) & 0x00FF_00FF;
+        x = (x | (x << 4)) & 0x0F0F_0F0F;
+        x = (x | (x << 2)) & 0x3333_3333;
+        (x | (x << 1)) & 0x5555_5555
+    }
+    // Octahedral map of the direction onto [-1, 1]^2, the lower hemisphere folded outwards.
+    let oct: Vec<Option<[f32; 2]>> = rays
+        .iter()
+        .map(|r| {
+            let d = r.dir;
+            let l1 = d.x.abs() + d.y.abs() + d.z.abs();
+            (l1 > 0.0 && l1.is_finite()).then(|| {
+                let (u, v) = (d.x / l1, d.y / l1);
+                if d.z < 0.0 {
+                    [(1.0 - v.abs()) * u.signum(), (1.0 - u.abs()) * v.signum()]
+                } else {
+                    [u, v]
+                }
+            })
+        })
+        .collect();
+    let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+    for p in oct.iter().flatten() {
+        for a in 0..2 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    let scale = [0, 1].map(|a| {
+        if hi[a] > lo[a] {
+            65535.0 / (hi[a] - lo[a])
+        } else {
+            0.0
+        }
+    });
+    let mut keys: Vec<u64> = oct
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let key = match p {
+                Some(p) => {
+                    let q = |a: usize| (((p[a] - lo[a]) * scale[a]) as u32).min(65535);
+                    spread(q(0)) | (spread(q(1)) << 1)
+                }
+                None => u32::MAX as u64,
+            };
+            (key << 12) | i as u64
+        })
+        .collect();
+    keys.sort_unstable();
+    keys.iter().map(|k| (k & 0xFFF) as u16).collect()
 }
 
 fn check_lengths(rays: usize, out: usize) -> Result<()> {

@@ -502,18 +502,27 @@ impl Ctx {
     }
 
     pub fn trace(&self, rays: &[RtaRay]) -> Vec<RtaHit> {
+        self.trace_with(rays, 0)
+    }
+
+    /// `rta_trace` with `flags` (e.g. `RTA_TRACE_COHERENT`).
+    pub fn trace_with(&self, rays: &[RtaRay], flags: u32) -> Vec<RtaHit> {
         let mut hits = vec![miss_hit(); rays.len()];
         self.ok(
-            unsafe { rta_trace(self.0, rays.as_ptr(), hits.as_mut_ptr(), rays.len(), 0) },
+            unsafe { rta_trace(self.0, rays.as_ptr(), hits.as_mut_ptr(), rays.len(), flags) },
             "trace",
         );
         hits
     }
 
     pub fn occluded(&self, rays: &[RtaRay]) -> Vec<u8> {
+        self.occluded_with(rays, 0)
+    }
+
+    pub fn occluded_with(&self, rays: &[RtaRay], flags: u32) -> Vec<u8> {
         let mut out = vec![2u8; rays.len()];
         self.ok(
-            unsafe { rta_occluded(self.0, rays.as_ptr(), out.as_mut_ptr(), rays.len(), 0) },
+            unsafe { rta_occluded(self.0, rays.as_ptr(), out.as_mut_ptr(), rays.len(), flags) },
             "occluded",
         );
         out

@@ -10,6 +10,7 @@ mod radix;
 mod refit;
 mod topdown;
 pub mod traverse;
+pub mod traverse_packet;
 pub mod traverse_wide;
 pub mod wide;
 
@@ -151,10 +152,15 @@ impl Accel for Bvh {
         traverse_wide::any(self.isa, &self.wide, ray, tnear, tfar)
     }
 
-    /// Each active ray through the wide tree. Until the SIMD-over-rays (DynBVH) traversal
-    /// lands, this beats the binary first-active packet walk by far (measured with callgrind:
-    /// about 1,300 vs 11,000 instructions per primary ray on the bunny).
+    /// DynBVH over the wide tree with AVX2 (`traverse_packet`); ray by ray through the wide
+    /// tree without AVX2 or when the packet's rays are too incoherent.
     fn intersect_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Isa::Avx2` is only chosen when the CPU supports AVX2.
+        if self.isa == Isa::Avx2 && unsafe { traverse_packet::closest_avx2(&self.wide, q, first) } {
+            return;
+        }
+        traverse_packet::count_fallback();
         for i in first..q.len {
             if q.active(i) {
                 let mut h = ObjHit::miss(q.t[i]);
@@ -166,6 +172,12 @@ impl Accel for Bvh {
     }
 
     fn occluded_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        if self.isa == Isa::Avx2 && unsafe { traverse_packet::any_avx2(&self.wide, q, first) } {
+            return;
+        }
+        traverse_packet::count_fallback();
         for i in first..q.len {
             if q.active(i)
                 && traverse_wide::any(self.isa, &self.wide, &q.rays[i], q.tnear[i], q.t[i])

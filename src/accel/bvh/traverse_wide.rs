@@ -13,7 +13,8 @@ use crate::math::RayPre;
 
 /// Box exits are widened by `1 + 2 gamma(3)` (Ize 2013) away from zero, as in the binary
 /// traversal.
-const WIDEN: f32 = 1.0 + 2.0 * (3.0 * f32::EPSILON * 0.5) / (1.0 - 3.0 * f32::EPSILON * 0.5);
+pub(crate) const WIDEN: f32 =
+    1.0 + 2.0 * (3.0 * f32::EPSILON * 0.5) / (1.0 - 3.0 * f32::EPSILON * 0.5);
 /// Deep enough for any tree the builders make (depth <= 97 binary levels) with up to seven
 /// entries pushed per wide level.
 const STACK: usize = 7 * 100 + 1;
@@ -63,7 +64,7 @@ fn best_supported() -> Isa {
 }
 
 /// Per-ray values for the box test, splatted once.
-struct BoxRay {
+pub(crate) struct BoxRay {
     org: [f32; 3],
     inv: [f32; 3],
     /// Axes decided by containment (`RayPre::parallel`).
@@ -73,7 +74,7 @@ struct BoxRay {
 /// Entry distances of the eight children into `t` and a bit mask of those hit within
 /// `(tnear, tfar)`. Both must be finite (callers clamp them to `+-f32::MAX`): empty slots sit
 /// at +infinity and must compare as missed whatever the ray's direction.
-trait BoxTest {
+pub(crate) trait BoxTest {
     fn hits(n: &WideNode, r: &BoxRay, tnear: f32, tfar: f32, t: &mut [f32; WIDTH]) -> u32;
 
     /// Closest hit among the first `count` triangles of a leaf block, as the scalar test of
@@ -146,6 +147,9 @@ impl BoxTest for Scalar {
         mask
     }
 }
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) use x86::Avx2;
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
@@ -440,7 +444,7 @@ pub fn any(isa: Isa, w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
 }
 
 #[inline(always)]
-fn box_ray(r: &RayPre) -> BoxRay {
+pub(crate) fn box_ray(r: &RayPre) -> BoxRay {
     BoxRay {
         org: r.org.to_array(),
         inv: r.inv_dir.to_array(),

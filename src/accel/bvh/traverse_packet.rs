@@ -1,0 +1,1139 @@
+//! Packet traversal of the 8-wide BVH, SIMD over rays: the DynBVH algorithm (Wald, Boulos,
+//! Shirley 2007; reference section 6.2.2, Algorithm 2) applied to each child box of a wide node.
+//!
+//! A child is entered by the whole packet as soon as one ray hits it, and below it only rays
+//! from that one on are considered (first-active tracking). Each child is decided by at most
+//! three steps, counted for the reference's Table 2 ([`PacketStats`]):
+//! 1. early hit: the parent's first active ray hits the child (one 8-wide test decides all
+//!    eight children at once);
+//! 2. frustum exit: interval arithmetic over the packet's origins and reciprocal directions
+//!    shows that no ray can hit it (also eight children at once);
+//! 3. last resort: rays are tested eight at a time until one hits.
+//!
+//! At a leaf, every group of eight rays from the first active one on is tested against the
+//! leaf's box and only groups with a ray inside intersect the triangles (the variant the
+//! reference credits to Wald et al. 2007b, which beats the last-active-ray range on coherent
+//! tiles). The triangle test is the watertight one of `geometry::triangle`, with the same
+//! operations in the same order per ray as the single-ray kernels, so packets and single rays
+//! give bit-identical hits. It needs one axis permutation for all rays: packets whose rays
+//! disagree (incoherent ones, for which packets do not pay anyway) go ray by ray.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Counts of child-box decisions in packet traversal, summed over all packets since the last
+/// [`take_packet_stats`]: the reference's Table 2 categories.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PacketStats {
+    /// Decided by the first active ray hitting the box.
+    pub early_hit: u64,
+    /// Decided by the interval-arithmetic frustum missing the box.
+    pub frustum_exit: u64,
+    /// Decided by testing the remaining rays (whether or not one hit).
+    pub last_resort: u64,
+    /// Packets traced with this traversal, and packets that went ray by ray instead.
+    pub packets: u64,
+    pub fallback_packets: u64,
+}
+
+static STATS: [AtomicU64; 5] = [const { AtomicU64::new(0) }; 5];
+
+impl PacketStats {
+    fn flush(&self) {
+        let v = [
+            self.early_hit,
+            self.frustum_exit,
+            self.last_resort,
+            self.packets,
+            self.fallback_packets,
+        ];
+        for (s, x) in STATS.iter().zip(v) {
+            if x != 0 {
+                s.fetch_add(x, Ordering::Relaxed);
+            }
+        }
+    }
+}
+
+/// The counts since the previous call (process-wide), resetting them.
+pub fn take_packet_stats() -> PacketStats {
+    let t = |i: usize| STATS[i].swap(0, Ordering::Relaxed);
+    PacketStats {
+        early_hit: t(0),
+        frustum_exit: t(1),
+        last_resort: t(2),
+        packets: t(3),
+        fallback_packets: t(4),
+    }
+}
+
+/// Records a packet that was traced ray by ray.
+pub(super) fn count_fallback() {
+    PacketStats {
+        fallback_packets: 1,
+        ..Default::default()
+    }
+    .flush();
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(super) use x86::{any as any_avx2, closest as closest_avx2};
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use std::arch::x86_64::*;
+
+    use super::PacketStats;
+    use crate::accel::bvh::traverse_wide::{box_ray, Avx2, BoxTest, WIDEN};
+    use crate::accel::bvh::wide::{is_leaf, leaf_range, TriBlock, WideBvh, EMPTY, WIDTH};
+    use crate::accel::{PacketQuery, PACKET_MAX};
+    use crate::geometry::intersect_triangle;
+
+    const GROUPS: usize = PACKET_MAX / 8;
+    /// As the single-ray traversal: seven entries per wide level, at most 100 levels.
+    const STACK: usize = 7 * 100 + 1;
+
+    #[derive(Clone, Copy)]
+    #[repr(C, align(32))]
+    struct L8([f32; 8]);
+
+    /// The packet's rays in groups of eight, structure of arrays. Origins and shears are
+    /// stored in the packet's common axis permutation `k` (x', y', z' = kx, ky, kz).
+    struct Rays {
+        org: [[L8; 3]; GROUPS],
+        /// Origins in the permuted axes, for the triangle test.
+        korg: [[L8; 3]; GROUPS],
+        inv: [[L8; 3]; GROUPS],
+        shear: [[L8; 3]; GROUPS],
+        /// Lanes the call may touch (`first..len`), as a bit mask per group.
+        lanes: [u8; GROUPS],
+        /// Bit k: some ray is axis-parallel on k (`RayPre::parallel`).
+        parallel: u8,
+        /// Per group and axis, the lanes parallel on that axis.
+        par: [[u8; 3]; GROUPS],
+        k: [usize; 3],
+        /// Interval bounds over the active rays: origins, reciprocals, tnear min, tfar max.
+        omin: [f32; 3],
+        omax: [f32; 3],
+        imin: [f32; 3],
+        imax: [f32; 3],
+        tnear_min: f32,
+        tfar_max: f32,
+        groups: usize,
+    }
+
+    #[derive(Clone, Copy)]
+    struct Entry {
+        node: u32,
+        /// The first and last ray that may hit the node (rays outside missed an ancestor).
+        first: u16,
+        last: u16,
+        /// The wide node holding this child's box, and its lane (`EMPTY` for a root leaf).
+        parent: u32,
+        lane: u32,
+    }
+
+    /// Per-thread buffers of the traversal (about 36 KB): allocated once per thread, so a
+    /// packet costs no allocation and no clearing.
+    struct Scratch {
+        /// The packet's active rays, compacted and sorted (see [`prepare`]).
+        sq: PacketQuery,
+        rays: Rays,
+        /// `sq`'s ray `j` is ray `order[j]` of the caller's packet.
+        order: [u16; PACKET_MAX],
+    }
+
+    thread_local! {
+        static SCRATCH: std::cell::RefCell<Option<Box<Scratch>>> =
+            const { std::cell::RefCell::new(None) };
+    }
+
+    /// Gathers the active rays of `first..q.len` into `s.sq` in Morton order of their
+    /// directions projected along the common dominant axis (the shear constants `s.x`, `s.y`)
+    /// and fills `s.rays`; false when the rays do not share one axis permutation. Sorted,
+    /// neighbouring rays hit neighbouring boxes, so the first..last range of rays that can
+    /// reach a node stays short (with rays in rows, even a small box spans whole rows).
+    #[inline(always)]
+    unsafe fn prepare(q: &PacketQuery, first: usize, s: &mut Scratch) -> bool {
+        let mut idx = [0u16; PACKET_MAX];
+        let mut n = 0;
+        let mut k = None;
+        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+        for i in first..q.len {
+            if q.active(i) {
+                let r = &q.rays[i];
+                if *k.get_or_insert(r.k) != r.k {
+                    return false;
+                }
+                // Finite values: plain comparisons, not the NaN-aware `f32::min`.
+                for a in 0..2 {
+                    if r.s[a] < lo[a] {
+                        lo[a] = r.s[a];
+                    }
+                    if r.s[a] > hi[a] {
+                        hi[a] = r.s[a];
+                    }
+                }
+                idx[n] = i as u16;
+                n += 1;
+            }
+        }
+        s.sq.len = n;
+        let Some(k) = k else { return true };
+        // 8 bits per axis: a 256-ray packet needs no finer cells. Two counting-sort passes.
+        let scale = [0, 1].map(|a| {
+            let e = hi[a] - lo[a];
+            if e > 0.0 && e.is_finite() {
+                255.0 / e
+            } else {
+                0.0
+            }
+        });
+        let mut key = [0u16; PACKET_MAX];
+        for (kk, &i) in key.iter_mut().zip(&idx[..n]) {
+            let sh = q.rays[i as usize].s;
+            let c = [0, 1].map(|a| (((sh[a] - lo[a]) * scale[a]) as u32).min(255));
+            *kk = (spread(c[0]) | (spread(c[1]) << 1)) as u16;
+        }
+        let mut tmp = [0u16; PACKET_MAX];
+        let mut tmp_key = [0u16; PACKET_MAX];
+        for pass in 0..2 {
+            let shift = 8 * pass;
+            let mut count = [0u16; 257];
+            for &kk in &key[..n] {
+                count[((kk >> shift) & 0xFF) as usize + 1] += 1;
+            }
+            for d in 0..256 {
+                count[d + 1] += count[d];
+            }
+            for j in 0..n {
+                let d = ((key[j] >> shift) & 0xFF) as usize;
+                let at = count[d] as usize;
+                count[d] += 1;
+                tmp[at] = idx[j];
+                tmp_key[at] = key[j];
+            }
+            idx[..n].copy_from_slice(&tmp[..n]);
+            key[..n].copy_from_slice(&tmp_key[..n]);
+        }
+        let k = k.map(|a| a as usize);
+        let (sq, r) = (&mut s.sq, &mut s.rays);
+        r.k = k;
+        r.groups = n.div_ceil(8);
+        r.parallel = 0;
+        for g in 0..r.groups {
+            r.lanes[g] = 0;
+            r.par[g] = [0; 3];
+        }
+        // Lanes past `n` repeat the last ray, so the interval bounds below can take whole
+        // groups; they stay inactive (`lanes`).
+        for j in n..8 * r.groups {
+            idx[j] = idx[n - 1];
+        }
+        for (j, &i) in idx[..8 * r.groups].iter().enumerate() {
+            let i = i as usize;
+            let ray = &q.rays[i];
+            let (g, l) = (j / 8, j % 8);
+            for (a, &ka) in k.iter().enumerate() {
+                r.org[g][a].0[l] = ray.org[a];
+                r.korg[g][a].0[l] = ray.org[ka];
+                r.inv[g][a].0[l] = ray.inv_dir[a];
+                r.shear[g][a].0[l] = ray.s[a];
+            }
+            sq.tnear[j] = q.tnear[i];
+            sq.t[j] = q.t[i];
+        }
+        for (j, &i) in idx[..n].iter().enumerate() {
+            let i = i as usize;
+            s.order[j] = i as u16;
+            let ray = &q.rays[i];
+            sq.rays[j] = *ray;
+            sq.u[j] = q.u[i];
+            sq.v[j] = q.v[i];
+            sq.prim[j] = q.prim[i];
+            let (g, l) = (j / 8, j % 8);
+            r.lanes[g] |= 1 << l;
+            if ray.parallel != 0 {
+                r.parallel |= ray.parallel;
+                for a in 0..3 {
+                    if ray.parallel & (1 << a) != 0 {
+                        r.par[g][a] |= 1 << l;
+                    }
+                }
+            }
+        }
+        // Interval bounds over the packet, eight lanes at a time.
+        let hmin = |v: __m256| {
+            let mut x = [0f32; 8];
+            _mm256_storeu_ps(x.as_mut_ptr(), v);
+            x.iter()
+                .fold(f32::INFINITY, |m, &y| if y < m { y } else { m })
+        };
+        let hmax = |v: __m256| {
+            let mut x = [0f32; 8];
+            _mm256_storeu_ps(x.as_mut_ptr(), v);
+            x.iter()
+                .fold(f32::NEG_INFINITY, |m, &y| if y > m { y } else { m })
+        };
+        for a in 0..3 {
+            let (mut omin, mut omax) = (ld(&r.org[0][a]), ld(&r.org[0][a]));
+            let (mut imin, mut imax) = (ld(&r.inv[0][a]), ld(&r.inv[0][a]));
+            for g in 1..r.groups {
+                let (o, i) = (ld(&r.org[g][a]), ld(&r.inv[g][a]));
+                omin = _mm256_min_ps(omin, o);
+                omax = _mm256_max_ps(omax, o);
+                imin = _mm256_min_ps(imin, i);
+                imax = _mm256_max_ps(imax, i);
+            }
+            r.omin[a] = hmin(omin);
+            r.omax[a] = hmax(omax);
+            r.imin[a] = hmin(imin);
+            r.imax[a] = hmax(imax);
+        }
+        let (mut tn, mut tf) = (
+            _mm256_loadu_ps(sq.tnear.as_ptr()),
+            _mm256_loadu_ps(sq.t.as_ptr()),
+        );
+        for g in 1..r.groups {
+            tn = _mm256_min_ps(tn, _mm256_loadu_ps(sq.tnear.as_ptr().add(8 * g)));
+            tf = _mm256_max_ps(tf, _mm256_loadu_ps(sq.t.as_ptr().add(8 * g)));
+        }
+        r.tnear_min = hmin(tn).max(-f32::MAX);
+        r.tfar_max = hmax(tf).min(f32::MAX);
+        true
+    }
+
+    /// The bits of an 8-bit value spread to the even bits of 16.
+    fn spread(x: u32) -> u32 {
+        let mut x = x & 0xFF;
+        x = (x | (x << 4)) & 0x0F0F;
+        x = (x | (x << 2)) & 0x3333;
+        (x | (x << 1)) & 0x5555
+    }
+
+    #[inline(always)]
+    unsafe fn ld(x: &L8) -> __m256 {
+        _mm256_load_ps(x.0.as_ptr())
+    }
+
+    /// Mask (8 bits) to vector mask.
+    #[inline(always)]
+    unsafe fn bits(m: u32) -> __m256 {
+        let lanes = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+        _mm256_castsi256_ps(_mm256_cmpeq_epi32(
+            _mm256_and_si256(_mm256_set1_epi32(m as i32), lanes),
+            lanes,
+        ))
+    }
+
+    /// Active lanes of group `g`: allowed, and `t > tnear`.
+    #[inline(always)]
+    unsafe fn active(q: &PacketQuery, r: &Rays, g: usize) -> u32 {
+        let t = _mm256_loadu_ps(q.t.as_ptr().add(8 * g));
+        let tn = _mm256_loadu_ps(q.tnear.as_ptr().add(8 * g));
+        _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(t, tn)) as u32 & r.lanes[g] as u32
+    }
+
+    /// Slab test of one box against the eight rays of group `g` (the single-ray test's
+    /// operations per lane): the mask of rays whose interval overlaps the box, and their
+    /// entry distances. `PAR`: some ray of the packet is axis-parallel.
+    #[inline(always)]
+    unsafe fn box8<const PAR: bool>(
+        q: &PacketQuery,
+        r: &Rays,
+        g: usize,
+        bmin: [f32; 3],
+        bmax: [f32; 3],
+    ) -> (u32, __m256) {
+        let t = _mm256_min_ps(
+            _mm256_loadu_ps(q.t.as_ptr().add(8 * g)),
+            _mm256_set1_ps(f32::MAX),
+        );
+        let tn = _mm256_max_ps(
+            _mm256_loadu_ps(q.tnear.as_ptr().add(8 * g)),
+            _mm256_set1_ps(-f32::MAX),
+        );
+        let mut lo = tn;
+        let mut exit = _mm256_set1_ps(f32::INFINITY);
+        let mut outside = _mm256_setzero_ps();
+        for a in 0..3 {
+            let o = ld(&r.org[g][a]);
+            let i = ld(&r.inv[g][a]);
+            let (mn, mx) = (_mm256_set1_ps(bmin[a]), _mm256_set1_ps(bmax[a]));
+            let x0 = _mm256_mul_ps(_mm256_sub_ps(mn, o), i);
+            let x1 = _mm256_mul_ps(_mm256_sub_ps(mx, o), i);
+            let (near, far) = (_mm256_min_ps(x0, x1), _mm256_max_ps(x0, x1));
+            if PAR && r.par[g][a] != 0 {
+                // Parallel lanes decide this axis by containment, as `RayPre::parallel` says.
+                let p = bits(r.par[g][a] as u32);
+                outside = _mm256_or_ps(
+                    outside,
+                    _mm256_and_ps(
+                        p,
+                        _mm256_or_ps(
+                            _mm256_cmp_ps::<_CMP_LT_OQ>(o, mn),
+                            _mm256_cmp_ps::<_CMP_GT_OQ>(o, mx),
+                        ),
+                    ),
+                );
+                lo = _mm256_max_ps(lo, _mm256_blendv_ps(near, lo, p));
+                exit = _mm256_min_ps(exit, _mm256_blendv_ps(far, exit, p));
+            } else {
+                lo = _mm256_max_ps(lo, near);
+                exit = _mm256_min_ps(exit, far);
+            }
+        }
+        let hi = _mm256_min_ps(
+            t,
+            _mm256_max_ps(
+                _mm256_mul_ps(exit, _mm256_set1_ps(WIDEN)),
+                _mm256_mul_ps(exit, _mm256_set1_ps(2.0 - WIDEN)),
+            ),
+        );
+        let hit = _mm256_andnot_ps(outside, _mm256_cmp_ps::<_CMP_LE_OQ>(lo, hi));
+        (_mm256_movemask_ps(hit) as u32, lo)
+    }
+
+    /// The frustum test of Algorithm 2 by interval arithmetic, for all eight children of a
+    /// node at once: the mask of children no ray of the packet can hit. Every bound is a
+    /// correctly rounded product of interval ends, so by monotonicity of rounding it bounds
+    /// what the per-ray test computes: the test is conservative bit for bit. Axes with a
+    /// parallel ray are left out (they are decided by containment).
+    #[inline(always)]
+    unsafe fn frustum_misses(r: &Rays, n: &crate::accel::bvh::wide::WideNode) -> u32 {
+        let mut lo = _mm256_set1_ps(r.tnear_min);
+        let mut exit = _mm256_set1_ps(f32::INFINITY);
+        for a in 0..3 {
+            if r.parallel & (1 << a) != 0 {
+                continue;
+            }
+            let (omin, omax) = (_mm256_set1_ps(r.omin[a]), _mm256_set1_ps(r.omax[a]));
+            let (imin, imax) = (_mm256_set1_ps(r.imin[a]), _mm256_set1_ps(r.imax[a]));
+            let mut lb = _mm256_set1_ps(f32::INFINITY);
+            let mut ub = _mm256_set1_ps(f32::NEG_INFINITY);
+            for b in [n.min[a].as_ptr(), n.max[a].as_ptr()] {
+                let b = _mm256_load_ps(b);
+                for d in [_mm256_sub_ps(b, omax), _mm256_sub_ps(b, omin)] {
+                    for i in [imin, imax] {
+                        let p = _mm256_mul_ps(d, i);
+                        lb = _mm256_min_ps(lb, p);
+                        ub = _mm256_max_ps(ub, p);
+                    }
+                }
+            }
+            // Per ray, entry = min(x0, x1) >= lb and exit = max(x0, x1) <= ub.
+            lo = _mm256_max_ps(lo, lb);
+            exit = _mm256_min_ps(exit, ub);
+        }
+        let hi = _mm256_min_ps(
+            _mm256_set1_ps(r.tfar_max),
+            _mm256_max_ps(
+                _mm256_mul_ps(exit, _mm256_set1_ps(WIDEN)),
+                _mm256_mul_ps(exit, _mm256_set1_ps(2.0 - WIDEN)),
+            ),
+        );
+        // Ordered: a NaN (none can arise for non-empty children) would never cull.
+        _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(lo, hi)) as u32
+    }
+
+    /// Hits of the block's triangles for the rays `mask` of group `g`, as the watertight
+    /// test finds them (see `traverse_wide::woop8`, the same operations per lane). Closest
+    /// hits are written into `q`; for `ANY`, the mask of rays that hit something is returned
+    /// and their results are left to the caller.
+    #[inline(always)]
+    unsafe fn leaf8<const ANY: bool>(
+        q: &mut PacketQuery,
+        r: &Rays,
+        g: usize,
+        mask: u32,
+        b: &TriBlock,
+        count: usize,
+    ) -> u32 {
+        let [kx, ky, kz] = r.k;
+        let (ox, oy, oz) = (ld(&r.korg[g][0]), ld(&r.korg[g][1]), ld(&r.korg[g][2]));
+        let (sx, sy, sz) = (ld(&r.shear[g][0]), ld(&r.shear[g][1]), ld(&r.shear[g][2]));
+        let tn = _mm256_loadu_ps(q.tnear.as_ptr().add(8 * g));
+        let mut t = _mm256_loadu_ps(q.t.as_ptr().add(8 * g));
+        let (mut u_out, mut v_out) = (
+            _mm256_loadu_ps(q.u.as_ptr().add(8 * g)),
+            _mm256_loadu_ps(q.v.as_ptr().add(8 * g)),
+        );
+        let mut prim = _mm256_loadu_si256(q.prim.as_ptr().add(8 * g) as *const __m256i);
+        let live = bits(mask);
+        let zero = _mm256_setzero_ps();
+        let mut any_hit = 0u32;
+        let mut slow = 0u32; // rays needing the scalar test of the whole block
+        let (t0, u0, v0, p0) = (t, u_out, v_out, prim);
+        for l in 0..count {
+            if b.degenerate & (1 << l) != 0 {
+                continue;
+            }
+            macro_rules! vert {
+                ($vi:expr) => {{
+                    let x = _mm256_sub_ps(_mm256_set1_ps(b.v[$vi][kx][l]), ox);
+                    let y = _mm256_sub_ps(_mm256_set1_ps(b.v[$vi][ky][l]), oy);
+                    let z = _mm256_sub_ps(_mm256_set1_ps(b.v[$vi][kz][l]), oz);
+                    (
+                        _mm256_sub_ps(x, _mm256_mul_ps(sx, z)),
+                        _mm256_sub_ps(y, _mm256_mul_ps(sy, z)),
+                        z,
+                    )
+                }};
+            }
+            let (ax, ay, az) = vert!(0);
+            let (bx, by, bz) = vert!(1);
+            let (cx, cy, cz) = vert!(2);
+            let u = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
+            let v = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
+            let w = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
+            macro_rules! cmp3 {
+                ($op:ident) => {
+                    _mm256_or_ps(
+                        _mm256_or_ps(_mm256_cmp_ps::<$op>(u, zero), _mm256_cmp_ps::<$op>(v, zero)),
+                        _mm256_cmp_ps::<$op>(w, zero),
+                    )
+                };
+            }
+            let edge_zero = _mm256_movemask_ps(_mm256_and_ps(cmp3!(_CMP_EQ_OQ), live)) as u32;
+            slow |= edge_zero;
+            let neg = cmp3!(_CMP_LT_OQ);
+            let pos = cmp3!(_CMP_GT_OQ);
+            let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
+            let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
+            let det_ok = _mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_NEQ_OQ>(det, zero),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(abs, _mm256_set1_ps(f32::INFINITY)),
+            );
+            let inv = _mm256_div_ps(_mm256_set1_ps(1.0), det);
+            let tt = _mm256_mul_ps(
+                _mm256_add_ps(
+                    _mm256_add_ps(
+                        _mm256_mul_ps(u, _mm256_mul_ps(sz, az)),
+                        _mm256_mul_ps(v, _mm256_mul_ps(sz, bz)),
+                    ),
+                    _mm256_mul_ps(w, _mm256_mul_ps(sz, cz)),
+                ),
+                inv,
+            );
+            let in_range = _mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_GT_OQ>(tt, tn),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(tt, t),
+            );
+            let ok = _mm256_andnot_ps(
+                bits(edge_zero),
+                _mm256_and_ps(
+                    _mm256_and_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), det_ok), in_range),
+                    live,
+                ),
+            );
+            let m = _mm256_movemask_ps(ok) as u32;
+            if m == 0 {
+                continue;
+            }
+            if ANY {
+                any_hit |= m;
+                continue;
+            }
+            t = _mm256_blendv_ps(t, tt, ok);
+            u_out = _mm256_blendv_ps(u_out, _mm256_mul_ps(v, inv), ok);
+            v_out = _mm256_blendv_ps(v_out, _mm256_mul_ps(w, inv), ok);
+            prim = _mm256_castps_si256(_mm256_blendv_ps(
+                _mm256_castsi256_ps(prim),
+                _mm256_castsi256_ps(_mm256_set1_epi32(b.prim[l] as i32)),
+                ok,
+            ));
+        }
+        if !ANY {
+            _mm256_storeu_ps(q.t.as_mut_ptr().add(8 * g), t);
+            _mm256_storeu_ps(q.u.as_mut_ptr().add(8 * g), u_out);
+            _mm256_storeu_ps(q.v.as_mut_ptr().add(8 * g), v_out);
+            _mm256_storeu_si256(q.prim.as_mut_ptr().add(8 * g) as *mut __m256i, prim);
+        }
+        if slow != 0 {
+            let mut before = Before {
+                t: [0.0; 8],
+                u: [0.0; 8],
+                v: [0.0; 8],
+                prim: [0; 8],
+            };
+            _mm256_storeu_ps(before.t.as_mut_ptr(), t0);
+            _mm256_storeu_ps(before.u.as_mut_ptr(), u0);
+            _mm256_storeu_ps(before.v.as_mut_ptr(), v0);
+            _mm256_storeu_si256(before.prim.as_mut_ptr() as *mut __m256i, p0);
+            any_hit = (any_hit & !slow) | slow_lanes::<ANY>(q, g, slow, &before, b, count);
+        }
+        any_hit
+    }
+
+    /// The rays `slow` of group `g` had an edge function exactly zero on some triangle of
+    /// the block, where the single-ray kernel tests the whole block with the scalar test
+    /// (which decides such cases in double precision): do the same for each of them, from the
+    /// values they had before this block (`before`), so ties and all come out as for a
+    /// single ray. Returns the rays that hit.
+    #[cold]
+    #[inline(never)]
+    fn slow_lanes<const ANY: bool>(
+        q: &mut PacketQuery,
+        g: usize,
+        slow: u32,
+        before: &Before,
+        b: &TriBlock,
+        count: usize,
+    ) -> u32 {
+        let mut hit = 0;
+        let mut m = slow;
+        while m != 0 {
+            let lane = m.trailing_zeros() as usize;
+            m &= m - 1;
+            let i = 8 * g + lane;
+            if !ANY {
+                let [t, u, v] = [before.t[lane], before.u[lane], before.v[lane]];
+                q.record(i, t, u, v, before.prim[lane]);
+            }
+            let ray = q.rays[i];
+            for l in (0..count).filter(|&l| b.degenerate & (1 << l) == 0) {
+                let [a, bb, c] = b.triangle(l);
+                if let Some(h) = intersect_triangle(&ray, a, bb, c, q.tnear[i], q.t[i]) {
+                    hit |= 1 << lane;
+                    if ANY {
+                        break;
+                    }
+                    q.record(i, h.t, h.u, h.v, b.prim[l]);
+                }
+            }
+        }
+        hit
+    }
+
+    /// A group's closest-hit values on entry to a leaf.
+    struct Before {
+        t: [f32; 8],
+        u: [f32; 8],
+        v: [f32; 8],
+        prim: [u32; 8],
+    }
+
+    /// Inserts `(entry, distance)` into `order[..k]`, kept farthest first (ties keep lane
+    /// order, as the single-ray traversal).
+    #[inline(always)]
+    fn insert(order: &mut [(Entry, f32); WIDTH], k: &mut usize, e: Entry, d: f32) {
+        let mut j = *k;
+        while j > 0 && order[j - 1].1 < d {
+            order[j] = order[j - 1];
+            j -= 1;
+        }
+        order[j] = (e, d);
+        *k += 1;
+    }
+
+    /// The first ray of `from..=to` that hits the box, with its entry distance.
+    #[inline(always)]
+    unsafe fn find_first<const PAR: bool>(
+        q: &PacketQuery,
+        r: &Rays,
+        from: usize,
+        to: usize,
+        bmin: [f32; 3],
+        bmax: [f32; 3],
+    ) -> Option<(usize, f32)> {
+        let mut g = from / 8;
+        let mut start = !0u32 << (from % 8);
+        while g <= to / 8 {
+            if g == to / 8 {
+                start &= !(!1u32 << (to % 8));
+            }
+            let act = active(q, r, g) & start;
+            if act != 0 {
+                let (m, lo) = box8::<PAR>(q, r, g, bmin, bmax);
+                let m = m & act;
+                if m != 0 {
+                    let l = m.trailing_zeros() as usize;
+                    let mut t = [0f32; 8];
+                    _mm256_storeu_ps(t.as_mut_ptr(), lo);
+                    return Some((8 * g + l, t[l]));
+                }
+            }
+            start = !0;
+            g += 1;
+        }
+        None
+    }
+
+    #[inline(always)]
+    fn lane_box(w: &WideBvh, parent: u32, lane: u32) -> ([f32; 3], [f32; 3]) {
+        let n = &w.nodes[parent as usize];
+        let l = lane as usize;
+        (
+            [n.min[0][l], n.min[1][l], n.min[2][l]],
+            [n.max[0][l], n.max[1][l], n.max[2][l]],
+        )
+    }
+
+    /// The traversal; `ANY` for occlusion. Returns false when the packet is not suitable
+    /// (see [`load`]); the caller then traces ray by ray.
+    #[inline(always)]
+    unsafe fn traverse<const ANY: bool, const PAR: bool>(
+        w: &WideBvh,
+        q: &mut PacketQuery,
+        r: &Rays,
+        first: usize,
+        stats: &mut PacketStats,
+    ) {
+        let mut stack = [Entry {
+            node: 0,
+            first: 0,
+            last: 0,
+            parent: 0,
+            lane: 0,
+        }; STACK];
+        stack[0] = Entry {
+            node: w.root,
+            first: first as u16,
+            last: (q.len - 1) as u16,
+            parent: EMPTY,
+            lane: 0,
+        };
+        let mut sp = 1;
+        let mut tbuf = [0f32; WIDTH];
+        while sp > 0 {
+            sp -= 1;
+            let e = stack[sp];
+            let f = e.first as usize;
+            let last = e.last as usize;
+            if is_leaf(e.node) {
+                let (bi, count) = leaf_range(e.node);
+                let block = &w.blocks[bi];
+                let mut hit_any = false;
+                for g in f / 8..=last / 8 {
+                    let mut m = active(q, r, g);
+                    if g == f / 8 {
+                        m &= !0u32 << (f % 8);
+                    }
+                    if g == last / 8 {
+                        m &= !(!1u32 << (last % 8));
+                    }
+                    if m == 0 {
+                        continue;
+                    }
+                    if e.parent != EMPTY {
+                        let (bmin, bmax) = lane_box(w, e.parent, e.lane);
+                        m &= box8::<PAR>(q, r, g, bmin, bmax).0;
+                        if m == 0 {
+                            continue;
+                        }
+                    }
+                    let h = leaf8::<ANY>(q, r, g, m, block, count);
+                    if ANY && h != 0 {
+                        hit_any = true;
+                        let mut hm = h;
+                        while hm != 0 {
+                            let i = 8 * g + hm.trailing_zeros() as usize;
+                            hm &= hm - 1;
+                            q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
+                        }
+                    }
+                }
+                if ANY && hit_any && (0..r.groups).all(|g| active(q, r, g) == 0) {
+                    return;
+                }
+                continue;
+            }
+            // Inner node: decide each child for the packet (Algorithm 2 per child).
+            let n = &w.nodes[e.node as usize];
+            let ray = &q.rays[f];
+            let mut early = if q.active(f) {
+                Avx2::hits(
+                    n,
+                    &box_ray(ray),
+                    q.tnear[f].max(-f32::MAX),
+                    q.t[f].min(f32::MAX),
+                    &mut tbuf,
+                )
+            } else {
+                0
+            };
+            let mut valid = 0u32;
+            for (i, &c) in n.child.iter().enumerate() {
+                valid |= ((c != EMPTY) as u32) << i;
+            }
+            early &= valid;
+            let mut rest = valid & !early;
+            stats.early_hit += early.count_ones() as u64;
+            if rest != 0 {
+                let culled = frustum_misses(r, n) & rest;
+                stats.frustum_exit += culled.count_ones() as u64;
+                rest &= !culled;
+            }
+            let mut order = [(stack[0], 0f32); WIDTH];
+            let mut k = 0;
+            let mut m = early;
+            while m != 0 {
+                let i = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let child = Entry {
+                    node: n.child[i],
+                    first: f as u16,
+                    last: last as u16,
+                    parent: e.node,
+                    lane: i as u32,
+                };
+                insert(&mut order, &mut k, child, tbuf[i]);
+            }
+            let mut m = rest;
+            while m != 0 {
+                let i = m.trailing_zeros() as usize;
+                m &= m - 1;
+                stats.last_resort += 1;
+                let (bmin, bmax) = lane_box(w, e.node, i as u32);
+                if let Some((fi, d)) = find_first::<PAR>(q, r, f, last, bmin, bmax) {
+                    let child = Entry {
+                        node: n.child[i],
+                        first: fi as u16,
+                        last: last as u16,
+                        parent: e.node,
+                        lane: i as u32,
+                    };
+                    insert(&mut order, &mut k, child, d);
+                }
+            }
+            for (s, o) in stack[sp..sp + k].iter_mut().zip(&order[..k]) {
+                *s = o.0;
+            }
+            sp += k;
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    unsafe fn run<const ANY: bool>(w: &WideBvh, q: &mut PacketQuery, first: usize) -> bool {
+        if w.root == EMPTY {
+            return true;
+        }
+        let mut slot = SCRATCH.with(|c| c.borrow_mut().take());
+        let s = slot.get_or_insert_with(|| {
+            // SAFETY: all fields are numbers, for which zero bits are valid.
+            unsafe { Box::new_zeroed().assume_init() }
+        });
+        let ok = prepare(q, first, s);
+        if ok && s.sq.len > 0 {
+            let mut stats = PacketStats {
+                packets: 1,
+                ..Default::default()
+            };
+            let Scratch { sq, rays, order } = &mut **s;
+            if rays.parallel != 0 {
+                traverse::<ANY, true>(w, sq, rays, 0, &mut stats);
+            } else {
+                traverse::<ANY, false>(w, sq, rays, 0, &mut stats);
+            }
+            for (j, &i) in order[..sq.len].iter().enumerate() {
+                q.record(i as usize, sq.t[j], sq.u[j], sq.v[j], sq.prim[j]);
+            }
+            stats.flush();
+        }
+        SCRATCH.with(|c| *c.borrow_mut() = slot);
+        ok
+    }
+
+    /// Closest hits of rays `first..q.len`; false when the packet must go ray by ray.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    pub unsafe fn closest(w: &WideBvh, q: &mut PacketQuery, first: usize) -> bool {
+        run::<false>(w, q, first)
+    }
+
+    /// Occlusion of rays `first..q.len` (occluded rays get `t = -inf`); false when the
+    /// packet must go ray by ray.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    pub unsafe fn any(w: &WideBvh, q: &mut PacketQuery, first: usize) -> bool {
+        run::<true>(w, q, first)
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+    use crate::accel::bvh::traverse_wide::{self, Isa};
+    use crate::accel::bvh::{build_with, Bvh};
+    use crate::accel::{ObjHit, PacketQuery};
+    use crate::geometry::{shapes, TriangleMesh};
+    use crate::math::{RayPre, Vec3};
+    use crate::types::BuildKind;
+
+    fn rng(state: &mut u64) -> f32 {
+        *state ^= *state << 13;
+        *state ^= *state >> 7;
+        *state ^= *state << 17;
+        (*state >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    /// A torus, a sphere and loose random triangles, some of them degenerate.
+    fn scene() -> TriangleMesh {
+        let mut v: Vec<Vec3> = Vec::new();
+        let mut t: Vec<[u32; 3]> = Vec::new();
+        for (m, off) in [
+            (shapes::torus(48, 24, 2.0, 0.6), Vec3::ZERO),
+            (shapes::sphere(40, 1.0), Vec3::new(3.0, 1.0, 0.5)),
+        ] {
+            let b = v.len() as u32;
+            v.extend(m.vertices.iter().map(|p| Vec3::from(*p) + off));
+            t.extend(m.triangles.iter().map(|tr| tr.map(|i| i + b)));
+        }
+        let mut s = 7u64;
+        for i in 0..300 {
+            let c = Vec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 8.0 - 4.0;
+            let b = v.len() as u32;
+            for _ in 0..3 {
+                let d = Vec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) - 0.5;
+                v.push(c + d * 0.7);
+            }
+            // Every 50th triangle is degenerate (a repeated vertex).
+            t.push(if i % 50 == 0 {
+                [b, b, b + 2]
+            } else {
+                [b, b + 1, b + 2]
+            });
+        }
+        TriangleMesh::new(v, t.into())
+    }
+
+    fn bvh(mesh: &TriangleMesh, kind: BuildKind) -> Bvh {
+        let bounds: Vec<_> = (0..mesh.len() as u32)
+            .map(|p| mesh.triangle_bounds(p))
+            .collect();
+        let mut b = Bvh::for_mesh(build_with(kind, &bounds), mesh);
+        b.set_isa(Isa::Avx2);
+        b
+    }
+
+    struct Case {
+        rays: Vec<(Vec3, Vec3, f32, f32)>,
+        first: usize,
+    }
+
+    /// Packets of many shapes: coherent camera tiles (common origin or not), partial and
+    /// offset packets, inactive rays, axis-parallel directions, cut intervals, rays from
+    /// inside the geometry.
+    fn cases() -> Vec<Case> {
+        let mut out = Vec::new();
+        let eye = Vec3::new(0.5, 0.3, 9.0);
+        let tile = |x0: f32, y0: f32, n: usize, w: f32, jitter: bool| {
+            let mut s = 99u64;
+            let mut rays = Vec::new();
+            for j in 0..n {
+                for i in 0..n {
+                    let px = x0 + w * i as f32 / n as f32;
+                    let py = y0 + w * j as f32 / n as f32;
+                    let o = if jitter {
+                        eye + Vec3::new(rng(&mut s), rng(&mut s), 0.0) * 0.2
+                    } else {
+                        eye
+                    };
+                    rays.push((o, Vec3::new(px, py, -1.0), 0.0, f32::INFINITY));
+                }
+            }
+            rays
+        };
+        for (x0, y0) in [(-0.5, -0.5), (-0.1, -0.2), (0.1, 0.05), (0.6, 0.6)] {
+            out.push(Case {
+                rays: tile(x0, y0, 16, 0.3, false),
+                first: 0,
+            });
+            out.push(Case {
+                rays: tile(x0, y0, 8, 0.1, true),
+                first: 0,
+            });
+        }
+        let mut partial = tile(-0.2, -0.2, 16, 0.4, false);
+        partial.truncate(37);
+        out.push(Case {
+            rays: partial.clone(),
+            first: 5,
+        });
+        // Inactive rays (empty interval), cut intervals and a single ray.
+        let mut mixed = tile(-0.3, -0.3, 16, 0.5, false);
+        for (i, r) in mixed.iter_mut().enumerate() {
+            match i % 7 {
+                0 => r.3 = f32::NEG_INFINITY,
+                1 => r.3 = 8.5,
+                2 => r.2 = 9.0,
+                _ => {}
+            }
+        }
+        out.push(Case {
+            rays: mixed,
+            first: 3,
+        });
+        out.push(Case {
+            rays: vec![(eye, Vec3::new(0.0, 0.1, -1.0), 0.0, f32::INFINITY)],
+            first: 0,
+        });
+        // Axis-parallel rays, some lying in box faces of the loose triangles' grid.
+        let mut par = Vec::new();
+        for i in 0..64 {
+            let x = -3.0 + 0.1 * i as f32;
+            par.push((Vec3::new(x, 0.0, 9.0), Vec3::new(0.0, 0.0, -1.0), 0.0, 1e30));
+            par.push((
+                Vec3::new(x, 0.5, 9.0),
+                Vec3::new(0.25, 0.0, -1.0),
+                0.0,
+                1e30,
+            ));
+        }
+        out.push(Case {
+            rays: par,
+            first: 0,
+        });
+        // Rays from inside the torus outwards, sharing the dominant axis.
+        let mut s = 5u64;
+        let inside = (0..200)
+            .map(|_| {
+                let d = Vec3::new(rng(&mut s) - 0.5, rng(&mut s) - 0.5, 1.0);
+                (Vec3::new(2.0, 0.013, 0.01), d, 0.0, f32::INFINITY)
+            })
+            .collect();
+        out.push(Case {
+            rays: inside,
+            first: 0,
+        });
+        out
+    }
+
+    fn load(case: &Case) -> Box<PacketQuery> {
+        let mut q = PacketQuery::new();
+        q.len = case.rays.len();
+        for (i, &(o, d, tn, tf)) in case.rays.iter().enumerate() {
+            q.rays[i] = RayPre::new(o, d);
+            q.tnear[i] = tn;
+            q.t[i] = tf;
+            q.prim[i] = crate::accel::NO_PRIM;
+        }
+        q
+    }
+
+    #[test]
+    fn packets_match_single_rays_bit_for_bit() {
+        if Isa::detect() != Isa::Avx2 {
+            return;
+        }
+        let mesh = scene();
+        for kind in [
+            BuildKind::BinnedSah,
+            BuildKind::SpatialMedian,
+            BuildKind::Morton,
+        ] {
+            let b = bvh(&mesh, kind);
+            for (ci, case) in cases().iter().enumerate() {
+                let mut q = load(case);
+                let before = load(case);
+                // SAFETY: AVX2 was detected.
+                assert!(unsafe { closest_avx2(&b.wide, &mut q, case.first) });
+                let (mut hits, mut ties) = (0, 0);
+                for i in 0..q.len {
+                    let (t, prim) = (q.t[i].to_bits(), q.prim[i]);
+                    if i < case.first || !before.active(i) {
+                        assert_eq!((t, prim), (before.t[i].to_bits(), before.prim[i]));
+                        continue;
+                    }
+                    let mut h = ObjHit::miss(before.t[i]);
+                    traverse_wide::closest(Isa::Avx2, &b.wide, &q.rays[i], q.tnear[i], &mut h);
+                    let got = (t, q.u[i].to_bits(), q.v[i].to_bits(), prim);
+                    let want = (h.t.to_bits(), h.u.to_bits(), h.v.to_bits(), h.prim);
+                    if h.prim != crate::accel::NO_PRIM {
+                        assert_eq!(t, want.0, "{kind:?} case {ci} ray {i}");
+                        if got != want {
+                            // A tie between leaves (a ray through a shared edge or vertex):
+                            // the visiting order decides, and the packet's order follows its
+                            // first active ray. The packet's triangle must be hit at that t.
+                            let tri = mesh.triangle(prim);
+                            let again = crate::geometry::intersect_triangle(
+                                &q.rays[i],
+                                tri[0],
+                                tri[1],
+                                tri[2],
+                                q.tnear[i],
+                                f32::INFINITY,
+                            );
+                            assert_eq!(again.map(|h| h.t.to_bits()), Some(t), "case {ci} ray {i}");
+                            ties += 1;
+                        }
+                        hits += 1;
+                    } else {
+                        assert_eq!(prim, crate::accel::NO_PRIM, "{kind:?} case {ci} ray {i}");
+                    }
+                }
+                assert!(
+                    ties * 10 <= hits.max(10),
+                    "{kind:?} case {ci}: {ties} ties of {hits}"
+                );
+            }
+        }
+        let s = take_packet_stats();
+        assert!(
+            s.early_hit > 0 && s.last_resort > 0 && s.packets > 0,
+            "{s:?}"
+        );
+    }
+
+    #[test]
+    fn occlusion_packets_match_single_rays() {
+        if Isa::detect() != Isa::Avx2 {
+            return;
+        }
+        let mesh = scene();
+        let b = bvh(&mesh, BuildKind::BinnedSah);
+        let (mut occluded, mut free) = (0, 0);
+        for case in cases() {
+            let mut q = load(&case);
+            let before = load(&case);
+            // SAFETY: AVX2 was detected.
+            assert!(unsafe { any_avx2(&b.wide, &mut q, case.first) });
+            for i in case.first..q.len {
+                if !before.active(i) {
+                    continue;
+                }
+                let want =
+                    traverse_wide::any(Isa::Avx2, &b.wide, &q.rays[i], q.tnear[i], before.t[i]);
+                let got = q.t[i] == f32::NEG_INFINITY;
+                assert_eq!(got, want, "ray {i}");
+                if got {
+                    occluded += 1;
+                } else {
+                    free += 1;
+                    assert_eq!(q.t[i], before.t[i]);
+                }
+            }
+        }
+        assert!(occluded > 100 && free > 100, "{occluded} {free}");
+    }
+
+    #[test]
+    fn packets_with_mixed_axes_go_ray_by_ray() {
+        if Isa::detect() != Isa::Avx2 {
+            return;
+        }
+        let mesh = scene();
+        let b = bvh(&mesh, BuildKind::BinnedSah);
+        let case = Case {
+            rays: vec![
+                (
+                    Vec3::new(0.0, 0.0, 9.0),
+                    Vec3::new(0.0, 0.0, -1.0),
+                    0.0,
+                    f32::INFINITY,
+                ),
+                (
+                    Vec3::new(9.0, 0.0, 0.0),
+                    Vec3::new(-1.0, 0.0, 0.0),
+                    0.0,
+                    f32::INFINITY,
+                ),
+            ],
+            first: 0,
+        };
+        let mut q = load(&case);
+        // SAFETY: AVX2 was detected.
+        assert!(!unsafe { closest_avx2(&b.wide, &mut q, 0) });
+    }
+}
