@@ -2,50 +2,20 @@
 //! vertex and one `n i0 .. in-1` line per face (0-based). Polygons are fan-triangulated;
 //! `#` starts a comment.
 
-use std::fmt;
 use std::path::Path;
 
-/// A loaded triangle mesh.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct MeshData {
-    pub vertices: Vec<[f32; 3]>,
-    pub triangles: Vec<[u32; 3]>,
-}
-
-/// A malformed input: where and why.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct LoadError {
-    pub file: String,
-    pub line: usize,
-    pub reason: String,
-}
-
-impl fmt::Display for LoadError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}:{}: {}", self.file, self.line, self.reason)
-    }
-}
-
-impl std::error::Error for LoadError {}
+use super::{LoadError, MeshData, Position};
 
 pub fn load_off(path: impl AsRef<Path>) -> Result<MeshData, LoadError> {
     let path = path.as_ref();
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| LoadError {
-        file: name.clone(),
-        line: 0,
-        reason: format!("cannot read: {e}"),
-    })?;
-    parse_off(&text, &name)
+    let bytes = super::read_file(path)?;
+    parse_off(super::utf8_text(&bytes, &name)?, &name)
 }
 
 /// Parses OFF text; `file` names it in errors.
 pub fn parse_off(text: &str, file: &str) -> Result<MeshData, LoadError> {
-    let err = |line: usize, reason: String| LoadError {
-        file: file.to_string(),
-        line,
-        reason,
-    };
+    let err = |line: usize, reason: String| LoadError::new(file, Position::Line(line), reason);
     // Meaningful lines with their 1-based numbers.
     let mut lines = text
         .lines()
@@ -156,10 +126,10 @@ mod tests {
     #[test]
     fn reports_position_and_reason() {
         let e = parse_off("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n", "m.off").unwrap_err();
-        assert_eq!((e.line, e.file.as_str()), (6, "m.off"));
+        assert_eq!((e.line(), e.file.as_str()), (Some(6), "m.off"));
         assert!(e.reason.contains("out of range"), "{e}");
         let e = parse_off("OFF\n3 1 0\n0 0 0\n1 0\n", "m.off").unwrap_err();
-        assert_eq!(e.line, 4);
+        assert_eq!(e.position, Position::Line(4));
         let e = parse_off("OFF\n3 1 0\n0 0 0\n", "m.off").unwrap_err();
         assert!(e.reason.contains("ends after 1 of 3"), "{e}");
         assert!(parse_off("PLY\n", "m").is_err());
