@@ -111,14 +111,37 @@ mod x86 {
         /// Per group and axis, the lanes parallel on that axis.
         par: [[u8; 3]; GROUPS],
         k: [usize; 3],
-        /// Interval bounds over the active rays: origins, reciprocals, tnear min, tfar max.
-        omin: [f32; 3],
-        omax: [f32; 3],
-        imin: [f32; 3],
-        imax: [f32; 3],
-        tnear_min: f32,
-        tfar_max: f32,
+        /// Interval bounds of runs of groups, a sparse table: `ia[l][g]` bounds groups
+        /// `g..g + 2^l`, so any range of groups is the union of two entries.
+        ia: [[Ia; GROUPS]; LEVELS],
         groups: usize,
+    }
+
+    const LEVELS: usize = GROUPS.trailing_zeros() as usize + 1;
+
+    /// Interval bounds over some rays: lanes 0-2 origin, 3-5 reciprocal direction, 6 tnear
+    /// (`min`) and tfar (`max`).
+    #[derive(Clone, Copy)]
+    struct Ia {
+        min: L8,
+        max: L8,
+    }
+
+    impl Ia {
+        #[inline(always)]
+        unsafe fn union(a: &Ia, b: &Ia) -> Ia {
+            let mut u = *a;
+            _mm256_store_ps(u.min.0.as_mut_ptr(), _mm256_min_ps(ld(&a.min), ld(&b.min)));
+            _mm256_store_ps(u.max.0.as_mut_ptr(), _mm256_max_ps(ld(&a.max), ld(&b.max)));
+            u
+        }
+    }
+
+    /// Bounds of the rays in groups `g0..=g1`.
+    #[inline(always)]
+    unsafe fn range_ia(r: &Rays, g0: usize, g1: usize) -> Ia {
+        let l = (usize::BITS - 1 - (g1 - g0 + 1).leading_zeros()) as usize;
+        Ia::union(&r.ia[l][g0], &r.ia[l][g1 + 1 - (1 << l)])
     }
 
     #[derive(Clone, Copy)]
@@ -261,44 +284,45 @@ mod x86 {
                 }
             }
         }
-        // Interval bounds over the packet, eight lanes at a time.
-        let hmin = |v: __m256| {
-            let mut x = [0f32; 8];
-            _mm256_storeu_ps(x.as_mut_ptr(), v);
-            x.iter()
-                .fold(f32::INFINITY, |m, &y| if y < m { y } else { m })
-        };
-        let hmax = |v: __m256| {
-            let mut x = [0f32; 8];
-            _mm256_storeu_ps(x.as_mut_ptr(), v);
-            x.iter()
-                .fold(f32::NEG_INFINITY, |m, &y| if y > m { y } else { m })
-        };
-        for a in 0..3 {
-            let (mut omin, mut omax) = (ld(&r.org[0][a]), ld(&r.org[0][a]));
-            let (mut imin, mut imax) = (ld(&r.inv[0][a]), ld(&r.inv[0][a]));
-            for g in 1..r.groups {
-                let (o, i) = (ld(&r.org[g][a]), ld(&r.inv[g][a]));
-                omin = _mm256_min_ps(omin, o);
-                omax = _mm256_max_ps(omax, o);
-                imin = _mm256_min_ps(imin, i);
-                imax = _mm256_max_ps(imax, i);
+        // Interval bounds per group, then of runs of 2, 4, .. groups.
+        for g in 0..r.groups {
+            let mut b = Ia {
+                min: L8([f32::INFINITY; 8]),
+                max: L8([f32::NEG_INFINITY; 8]),
+            };
+            let lanes = [
+                &r.org[g][0],
+                &r.org[g][1],
+                &r.org[g][2],
+                &r.inv[g][0],
+                &r.inv[g][1],
+                &r.inv[g][2],
+            ];
+            for (q, x) in lanes.iter().enumerate() {
+                for &v in &x.0 {
+                    // Finite values: plain comparisons.
+                    if v < b.min.0[q] {
+                        b.min.0[q] = v;
+                    }
+                    if v > b.max.0[q] {
+                        b.max.0[q] = v;
+                    }
+                }
             }
-            r.omin[a] = hmin(omin);
-            r.omax[a] = hmax(omax);
-            r.imin[a] = hmin(imin);
-            r.imax[a] = hmax(imax);
+            for j in 8 * g..8 * g + 8 {
+                b.min.0[6] = b.min.0[6].min(sq.tnear[j]);
+                b.max.0[6] = b.max.0[6].max(sq.t[j]);
+            }
+            b.min.0[6] = b.min.0[6].max(-f32::MAX);
+            b.max.0[6] = b.max.0[6].min(f32::MAX);
+            r.ia[0][g] = b;
         }
-        let (mut tn, mut tf) = (
-            _mm256_loadu_ps(sq.tnear.as_ptr()),
-            _mm256_loadu_ps(sq.t.as_ptr()),
-        );
-        for g in 1..r.groups {
-            tn = _mm256_min_ps(tn, _mm256_loadu_ps(sq.tnear.as_ptr().add(8 * g)));
-            tf = _mm256_max_ps(tf, _mm256_loadu_ps(sq.t.as_ptr().add(8 * g)));
+        for l in 1..LEVELS {
+            let h = 1 << (l - 1);
+            for g in 0..(r.groups + 1).saturating_sub(2 * h) {
+                r.ia[l][g] = Ia::union(&r.ia[l - 1][g], &r.ia[l - 1][g + h]);
+            }
         }
-        r.tnear_min = hmin(tn).max(-f32::MAX);
-        r.tfar_max = hmax(tf).min(f32::MAX);
         true
     }
 
@@ -399,15 +423,18 @@ mod x86 {
     /// what the per-ray test computes: the test is conservative bit for bit. Axes with a
     /// parallel ray are left out (they are decided by containment).
     #[inline(always)]
-    unsafe fn frustum_misses(r: &Rays, n: &crate::accel::bvh::wide::WideNode) -> u32 {
-        let mut lo = _mm256_set1_ps(r.tnear_min);
+    unsafe fn frustum_misses(r: &Rays, ia: &Ia, n: &crate::accel::bvh::wide::WideNode) -> u32 {
+        let mut lo = _mm256_set1_ps(ia.min.0[6]);
         let mut exit = _mm256_set1_ps(f32::INFINITY);
         for a in 0..3 {
             if r.parallel & (1 << a) != 0 {
                 continue;
             }
-            let (omin, omax) = (_mm256_set1_ps(r.omin[a]), _mm256_set1_ps(r.omax[a]));
-            let (imin, imax) = (_mm256_set1_ps(r.imin[a]), _mm256_set1_ps(r.imax[a]));
+            let (omin, omax) = (_mm256_set1_ps(ia.min.0[a]), _mm256_set1_ps(ia.max.0[a]));
+            let (imin, imax) = (
+                _mm256_set1_ps(ia.min.0[3 + a]),
+                _mm256_set1_ps(ia.max.0[3 + a]),
+            );
             let mut lb = _mm256_set1_ps(f32::INFINITY);
             let mut ub = _mm256_set1_ps(f32::NEG_INFINITY);
             for b in [n.min[a].as_ptr(), n.max[a].as_ptr()] {
@@ -425,7 +452,7 @@ mod x86 {
             exit = _mm256_min_ps(exit, ub);
         }
         let hi = _mm256_min_ps(
-            _mm256_set1_ps(r.tfar_max),
+            _mm256_set1_ps(ia.max.0[6]),
             _mm256_max_ps(
                 _mm256_mul_ps(exit, _mm256_set1_ps(WIDEN)),
                 _mm256_mul_ps(exit, _mm256_set1_ps(2.0 - WIDEN)),
@@ -658,6 +685,39 @@ mod x86 {
         None
     }
 
+    /// The last ray of `from..=to` that hits the box, knowing that ray `from` does (DynBVH's
+    /// last active ray, here for every node: it bounds the rays below it).
+    #[inline(always)]
+    unsafe fn find_last<const PAR: bool>(
+        q: &PacketQuery,
+        r: &Rays,
+        from: usize,
+        to: usize,
+        bmin: [f32; 3],
+        bmax: [f32; 3],
+    ) -> usize {
+        let mut g = to / 8;
+        let mut end = !(!1u32 << (to % 8));
+        while g > from / 8 {
+            let act = active(q, r, g) & end;
+            if act != 0 {
+                let m = box8::<PAR>(q, r, g, bmin, bmax).0 & act;
+                if m != 0 {
+                    return 8 * g + 31 - m.leading_zeros() as usize;
+                }
+            }
+            end = !0;
+            g -= 1;
+        }
+        let act = active(q, r, g) & end & (!0u32 << (from % 8));
+        let m = box8::<PAR>(q, r, g, bmin, bmax).0 & act;
+        if m != 0 {
+            8 * g + 31 - m.leading_zeros() as usize
+        } else {
+            from
+        }
+    }
+
     #[inline(always)]
     fn lane_box(w: &WideBvh, parent: u32, lane: u32) -> ([f32; 3], [f32; 3]) {
         let n = &w.nodes[parent as usize];
@@ -759,7 +819,10 @@ mod x86 {
             let mut rest = valid & !early;
             stats.early_hit += early.count_ones() as u64;
             if rest != 0 {
-                let culled = frustum_misses(r, n) & rest;
+                // The frustum of the rays that can still reach this node (first..last):
+                // much tighter than the whole packet's deep in the tree.
+                let ia = range_ia(r, f / 8, last / 8);
+                let culled = frustum_misses(r, &ia, n) & rest;
                 stats.frustum_exit += culled.count_ones() as u64;
                 rest &= !culled;
             }
@@ -769,10 +832,11 @@ mod x86 {
             while m != 0 {
                 let i = m.trailing_zeros() as usize;
                 m &= m - 1;
+                let (bmin, bmax) = lane_box(w, e.node, i as u32);
                 let child = Entry {
                     node: n.child[i],
                     first: f as u16,
-                    last: last as u16,
+                    last: find_last::<PAR>(q, r, f, last, bmin, bmax) as u16,
                     parent: e.node,
                     lane: i as u32,
                 };
@@ -788,7 +852,7 @@ mod x86 {
                     let child = Entry {
                         node: n.child[i],
                         first: fi as u16,
-                        last: last as u16,
+                        last: find_last::<PAR>(q, r, fi, last, bmin, bmax) as u16,
                         parent: e.node,
                         lane: i as u32,
                     };
