@@ -2,16 +2,42 @@
 //!
 //! ```text
 //! rtanim demo [--frames N] [--size WxH] [--out FILE.gif] [--png DIR]
+//! rtanim bench [--scenario NAME[,NAME]] [--all] [--quick] [--embree] ...   (rtanim bench --help)
+//! rtanim render FILE|SCENARIO [--frame N] [--size WxH] [--camera ...] [--out FILE.png]
 //! ```
 
+mod bench;
 mod demo;
 mod render;
+mod render_cmd;
 
 use std::process::ExitCode;
 
 fn usage() -> ExitCode {
     eprintln!("usage: rtanim demo [--frames N] [--size WxH] [--out FILE.gif] [--png DIR]");
+    eprintln!("       rtanim bench [options]     (rtanim bench --help)");
+    eprintln!("       rtanim render FILE|SCENARIO [options]     (rtanim render --help)");
     ExitCode::from(2)
+}
+
+/// Ends a subcommand: its options did not parse (usage, exit 2; an empty message asks for
+/// the usage on stdout), or it ran and failed (exit 1).
+fn finish(name: &str, usage: &str, parsed: Result<Result<(), String>, String>) -> ExitCode {
+    match parsed {
+        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Err(e)) => {
+            eprintln!("rtanim {name}: {e}");
+            ExitCode::FAILURE
+        }
+        Err(e) if e.is_empty() => {
+            println!("{usage}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("rtanim {name}: {e}\n{usage}");
+            ExitCode::from(2)
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -30,6 +56,14 @@ fn main() -> ExitCode {
                 usage()
             }
         },
+        Some("bench") => {
+            let parsed = bench::options::Options::parse(&args[1..]).map(bench::run);
+            finish("bench", bench::options::USAGE, parsed)
+        }
+        Some("render") => {
+            let parsed = render_cmd::parse(&args[1..]).map(render_cmd::run);
+            finish("render", render_cmd::USAGE, parsed)
+        }
         _ => usage(),
     }
 }
