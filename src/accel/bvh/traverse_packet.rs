@@ -188,12 +188,13 @@ mod x86 {
                     return false;
                 }
                 // Finite values: plain comparisons, not the NaN-aware `f32::min`.
+                let sh = [r.s.x, r.s.y];
                 for a in 0..2 {
-                    if r.s[a] < lo[a] {
-                        lo[a] = r.s[a];
+                    if sh[a] < lo[a] {
+                        lo[a] = sh[a];
                     }
-                    if r.s[a] > hi[a] {
-                        hi[a] = r.s[a];
+                    if sh[a] > hi[a] {
+                        hi[a] = sh[a];
                     }
                 }
                 idx[n] = i as u16;
@@ -213,7 +214,8 @@ mod x86 {
         });
         let mut key = [0u16; PACKET_MAX];
         for (kk, &i) in key.iter_mut().zip(&idx[..n]) {
-            let sh = q.rays[i as usize].s;
+            let s = q.rays[i as usize].s;
+            let sh = [s.x, s.y];
             let c = [0, 1].map(|a| (((sh[a] - lo[a]) * scale[a]) as u32).min(255));
             *kk = (spread(c[0]) | (spread(c[1]) << 1)) as u16;
         }
@@ -256,11 +258,12 @@ mod x86 {
             let i = i as usize;
             let ray = &q.rays[i];
             let (g, l) = (j / 8, j % 8);
+            let (o, inv, sh) = (ray.org.to_array(), ray.inv_dir.to_array(), ray.s.to_array());
             for (a, &ka) in k.iter().enumerate() {
-                r.org[g][a].0[l] = ray.org[a];
-                r.korg[g][a].0[l] = ray.org[ka];
-                r.inv[g][a].0[l] = ray.inv_dir[a];
-                r.shear[g][a].0[l] = ray.s[a];
+                r.org[g][a].0[l] = o[a];
+                r.korg[g][a].0[l] = o[ka];
+                r.inv[g][a].0[l] = inv[a];
+                r.shear[g][a].0[l] = sh[a];
             }
             sq.tnear[j] = q.tnear[i];
             sq.t[j] = q.t[i];
@@ -310,8 +313,12 @@ mod x86 {
                 }
             }
             for j in 8 * g..8 * g + 8 {
-                b.min.0[6] = b.min.0[6].min(sq.tnear[j]);
-                b.max.0[6] = b.max.0[6].max(sq.t[j]);
+                if sq.tnear[j] < b.min.0[6] {
+                    b.min.0[6] = sq.tnear[j];
+                }
+                if sq.t[j] > b.max.0[6] {
+                    b.max.0[6] = sq.t[j];
+                }
             }
             b.min.0[6] = b.min.0[6].max(-f32::MAX);
             b.max.0[6] = b.max.0[6].min(f32::MAX);
