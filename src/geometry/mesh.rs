@@ -7,12 +7,12 @@ use crate::math::{Aabb, Vec3};
 #[derive(Clone, Debug)]
 pub struct TriangleMesh {
     pub vertices: Vec<Vec3>,
-    pub triangles: Arc<[[u32; 3]]>,
+    pub triangles: Arc<Vec<[u32; 3]>>,
 }
 
 impl TriangleMesh {
     /// Builds a mesh; indices must already be validated against `vertices`.
-    pub fn new(vertices: Vec<Vec3>, triangles: Arc<[[u32; 3]]>) -> Self {
+    pub fn new(vertices: Vec<Vec3>, triangles: Arc<Vec<[u32; 3]>>) -> Self {
         debug_assert!(triangles
             .iter()
             .flatten()

@@ -63,16 +63,6 @@ pub struct Scene {
     committed: u64,
 }
 
-/// `Arc::from(s)`, which aborts when its allocation fails; stable Rust has no fallible way to
-/// make an `Arc<[T]>`. So a block of the same size is allocated fallibly first and freed just
-/// before the copy: the copy can then only fail if another thread takes that memory in between.
-fn try_arc_slice<T: Clone>(s: &[T]) -> Result<Arc<[T]>> {
-    // The Arc's block: two reference counts, then the elements.
-    let bytes = std::mem::size_of_val(s) + 2 * std::mem::size_of::<usize>();
-    drop(try_vec::<u8>(bytes)?);
-    Ok(Arc::from(s))
-}
-
 fn check_finite(xyz: &[[f32; 3]], what: &str) -> Result<()> {
     match xyz.iter().position(|v| !v.iter().all(|c| c.is_finite())) {
         Some(i) => Err(Error::invalid_argument(format!(
@@ -215,8 +205,9 @@ impl Scene {
         check_supported(open.kind)?;
         self.objects.try_reserve(1)?;
         let start = std::time::Instant::now();
-        let triangles = try_arc_slice(&open.triangles)?;
-        // The vertices move into the mesh, and back into the open object if the build fails.
+        // The vertices and triangles move into the mesh (no copy, and the `Arc` is a small
+        // fixed block), and back into the open object if the build fails.
+        let triangles = Arc::new(std::mem::take(&mut open.triangles));
         let mesh = TriangleMesh::new(std::mem::take(&mut open.vertices), triangles);
         let ctx = BuildCtx {
             pool: &self.pool,
@@ -226,6 +217,8 @@ impl Scene {
             Ok(a) => a,
             Err(e) => {
                 open.vertices = mesh.vertices;
+                // The failed build kept no reference.
+                open.triangles = Arc::into_inner(mesh.triangles).unwrap_or_default();
                 return Err(e);
             }
         };
