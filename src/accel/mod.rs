@@ -54,6 +54,17 @@ pub trait Accel: Send + Sync {
     /// vertices (refit for a BVH); fails only with `OutOfMemory`, leaving `self` as it was.
     fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Box<dyn Accel>>;
 
+    /// Turns `spare`, an older version of this structure that no frame uses any more, into
+    /// what `updated` would return, in its own memory: double buffering, so a refit copies and
+    /// allocates nothing. False (and `spare` unusable) when it cannot: another engine, or
+    /// another topology; the caller then uses `updated`.
+    fn refit_into(&self, _spare: &mut dyn Accel, _mesh: &TriangleMesh, _ctx: &BuildCtx) -> bool {
+        false
+    }
+
+    /// For `refit_into`: the concrete structure behind a spare.
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
+
     /// Bounds of everything the structure holds (empty for an empty mesh).
     fn bounds(&self) -> Aabb;
 

@@ -64,6 +64,9 @@ pub(crate) struct ObjectSlot {
     pub sah_at_build: f32,
     pub last_update_ms: f64,
     pub job: Option<AsyncJob>,
+    /// The version before `geom`, kept for refits to reuse once no frame holds it (double
+    /// buffering; see `Accel::refit_into`). Only for objects that refit.
+    spare: Mutex<Option<Arc<ObjectGeom>>>,
 }
 
 /// What `end_frame` computed for one object, applied only once the frame is published.
@@ -98,6 +101,7 @@ impl ObjectSlot {
             sah_at_build,
             last_update_ms: ms,
             job: None,
+            spare: Mutex::new(None),
         }
     }
 
@@ -129,6 +133,16 @@ impl ObjectSlot {
             Ok(ObjectGeom { mesh, accel })
         };
         let refit = |mesh: TriangleMesh, from: &dyn Accel| -> Result<ObjectGeom> {
+            // The spare, if no frame holds it any more (`try_unwrap`: we are its only owner).
+            let spare = self.spare.lock().ok().and_then(|mut s| s.take());
+            if let Some(Ok(mut old)) = spare.map(Arc::try_unwrap) {
+                if from.refit_into(old.accel.as_mut(), &mesh, &ctx) {
+                    return Ok(ObjectGeom {
+                        accel: old.accel,
+                        mesh,
+                    });
+                }
+            }
             Ok(ObjectGeom {
                 accel: from.updated(&mesh, &ctx)?,
                 mesh,
@@ -190,7 +204,12 @@ impl ObjectSlot {
         if v.rebuilt {
             self.sah_at_build = v.geom.accel.sah_cost();
         }
-        self.geom = v.geom;
+        let old = std::mem::replace(&mut self.geom, v.geom);
+        if self.effective_update() != UpdateKind::Rebuild {
+            if let Ok(mut s) = self.spare.lock() {
+                *s = Some(old);
+            }
+        }
         self.pending = None;
         self.rebuild_requested = false;
         self.last_update_ms = v.ms;

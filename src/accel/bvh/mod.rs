@@ -49,7 +49,12 @@ pub struct Bvh {
     pub wide: WideBvh,
     /// Box-test instruction set for single rays, detected once.
     isa: Isa,
+    /// Identifies the build this tree comes from; refits keep it (see `refit_into`).
+    pub(crate) topology: u64,
 }
+
+/// Source of `Bvh::topology`.
+static NEXT_TOPOLOGY: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 impl Bvh {
     /// A binary BVH without the wide collapse (the top level over instances).
@@ -59,6 +64,7 @@ impl Bvh {
             prims: b.prims,
             wide: WideBvh::default(),
             isa: Isa::detect(),
+            topology: NEXT_TOPOLOGY.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
         }
     }
 
@@ -131,9 +137,31 @@ impl Accel for Bvh {
 
     fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Box<dyn Accel>> {
         let mut b = self.try_clone()?;
-        ctx.pool.install(|| b.refit(mesh));
-        b.wide.refit(&b.nodes, mesh);
+        ctx.pool.install(|| {
+            b.refit(mesh);
+            b.wide.refit(&b.nodes, mesh);
+        });
         Ok(Box::new(b))
+    }
+
+    /// A spare refitted from the same build has this tree's topology exactly, and a refit
+    /// rewrites every box and every triangle block from the mesh: nothing to copy.
+    fn refit_into(&self, spare: &mut dyn Accel, mesh: &TriangleMesh, ctx: &BuildCtx) -> bool {
+        let Some(s) = spare.as_any_mut().downcast_mut::<Bvh>() else {
+            return false;
+        };
+        if s.topology != self.topology {
+            return false;
+        }
+        ctx.pool.install(|| {
+            s.refit(mesh);
+            s.wide.refit(&s.nodes, mesh);
+        });
+        true
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
     }
 
     fn bounds(&self) -> Aabb {

@@ -88,6 +88,7 @@ impl Bvh {
             prims: try_copy(&self.prims)?,
             wide: self.wide.try_clone()?,
             isa: self.isa,
+            topology: self.topology,
         })
     }
 

@@ -235,3 +235,38 @@ fn every_instruction_set_gives_bit_identical_results() {
         );
     }
 }
+
+#[test]
+fn refit_into_a_spare_equals_a_fresh_refit() {
+    let pool = pool();
+    let ctx = BuildCtx {
+        pool: &pool,
+        build: BuildKind::BinnedSah,
+    };
+    let mut mesh = random_mesh(2000, 9);
+    let bvh = Bvh::build(&mesh, &ctx).unwrap();
+    // The spare: an older version of the same build (itself refitted once).
+    let mut spare: Box<dyn Accel> = bvh.updated(&mesh, &ctx).unwrap();
+    for v in mesh.vertices.iter_mut() {
+        *v += Vec3::new(v.y.sin(), 0.3, v.x.cos()) * 0.2;
+    }
+    let fresh = bvh.updated(&mesh, &ctx).unwrap();
+    assert!(bvh.refit_into(spare.as_mut(), &mesh, &ctx));
+    let (a, b) = (
+        fresh.as_ref() as *const dyn Accel as *const Bvh,
+        spare.as_ref() as *const dyn Accel as *const Bvh,
+    );
+    // SAFETY: both are `Bvh`s made above.
+    let (a, b) = unsafe { (&*a, &*b) };
+    assert_eq!(a.nodes, b.nodes);
+    assert_eq!(a.wide.blocks.len(), b.wide.blocks.len());
+    for (x, y) in a.wide.blocks.iter().zip(&b.wide.blocks) {
+        assert_eq!((x.v, x.prim, x.degenerate), (y.v, y.prim, y.degenerate));
+    }
+    for (x, y) in a.wide.nodes.iter().zip(&b.wide.nodes) {
+        assert_eq!((x.min, x.max, x.child), (y.min, y.max, y.child));
+    }
+    // Another build's tree is refused.
+    let mut other: Box<dyn Accel> = Box::new(Bvh::build(&mesh, &ctx).unwrap());
+    assert!(!bvh.refit_into(other.as_mut(), &mesh, &ctx));
+}

@@ -216,8 +216,13 @@ impl WideBvh {
 
     /// Carries a refit of the binary tree over: boxes from the lanes' binary nodes, and the
     /// moved vertices into the triangle blocks. O(n), no allocation.
+    /// Runs on the current rayon pool: nodes and blocks are independent of each other.
     pub fn refit(&mut self, bin: &[Node], mesh: &TriangleMesh) {
-        for (node, src) in self.nodes.iter_mut().zip(&self.src) {
+        use rayon::prelude::*;
+        // Chunks of a few thousand: enough work per task to pay for the scheduling.
+        const CHUNK: usize = 2048;
+        let nodes = self.nodes.par_iter_mut().zip(self.src.par_iter());
+        nodes.with_min_len(CHUNK).for_each(|(node, src)| {
             for (lane, &k) in src.iter().enumerate() {
                 if k != EMPTY {
                     let b = bin[k as usize].bounds();
@@ -227,8 +232,9 @@ impl WideBvh {
                     }
                 }
             }
-        }
-        for (block, &count) in self.blocks.iter_mut().zip(&self.counts) {
+        });
+        let blocks = self.blocks.par_iter_mut().zip(self.counts.par_iter());
+        blocks.with_min_len(CHUNK).for_each(|(block, &count)| {
             block.degenerate = 0;
             for lane in 0..count as usize {
                 let tri = mesh.triangle(block.prim[lane]);
@@ -239,7 +245,7 @@ impl WideBvh {
                     }
                 }
             }
-        }
+        });
     }
 
     pub fn memory_bytes(&self) -> usize {
