@@ -87,6 +87,19 @@ impl Bins {
         bounds: [SetBounds::EMPTY; BINS],
     };
 
+    /// Bins `refs` into `self`, in place: a fold passing `Bins` (about 1 KB) by value copied
+    /// it for every primitive.
+    #[inline]
+    fn add_all(&mut self, refs: &[PrimRef], map: &BinMap) {
+        for r in refs {
+            let i = map.bin(r);
+            self.count[i] += 1;
+            let b = &mut self.bounds[i];
+            b.geom = b.geom.union(r.bounds);
+            b.cent = b.cent.grow(r.centroid());
+        }
+    }
+
     fn merge(mut self, o: Bins) -> Bins {
         for i in 0..BINS {
             self.count[i] += o.count[i];
@@ -173,19 +186,17 @@ fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Step<SetBounds>
         lo: set.cent.min[axis],
         scale: BINS as f32 * (1.0 - 1e-6) / extent,
     };
-    let bin_one = |mut b: Bins, r: &PrimRef| {
-        let i = map.bin(r);
-        b.count[i] += 1;
-        b.bounds[i].geom = b.bounds[i].geom.union(r.bounds);
-        b.bounds[i].cent = b.bounds[i].cent.grow(r.centroid());
+    let bin = |c: &[PrimRef]| {
+        let mut b = Bins::EMPTY;
+        b.add_all(c, &map);
         b
     };
     let bins = if n >= PAR_BINNING {
         refs.par_chunks(8192)
-            .map(|c| c.iter().fold(Bins::EMPTY, bin_one))
+            .map(bin)
             .reduce(|| Bins::EMPTY, Bins::merge)
     } else {
-        refs.iter().fold(Bins::EMPTY, bin_one)
+        bin(refs)
     };
 
     // Sweep from the right to get the right-hand side of every boundary, then from the left.
