@@ -633,8 +633,13 @@ fn decoder_generates_what_the_recipes_say() {
 }
 
 /// Checks skipped where inputs are random, for the open findings below (each has its own
-/// test); drop a name once its bug is fixed.
-const OPEN_FINDINGS: &[&str] = &["finite-stats", "tiny-direction", "unit-normal"];
+/// test); drop a name once its bug is fixed. `finite-stats` (finding 2) and `unit-normal`
+/// (finding 6) were fixed in 0f744b2 and no longer turn up (150 s of fuzzing with only
+/// `tiny-direction` skipped: 10,643 executions, none). `tiny-direction` (finding 3) stays:
+/// rays whose direction is below about 1e-20 are at the edge of single precision (their hit
+/// distances approach the float range), and random programs still find such rays whose result
+/// differs from the double-precision brute force.
+const OPEN_FINDINGS: &[&str] = &["tiny-direction"];
 
 #[test]
 fn decoder_takes_any_bytes() {

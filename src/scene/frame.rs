@@ -111,14 +111,36 @@ impl Frame {
 
     fn make_hit(&self, inst: usize, h: &ObjHit) -> Hit {
         let fi = &self.instances[inst];
-        // In double precision: the cross product of huge (1e20) or tiny (1e-25) edges would
-        // overflow or underflow in single precision and leave no direction.
-        let [a, b, c] = fi.geom.mesh.triangle(h.prim).map(|p| p.as_dvec3());
-        let n_obj = (b - a).cross(c - a).normalize_or_zero().as_vec3();
-        // Also in double precision: a strongly uneven (accepted) scale makes the squared
-        // length of the transformed normal overflow single precision.
-        let m = glam::Mat3::from(fi.normal_to_world).as_dmat3();
-        let normal = (m * n_obj.as_dvec3()).normalize_or_zero().as_vec3();
+        let tri = fi.geom.mesh.triangle(h.prim);
+        // Single precision where it is accurate (a well-shaped triangle of ordinary size),
+        // double precision otherwise: the cross product of huge (1e20) or tiny (1e-25) edges
+        // overflows or underflows in single precision, and slivers cancel.
+        let (e1, e2) = (tri[1] - tri[0], tri[2] - tri[0]);
+        let n = e1.cross(e2);
+        let (l2, s2) = (
+            n.length_squared(),
+            e1.length_squared() * e2.length_squared(),
+        );
+        let n_obj = if l2.is_finite() && s2.is_finite() && l2 > 1e-30 && l2 > 1e-6 * s2 {
+            n / l2.sqrt()
+        } else {
+            let [a, b, c] = tri.map(|p| p.as_dvec3());
+            (b - a).cross(c - a).normalize_or_zero().as_vec3()
+        };
+        let normal = if fi.identity {
+            n_obj
+        } else {
+            let w = fi.normal_to_world * n_obj;
+            let l2 = w.length_squared();
+            if l2.is_finite() && l2 > 1e-30 {
+                w / l2.sqrt()
+            } else {
+                // A strongly uneven (accepted) scale makes the squared length of the
+                // transformed normal overflow single precision.
+                let m = glam::Mat3::from(fi.normal_to_world).as_dmat3();
+                (m * n_obj.as_dvec3()).normalize_or_zero().as_vec3()
+            }
+        };
         Hit {
             t: h.t,
             u: h.u,
