@@ -366,13 +366,12 @@ typedef double (*TraceFn)(Engines *e, const RaySet *rs, const uint32_t *order, i
                           Result *out);
 
 /* rtanim closest hit: rta_trace on consecutive chunks (image rows for primary rays). */
-static double rt_trace1(Engines *e, const RaySet *rs, const uint32_t *order, int chunk,
-                        Result *out) {
-    (void)order;
+static double rt_trace_flags(Engines *e, const RaySet *rs, int chunk, uint32_t flags,
+                             Result *out) {
     double t0 = now_s();
     for (size_t i = 0; i < rs->n; i += (size_t)chunk) {
         size_t n = rs->n - i < (size_t)chunk ? rs->n - i : (size_t)chunk;
-        RTA_CHECK(rta_trace(e->rt, rs->r + i, e->hits + i, n, 0));
+        RTA_CHECK(rta_trace(e->rt, rs->r + i, e->hits + i, n, flags));
     }
     double t1 = now_s();
     for (size_t i = 0; i < rs->n; i++) {
@@ -380,45 +379,41 @@ static double rt_trace1(Engines *e, const RaySet *rs, const uint32_t *order, int
         out->t[i] = e->hits[i].t;
     }
     return t1 - t0;
+}
+
+static double rt_occluded_flags(Engines *e, const RaySet *rs, int chunk, uint32_t flags,
+                                Result *out) {
+    double t0 = now_s();
+    for (size_t i = 0; i < rs->n; i += (size_t)chunk) {
+        size_t n = rs->n - i < (size_t)chunk ? rs->n - i : (size_t)chunk;
+        RTA_CHECK(rta_occluded(e->rt, rs->r + i, out->occ + i, n, flags));
+    }
+    return now_s() - t0;
+}
+
+static double rt_trace1(Engines *e, const RaySet *rs, const uint32_t *order, int chunk,
+                        Result *out) {
+    (void)order;
+    return rt_trace_flags(e, rs, chunk, 0, out);
 }
 
 /* The same with RTA_TRACE_COHERENT: the library groups the rays into packets itself. */
 static double rt_trace_coh(Engines *e, const RaySet *rs, const uint32_t *order, int chunk,
                            Result *out) {
     (void)order;
-    double t0 = now_s();
-    for (size_t i = 0; i < rs->n; i += (size_t)chunk) {
-        size_t n = rs->n - i < (size_t)chunk ? rs->n - i : (size_t)chunk;
-        RTA_CHECK(rta_trace(e->rt, rs->r + i, e->hits + i, n, RTA_TRACE_COHERENT));
-    }
-    double t1 = now_s();
-    for (size_t i = 0; i < rs->n; i++) {
-        out->prim[i] = e->hits[i].prim_id;
-        out->t[i] = e->hits[i].t;
-    }
-    return t1 - t0;
+    return rt_trace_flags(e, rs, chunk, RTA_TRACE_COHERENT, out);
 }
 
 static double rt_occluded1(Engines *e, const RaySet *rs, const uint32_t *order, int chunk,
                            Result *out) {
     (void)order;
-    double t0 = now_s();
-    for (size_t i = 0; i < rs->n; i += (size_t)chunk) {
-        size_t n = rs->n - i < (size_t)chunk ? rs->n - i : (size_t)chunk;
-        RTA_CHECK(rta_occluded(e->rt, rs->r + i, out->occ + i, n, 0));
-    }
-    return now_s() - t0;
+    return rt_occluded_flags(e, rs, chunk, 0, out);
 }
 
 static double rt_occluded_coh(Engines *e, const RaySet *rs, const uint32_t *order, int chunk,
                               Result *out) {
     (void)order;
-    double t0 = now_s();
-    for (size_t i = 0; i < rs->n; i += (size_t)chunk) {
-        size_t n = rs->n - i < (size_t)chunk ? rs->n - i : (size_t)chunk;
-        RTA_CHECK(rta_occluded(e->rt, rs->r + i, out->occ + i, n, RTA_TRACE_COHERENT));
-    }
-    return now_s() - t0;
+    return rt_occluded_flags(e, rs, chunk, RTA_TRACE_COHERENT, out);
 }
 
 static void rt_fill_packet(RtaPacket *p, const RaySet *rs, const uint32_t *ord, size_t n) {

@@ -107,42 +107,49 @@ const COHERENT_CHUNK: usize = 1 << 14;
 
 /// `RTA_TRACE_COHERENT`: grouped into packets by the frame (see `Frame::intersect_coherent`).
 fn trace_coherent(f: &crate::Frame, rays: &[RtaRay], hits: &mut [RtaHit]) -> Result<()> {
-    let n = COHERENT_CHUNK.min(rays.len());
-    let (mut rs, mut hs) = (Vec::new(), Vec::new());
-    rs.try_reserve_exact(n)?;
-    hs.try_reserve_exact(n)?;
-    for (rc, hc) in rays
-        .chunks(COHERENT_CHUNK)
-        .zip(hits.chunks_mut(COHERENT_CHUNK))
-    {
-        rs.clear();
-        rs.extend(rc.iter().map(Ray::from));
-        hs.clear();
-        hs.resize(rc.len(), Hit::MISS);
-        f.intersect_coherent(&rs, &mut hs)?;
-        for (o, h) in hc.iter_mut().zip(&hs) {
-            *o = RtaHit::from(h);
-        }
-    }
-    Ok(())
+    in_chunks(
+        rays,
+        hits,
+        Hit::MISS,
+        |r, h| f.intersect_coherent(r, h),
+        |h| RtaHit::from(h),
+    )
 }
 
 fn occluded_coherent(f: &crate::Frame, rays: &[RtaRay], out: &mut [u8]) -> Result<()> {
+    in_chunks(
+        rays,
+        out,
+        false,
+        |r, o| f.occluded_coherent(r, o),
+        |&b| b as u8,
+    )
+}
+
+/// Converts `rays` to the safe API's rays `COHERENT_CHUNK` at a time, traces them with
+/// `trace` and converts the results back into `out`.
+fn in_chunks<C, T: Clone>(
+    rays: &[RtaRay],
+    out: &mut [C],
+    empty: T,
+    trace: impl Fn(&[Ray], &mut [T]) -> Result<()>,
+    back: impl Fn(&T) -> C,
+) -> Result<()> {
     let n = COHERENT_CHUNK.min(rays.len());
-    let (mut rs, mut os) = (Vec::new(), Vec::new());
+    let (mut rs, mut ts) = (Vec::new(), Vec::new());
     rs.try_reserve_exact(n)?;
-    os.try_reserve_exact(n)?;
+    ts.try_reserve_exact(n)?;
     for (rc, oc) in rays
         .chunks(COHERENT_CHUNK)
         .zip(out.chunks_mut(COHERENT_CHUNK))
     {
         rs.clear();
         rs.extend(rc.iter().map(Ray::from));
-        os.clear();
-        os.resize(rc.len(), false);
-        f.occluded_coherent(&rs, &mut os)?;
-        for (o, &b) in oc.iter_mut().zip(&os) {
-            *o = b as u8;
+        ts.clear();
+        ts.resize(rc.len(), empty.clone());
+        trace(&rs, &mut ts)?;
+        for (o, t) in oc.iter_mut().zip(&ts) {
+            *o = back(t);
         }
     }
     Ok(())

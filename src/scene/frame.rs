@@ -250,48 +250,12 @@ impl Frame {
     /// in any order (rows of pixels, say): each batch of up to [`COHERENT_BATCH`] rays is
     /// sorted by the Morton code of its directions, so a packet takes a compact bundle.
     pub fn intersect_coherent(&self, rays: &[Ray], hits: &mut [Hit]) -> Result<()> {
-        check_lengths(rays.len(), hits.len())?;
-        let mut pr = [Ray::new(Vec3::ZERO, Vec3::Z); PACKET_MAX];
-        let mut ph = [Hit::MISS; PACKET_MAX];
-        for (rb, hb) in rays
-            .chunks(COHERENT_BATCH)
-            .zip(hits.chunks_mut(COHERENT_BATCH))
-        {
-            for group in coherent_order(rb).chunks(PACKET_MAX) {
-                for (p, &i) in pr.iter_mut().zip(group) {
-                    *p = rb[i as usize];
-                }
-                let n = group.len();
-                self.intersect_packet(&pr[..n], &mut ph[..n])?;
-                for (h, &i) in ph.iter().zip(group) {
-                    hb[i as usize] = *h;
-                }
-            }
-        }
-        Ok(())
+        coherent(rays, hits, Hit::MISS, |r, h| self.intersect_packet(r, h))
     }
 
     /// Occlusion of many coherent rays, grouped as in [`Frame::intersect_coherent`].
     pub fn occluded_coherent(&self, rays: &[Ray], out: &mut [bool]) -> Result<()> {
-        check_lengths(rays.len(), out.len())?;
-        let mut pr = [Ray::new(Vec3::ZERO, Vec3::Z); PACKET_MAX];
-        let mut po = [false; PACKET_MAX];
-        for (rb, ob) in rays
-            .chunks(COHERENT_BATCH)
-            .zip(out.chunks_mut(COHERENT_BATCH))
-        {
-            for group in coherent_order(rb).chunks(PACKET_MAX) {
-                for (p, &i) in pr.iter_mut().zip(group) {
-                    *p = rb[i as usize];
-                }
-                let n = group.len();
-                self.occluded_packet(&pr[..n], &mut po[..n])?;
-                for (o, &i) in po.iter().zip(group) {
-                    ob[i as usize] = *o;
-                }
-            }
-        }
-        Ok(())
+        coherent(rays, out, false, |r, o| self.occluded_packet(r, o))
     }
 
     /// Loads rays into a world-space packet; untraceable rays start inactive.
@@ -417,6 +381,34 @@ impl Frame {
 /// Rays grouped per sort by `intersect_coherent`: large enough that a batch of pixel rows
 /// makes square-ish packets, small enough that the sort stays cheap.
 pub(crate) const COHERENT_BATCH: usize = 4096;
+
+/// Traces `rays` as packets of neighbouring directions with `packet`, results into `out`.
+fn coherent<T: Copy>(
+    rays: &[Ray],
+    out: &mut [T],
+    empty: T,
+    packet: impl Fn(&[Ray], &mut [T]) -> Result<()>,
+) -> Result<()> {
+    check_lengths(rays.len(), out.len())?;
+    let mut pr = [Ray::new(Vec3::ZERO, Vec3::Z); PACKET_MAX];
+    let mut po = [empty; PACKET_MAX];
+    for (rb, ob) in rays
+        .chunks(COHERENT_BATCH)
+        .zip(out.chunks_mut(COHERENT_BATCH))
+    {
+        for group in coherent_order(rb).chunks(PACKET_MAX) {
+            for (p, &i) in pr.iter_mut().zip(group) {
+                *p = rb[i as usize];
+            }
+            let n = group.len();
+            packet(&pr[..n], &mut po[..n])?;
+            for (o, &i) in po.iter().zip(group) {
+                ob[i as usize] = *o;
+            }
+        }
+    }
+    Ok(())
+}
 
 /// Indices of `rays` (at most `COHERENT_BATCH`) sorted by the Morton code of their directions
 /// on the octahedron, quantized over the batch's own range, so runs of the result are bundles

@@ -745,25 +745,21 @@ mod x86 {
         first: usize,
         stats: &mut PacketStats,
     ) {
-        let mut stack = [Entry {
-            node: 0,
-            first: 0,
-            last: 0,
-            parent: 0,
-            lane: 0,
-        }; STACK];
-        stack[0] = Entry {
+        // Not zero-filled (11 KB per packet); only entries below `sp` are read.
+        let mut stack = [std::mem::MaybeUninit::<Entry>::uninit(); STACK];
+        stack[0].write(Entry {
             node: w.root,
             first: first as u16,
             last: (q.len - 1) as u16,
             parent: EMPTY,
             lane: 0,
-        };
+        });
         let mut sp = 1;
         let mut tbuf = [0f32; WIDTH];
         while sp > 0 {
             sp -= 1;
-            let e = stack[sp];
+            // SAFETY: entries below `sp` were written.
+            let e = unsafe { stack[sp].assume_init() };
             let f = e.first as usize;
             let last = e.last as usize;
             if is_leaf(e.node) {
@@ -833,7 +829,7 @@ mod x86 {
                 stats.frustum_exit += culled.count_ones() as u64;
                 rest &= !culled;
             }
-            let mut order = [(stack[0], 0f32); WIDTH];
+            let mut order = [(e, 0f32); WIDTH];
             let mut k = 0;
             let mut m = early;
             while m != 0 {
@@ -867,7 +863,7 @@ mod x86 {
                 }
             }
             for (s, o) in stack[sp..sp + k].iter_mut().zip(&order[..k]) {
-                *s = o.0;
+                s.write(o.0);
             }
             sp += k;
         }
