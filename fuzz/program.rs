@@ -2118,9 +2118,12 @@ impl Exec {
             // Uncertainty of t: relative, plus a small distance in scene units.
             let slack = |t: f64| 1e-4 * t.abs() + 1e-4 / dlen;
             let (tnear, tfar) = (r.tnear as f64, r.tfar as f64);
-            // Clearly inside the interval (infinite ends included), and representable as an
-            // f32 distance either way (with tnear = -inf a hit may lie far behind the origin).
-            let inside = |t: f64| t - tnear > slack(t) && tfar - t > slack(t) && t.abs() < 1e37;
+            // Clearly inside the interval (infinite ends included), and a distance single
+            // precision computes: not beyond the float range (with tnear = -inf a hit may lie
+            // far behind the origin), nor below its normal range (a huge direction).
+            let inside = |t: f64| {
+                t - tnear > slack(t) && tfar - t > slack(t) && t.abs() < 1e37 && t.abs() > 1e-30
+            };
             let mut clear: Option<(f64, u32, u32)> = None;
             let mut mine: Option<(f64, f64, bool)> = None;
             let h = &hits[i];
