@@ -218,15 +218,28 @@ pub type RefTri = ([[f64; 3]; 3], u32, u32);
 
 /// Closest reference hit among `tris` whose barycentric margin is at least `-slack`.
 pub fn brute_closest_with(tris: &[RefTri], r: &RtaRay, slack: f64) -> Option<(RefHit, u32)> {
+    brute_closest_by(tris, r, |_| slack)
+}
+
+/// Closest reference hit allowing each triangle its `edge_tolerance`.
+pub fn brute_closest_tolerant(tris: &[RefTri], r: &RtaRay) -> Option<(RefHit, u32)> {
+    brute_closest_by(tris, r, |t| edge_tolerance(t, r))
+}
+
+fn brute_closest_by(
+    tris: &[RefTri],
+    r: &RtaRay,
+    slack: impl Fn([[f64; 3]; 3]) -> f64,
+) -> Option<(RefHit, u32)> {
     let o = [r.org_x as f64, r.org_y as f64, r.org_z as f64];
     let d = [r.dir_x as f64, r.dir_y as f64, r.dir_z as f64];
     let mut best: Option<(RefHit, u32)> = None;
     for (tri, prim, inst) in tris {
         if let Some((t, u, v, margin)) = mt(o, d, *tri) {
-            if margin >= -slack
-                && t > r.tnear as f64
+            if t > r.tnear as f64
                 && t < r.tfar as f64
                 && best.is_none_or(|b| t < b.0.t)
+                && margin >= -slack(*tri)
             {
                 best = Some((
                     RefHit {
@@ -269,6 +282,56 @@ pub struct Agreement {
 
 pub const EDGE: f64 = 1e-5;
 
+/// How many times the first-order error estimate (`conditioning`) the tolerances allow. The
+/// measured worst ratio of barycentric error to the estimate was about 0.9 over 8M rays on
+/// jittered triangle soups (random directions, many grazing).
+const PRECISION_FACTOR: f64 = 8.0;
+
+/// First-order error of a single-precision hit on `tri`, in barycentrics. A float kernel
+/// answers exactly for inputs moved by a few ulps of the largest coordinate S in play (ray
+/// origin, vertices); such a move shifts the hit point within the plane by about eps*S/cos,
+/// where cos is between the ray and the normal, which is eps*S/(h cos) in barycentrics, h
+/// the triangle's smallest height. Grazing rays and slivers are ill-conditioned: no
+/// single-precision kernel decides them more exactly, so a fixed tolerance fails on them
+/// (rarely, but surely over long stress runs).
+pub fn conditioning(tri: [[f64; 3]; 3], r: &RtaRay) -> f64 {
+    let (h, n) = height_and_normal(tri);
+    let d = [r.dir_x as f64, r.dir_y as f64, r.dir_z as f64];
+    let o = [r.org_x as f64, r.org_y as f64, r.org_z as f64];
+    let cos = (n[0] * d[0] + n[1] * d[1] + n[2] * d[2]).abs() / (len(n) * len(d));
+    let s = tri
+        .iter()
+        .chain([&o])
+        .flatten()
+        .fold(0.0f64, |m, c| m.max(c.abs()));
+    f32::EPSILON as f64 * s / (h * cos)
+}
+
+/// Smallest height of a triangle (twice its area over its longest edge) and its normal.
+fn height_and_normal(tri: [[f64; 3]; 3]) -> (f64, [f64; 3]) {
+    let sub = |a: [f64; 3], b: [f64; 3]| [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let (e1, e2, e3) = (
+        sub(tri[0], tri[1]),
+        sub(tri[0], tri[2]),
+        sub(tri[1], tri[2]),
+    );
+    let n = [
+        e1[1] * e2[2] - e1[2] * e2[1],
+        e1[2] * e2[0] - e1[0] * e2[2],
+        e1[0] * e2[1] - e1[1] * e2[0],
+    ];
+    (len(n) / len(e1).max(len(e2)).max(len(e3)), n)
+}
+
+fn len(a: [f64; 3]) -> f64 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+
+/// Barycentric tolerance at an edge of `tri`: `EDGE`, or more for ill-conditioned cases.
+pub fn edge_tolerance(tri: [[f64; 3]; 3], r: &RtaRay) -> f64 {
+    EDGE.max(PRECISION_FACTOR * conditioning(tri, r))
+}
+
 /// Compares `hits` with the brute force over `tris`: same primitive (then also the same `t`,
 /// barycentrics and normal), or the same `t` to 1e-4 relative where triangles tie. Any other
 /// disagreement must sit within `EDGE` of a triangle edge, where single and double precision
@@ -309,15 +372,22 @@ pub fn compare(label: &str, tris: &[RefTri], rays: &[RtaRay], hits: &[RtaHit]) -
             (None, None) => a.exact += 1,
             (Some((w, wi)), Some(g)) => {
                 let rel = (w.t - g.t as f64).abs() / w.t.abs().max(1e-30);
+                let wtri = tri_of(w.prim, wi).expect("reference triangle");
+                let tol = edge_tolerance(wtri, r);
                 if w.prim == g.prim_id && wi == g.instance_id {
+                    // In t, the in-plane error over the distance travelled along the ray.
+                    // (barycentric error x height = distance in the plane).
+                    let d = len([r.dir_x as f64, r.dir_y as f64, r.dir_z as f64]);
+                    let h_over = tol * height_and_normal(wtri).0 / (w.t.abs() * d).max(1e-30);
                     assert!(
-                        rel <= 1e-4,
+                        rel <= 1e-4f64.max(h_over),
                         "{label}: ray {i} same prim but t {} vs reference {}",
                         g.t,
                         w.t
                     );
                     assert!(
-                        (w.u - g.u as f64).abs() < 1e-3 && (w.v - g.v as f64).abs() < 1e-3,
+                        (w.u - g.u as f64).abs() < 1e-3f64.max(tol)
+                            && (w.v - g.v as f64).abs() < 1e-3f64.max(tol),
                         "{label}: ray {i} barycentrics ({}, {}) vs reference ({}, {})",
                         g.u,
                         g.v,
@@ -344,10 +414,11 @@ pub fn compare(label: &str, tris: &[RefTri], rays: &[RtaRay], hits: &[RtaHit]) -
                 } else if rel <= 1e-4 {
                     a.exact += 1;
                 } else {
-                    let g_margin = tri_of(g.prim_id, g.instance_id)
-                        .map_or(f64::NEG_INFINITY, |t| margin_on(t, r));
+                    let gtri = tri_of(g.prim_id, g.instance_id);
+                    let g_margin = gtri.map_or(f64::NEG_INFINITY, |t| margin_on(t, r));
+                    let g_tol = gtri.map_or(EDGE, |t| edge_tolerance(t, r));
                     assert!(
-                        w.margin < EDGE || g_margin.abs() < EDGE,
+                        w.margin < tol || g_margin.abs() < g_tol,
                         "{label}: ray {i} hit prim {} inst {} at t={} but reference says prim {} inst {wi} at t={}",
                         g.prim_id,
                         g.instance_id,
@@ -359,8 +430,9 @@ pub fn compare(label: &str, tris: &[RefTri], rays: &[RtaRay], hits: &[RtaHit]) -
                 }
             }
             (Some((w, wi)), None) => {
+                let tol = tri_of(w.prim, wi).map_or(EDGE, |t| edge_tolerance(t, r));
                 assert!(
-                    w.margin < EDGE,
+                    w.margin < tol,
                     "{label}: ray {i} missed; reference hits prim {} inst {wi} at t={} (margin {})",
                     w.prim,
                     w.t,
@@ -369,12 +441,14 @@ pub fn compare(label: &str, tris: &[RefTri], rays: &[RtaRay], hits: &[RtaHit]) -
                 a.edge += 1;
             }
             (None, Some(g)) => {
-                let m =
-                    tri_of(g.prim_id, g.instance_id).map_or(f64::NEG_INFINITY, |t| margin_on(t, r));
+                let gtri = tri_of(g.prim_id, g.instance_id);
+                let m = gtri.map_or(f64::NEG_INFINITY, |t| margin_on(t, r));
+                let tol = gtri.map_or(EDGE, |t| edge_tolerance(t, r));
                 assert!(
-                    m > -EDGE,
-                    "{label}: ray {i} hit prim {} at t={} but reference misses (margin {m})",
+                    m > -tol,
+                    "{label}: ray {i} hit prim {} inst {} at t={} but reference misses (margin {m}, tolerance {tol})",
                     g.prim_id,
+                    g.instance_id,
                     g.t
                 );
                 a.edge += 1;
@@ -401,9 +475,10 @@ pub fn compare_occlusion(label: &str, tris: &[RefTri], rays: &[RtaRay], occ: &[u
         match (strict.is_some(), o == 1) {
             (true, true) | (false, false) => {}
             (true, false) => {
-                let w = strict.unwrap().0;
+                let (w, wi) = strict.unwrap();
+                let tri = tris.iter().find(|t| t.1 == w.prim && t.2 == wi).unwrap().0;
                 assert!(
-                    w.margin < EDGE,
+                    w.margin < edge_tolerance(tri, r),
                     "{label}: ray {i} not occluded, but prim {} blocks it at t={}",
                     w.prim,
                     w.t
@@ -412,7 +487,7 @@ pub fn compare_occlusion(label: &str, tris: &[RefTri], rays: &[RtaRay], occ: &[u
             }
             (false, true) => {
                 assert!(
-                    brute_closest_with(tris, r, EDGE).is_some(),
+                    brute_closest_tolerant(tris, r).is_some(),
                     "{label}: ray {i} occluded by nothing the reference sees"
                 );
                 edge += 1;
