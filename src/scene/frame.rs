@@ -160,38 +160,47 @@ impl Frame {
         let pre = RayPre::new(ray.org, ray.dir);
         let mut best: Option<(usize, ObjHit)> = None;
         let mut tfar = ray.tfar;
-        traverse::closest(
-            &self.top.nodes,
-            &pre,
-            ray.tnear,
-            &mut tfar,
-            |first, count, tfar| {
-                for &ii in &self.top.prims[first as usize..(first + count) as usize] {
-                    let fi = &self.instances[ii as usize];
-                    let opre = if fi.identity {
-                        pre
-                    } else {
-                        let o = ray.transformed(&fi.to_object);
-                        RayPre::new(o.org, o.dir)
-                    };
-                    // Equal distances go to the lowest instance, in packets too, so that results
-                    // do not depend on traversal order: a lower instance may match `tfar`.
-                    let limit = match best {
-                        Some((b, _)) if (ii as usize) < b => tfar.next_up(),
-                        _ => *tfar,
-                    };
-                    let mut h = ObjHit::miss(limit);
-                    if fi
-                        .geom
-                        .accel
-                        .intersect(&fi.geom.mesh, &opre, ray.tnear, &mut h)
-                    {
-                        *tfar = h.t;
-                        best = Some((ii as usize, h));
+        let mut visit = |ii: usize, tfar: &mut f32| {
+            let fi = &self.instances[ii];
+            let opre = if fi.identity {
+                pre
+            } else {
+                let o = ray.transformed(&fi.to_object);
+                RayPre::new(o.org, o.dir)
+            };
+            // Equal distances go to the lowest instance, in packets too, so that results
+            // do not depend on traversal order: a lower instance may match `tfar`.
+            let limit = match best {
+                Some((b, _)) if ii < b => tfar.next_up(),
+                _ => *tfar,
+            };
+            let mut h = ObjHit::miss(limit);
+            if fi
+                .geom
+                .accel
+                .intersect(&fi.geom.mesh, &opre, ray.tnear, &mut h)
+            {
+                *tfar = h.t;
+                best = Some((ii, h));
+            }
+        };
+        if self.instances.len() == 1 {
+            // The object's root box culls as the top level's would (whose box is the same,
+            // padded), so a lone instance skips the top level.
+            visit(0, &mut tfar);
+        } else {
+            traverse::closest(
+                &self.top.nodes,
+                &pre,
+                ray.tnear,
+                &mut tfar,
+                |first, count, tfar| {
+                    for &ii in &self.top.prims[first as usize..(first + count) as usize] {
+                        visit(ii as usize, tfar);
                     }
-                }
-            },
-        );
+                },
+            );
+        }
         match best {
             Some((inst, h)) => self.make_hit(inst, &h),
             None => Hit::MISS,
@@ -204,6 +213,21 @@ impl Frame {
             return false;
         }
         let pre = RayPre::new(ray.org, ray.dir);
+        let blocks = |ii: usize| {
+            let fi = &self.instances[ii];
+            let opre = if fi.identity {
+                pre
+            } else {
+                let o = ray.transformed(&fi.to_object);
+                RayPre::new(o.org, o.dir)
+            };
+            fi.geom
+                .accel
+                .occluded(&fi.geom.mesh, &opre, ray.tnear, ray.tfar)
+        };
+        if self.instances.len() == 1 {
+            return blocks(0); // as in `intersect`
+        }
         traverse::any(
             &self.top.nodes,
             &pre,
@@ -212,18 +236,7 @@ impl Frame {
             |first, count| {
                 self.top.prims[first as usize..(first + count) as usize]
                     .iter()
-                    .any(|&ii| {
-                        let fi = &self.instances[ii as usize];
-                        let opre = if fi.identity {
-                            pre
-                        } else {
-                            let o = ray.transformed(&fi.to_object);
-                            RayPre::new(o.org, o.dir)
-                        };
-                        fi.geom
-                            .accel
-                            .occluded(&fi.geom.mesh, &opre, ray.tnear, ray.tfar)
-                    })
+                    .any(|&ii| blocks(ii as usize))
             },
         )
     }
@@ -294,51 +307,69 @@ impl Frame {
         if self.instances.is_empty() {
             return;
         }
+        let trace = |fi: &FrameInstance, q: &mut PacketQuery, rfirst: usize| {
+            if any_hit {
+                fi.geom.accel.occluded_packet(&fi.geom.mesh, q, rfirst);
+            } else {
+                fi.geom.accel.intersect_packet(&fi.geom.mesh, q, rfirst);
+            }
+        };
+        if self.instances.len() == 1 && self.instances[0].identity {
+            // A lone instance needs no top level (see `intersect`), and without a transform
+            // the packet goes to the object as it is.
+            q.prim[..q.len].fill(NO_PRIM);
+            trace(&self.instances[0], q, 0);
+            for (inst, &p) in inst_of.iter_mut().zip(&q.prim[..q.len]) {
+                if p != NO_PRIM {
+                    *inst = 0;
+                }
+            }
+            return;
+        }
         let mut oq = PooledPacket::take();
+        let mut through = |q: &mut PacketQuery, ii: u32, rfirst: usize| {
+            let fi = &self.instances[ii as usize];
+            oq.len = q.len;
+            for i in rfirst..q.len {
+                if q.active(i) {
+                    let r = &q.rays[i];
+                    oq.rays[i] = if fi.identity {
+                        *r
+                    } else {
+                        let (o, d) = (
+                            fi.to_object.transform_point3(r.org),
+                            fi.to_object.transform_vector3(r.dir),
+                        );
+                        RayPre::new(o, d)
+                    };
+                    oq.tnear[i] = q.tnear[i];
+                    // As in `intersect`: ties go to the lowest instance.
+                    oq.t[i] = if inst_of[i] != u32::MAX && ii < inst_of[i] {
+                        q.t[i].next_up()
+                    } else {
+                        q.t[i]
+                    };
+                } else {
+                    oq.tnear[i] = 0.0;
+                    oq.t[i] = f32::NEG_INFINITY;
+                }
+                oq.prim[i] = NO_PRIM;
+            }
+            trace(fi, &mut oq, rfirst);
+            for i in rfirst..q.len {
+                if oq.prim[i] != NO_PRIM {
+                    q.record(i, oq.t[i], oq.u[i], oq.v[i], oq.prim[i]);
+                    inst_of[i] = ii;
+                }
+            }
+        };
+        if self.instances.len() == 1 {
+            through(q, 0, 0);
+            return;
+        }
         traverse::packet(&self.top.nodes, q, 0, any_hit, |q, first, count, rfirst| {
             for &ii in &self.top.prims[first as usize..(first + count) as usize] {
-                let fi = &self.instances[ii as usize];
-                oq.len = q.len;
-                for i in rfirst..q.len {
-                    if q.active(i) {
-                        let r = &q.rays[i];
-                        oq.rays[i] = if fi.identity {
-                            *r
-                        } else {
-                            let (o, d) = (
-                                fi.to_object.transform_point3(r.org),
-                                fi.to_object.transform_vector3(r.dir),
-                            );
-                            RayPre::new(o, d)
-                        };
-                        oq.tnear[i] = q.tnear[i];
-                        // As in `intersect`: ties go to the lowest instance.
-                        oq.t[i] = if inst_of[i] != u32::MAX && ii < inst_of[i] {
-                            q.t[i].next_up()
-                        } else {
-                            q.t[i]
-                        };
-                    } else {
-                        oq.tnear[i] = 0.0;
-                        oq.t[i] = f32::NEG_INFINITY;
-                    }
-                    oq.prim[i] = NO_PRIM;
-                }
-                if any_hit {
-                    fi.geom
-                        .accel
-                        .occluded_packet(&fi.geom.mesh, &mut oq, rfirst);
-                } else {
-                    fi.geom
-                        .accel
-                        .intersect_packet(&fi.geom.mesh, &mut oq, rfirst);
-                }
-                for i in rfirst..q.len {
-                    if oq.prim[i] != NO_PRIM {
-                        q.record(i, oq.t[i], oq.u[i], oq.v[i], oq.prim[i]);
-                        inst_of[i] = ii;
-                    }
-                }
+                through(q, ii, rfirst);
             }
         });
     }

@@ -3,6 +3,8 @@
 //! section 6.2.2: a node is entered for the packet when any ray from the first active one on
 //! hits it, and rays before that one are skipped below it).
 
+use std::mem::MaybeUninit;
+
 use super::build_binned::MAX_DEPTH;
 use super::node::Node;
 use crate::accel::PacketQuery;
@@ -28,11 +30,14 @@ pub fn closest(
     tfar: &mut f32,
     mut leaf: impl FnMut(u32, u32, &mut f32),
 ) {
-    let mut stack = [0u32; MAX_DEPTH + 1];
+    // Not zero-filled (see `traverse_wide`): only entries below `sp` are read.
+    let mut stack = [MaybeUninit::<u32>::uninit(); MAX_DEPTH + 1];
+    stack[0].write(0);
     let mut sp = 1;
     while sp > 0 {
         sp -= 1;
-        let n = &nodes[stack[sp] as usize];
+        // SAFETY: entries below `sp` were written.
+        let n = &nodes[unsafe { stack[sp].assume_init() } as usize];
         if n.hit(r, tnear, *tfar).is_none() {
             continue;
         }
@@ -40,8 +45,8 @@ pub fn closest(
             leaf(n.offset, n.count(), tfar);
         } else {
             let (near, far) = ordered_children(n, r);
-            stack[sp] = far;
-            stack[sp + 1] = near;
+            stack[sp].write(far);
+            stack[sp + 1].write(near);
             sp += 2;
         }
     }
@@ -56,11 +61,14 @@ pub fn any(
     tfar: f32,
     mut leaf: impl FnMut(u32, u32) -> bool,
 ) -> bool {
-    let mut stack = [0u32; MAX_DEPTH + 1];
+    // Not zero-filled (see `traverse_wide`): only entries below `sp` are read.
+    let mut stack = [MaybeUninit::<u32>::uninit(); MAX_DEPTH + 1];
+    stack[0].write(0);
     let mut sp = 1;
     while sp > 0 {
         sp -= 1;
-        let n = &nodes[stack[sp] as usize];
+        // SAFETY: entries below `sp` were written.
+        let n = &nodes[unsafe { stack[sp].assume_init() } as usize];
         if n.hit(r, tnear, tfar).is_none() {
             continue;
         }
@@ -70,8 +78,8 @@ pub fn any(
             }
         } else {
             let (near, far) = ordered_children(n, r);
-            stack[sp] = far;
-            stack[sp + 1] = near;
+            stack[sp].write(far);
+            stack[sp + 1].write(near);
             sp += 2;
         }
     }

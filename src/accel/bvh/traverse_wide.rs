@@ -69,6 +69,13 @@ pub(crate) struct BoxRay {
     inv: [f32; 3],
     /// Axes decided by containment (`RayPre::parallel`).
     parallel: u8,
+    /// Byte offsets in a `WideNode` of each axis' near and far planes: `min` for a positive
+    /// direction, `max` for a negative one. Since `min <= max`, `(near - o) * inv` is exactly
+    /// `min(a, b)` of the two slab distances, so the AVX2 test skips the min/max per axis
+    /// and still matches the other paths bit for bit (empty slots, at +infinity on both
+    /// sides, also come out the same).
+    near: [usize; 3],
+    far: [usize; 3],
 }
 
 /// Entry distances of the eight children into `t` and a bit mask of those hit within
@@ -214,13 +221,14 @@ mod x86 {
                 let mut lo = _mm256_set1_ps(tnear);
                 let mut exit = _mm256_set1_ps(f32::INFINITY);
                 let mut outside = _mm256_setzero_ps();
+                let base = n as *const WideNode as *const u8;
                 for k in 0..3 {
                     let ok = _mm256_set1_ps(r.org[k]);
-                    let (mn, mx) = (
-                        _mm256_load_ps(n.min[k].as_ptr()),
-                        _mm256_load_ps(n.max[k].as_ptr()),
-                    );
                     if r.parallel & (1 << k) != 0 {
+                        let (mn, mx) = (
+                            _mm256_load_ps(n.min[k].as_ptr()),
+                            _mm256_load_ps(n.max[k].as_ptr()),
+                        );
                         outside = _mm256_or_ps(
                             outside,
                             _mm256_or_ps(
@@ -230,11 +238,12 @@ mod x86 {
                         );
                         continue;
                     }
+                    // Near and far planes by the direction's sign (see `BoxRay::near`).
+                    let near = _mm256_load_ps(base.add(r.near[k]) as *const f32);
+                    let far = _mm256_load_ps(base.add(r.far[k]) as *const f32);
                     let ik = _mm256_set1_ps(r.inv[k]);
-                    let a = _mm256_mul_ps(_mm256_sub_ps(mn, ok), ik);
-                    let b = _mm256_mul_ps(_mm256_sub_ps(mx, ok), ik);
-                    lo = _mm256_max_ps(lo, _mm256_min_ps(a, b));
-                    exit = _mm256_min_ps(exit, _mm256_max_ps(a, b));
+                    lo = _mm256_max_ps(lo, _mm256_mul_ps(_mm256_sub_ps(near, ok), ik));
+                    exit = _mm256_min_ps(exit, _mm256_mul_ps(_mm256_sub_ps(far, ok), ik));
                 }
                 let hi = _mm256_min_ps(
                     _mm256_set1_ps(tfar),
@@ -445,24 +454,43 @@ pub fn any(isa: Isa, w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
 
 #[inline(always)]
 pub(crate) fn box_ray(r: &RayPre) -> BoxRay {
+    const MAX: usize = std::mem::offset_of!(WideNode, max);
+    let inv = r.inv_dir.to_array();
+    let plane = |k: usize, far: bool| k * 4 * WIDTH + if (inv[k] < 0.0) != far { MAX } else { 0 };
     BoxRay {
         org: r.org.to_array(),
-        inv: r.inv_dir.to_array(),
+        inv,
         parallel: r.parallel,
+        near: [0, 1, 2].map(|k| plane(k, false)),
+        far: [0, 1, 2].map(|k| plane(k, true)),
     }
 }
 
-/// Pushes the hit children of `n` so that the nearest ends on top.
+/// Orders the hit children of `n` by entry distance: returns the nearest and pushes the others
+/// farthest first, so that they are visited in order. One hit, the common case deep in the
+/// tree, touches no stack. Ties keep the higher lane first, identically on every instruction
+/// set.
 #[inline(always)]
-fn push_ordered(
+fn descend(
     n: &WideNode,
     mask: u32,
     t: &[f32; WIDTH],
     stack: &mut [MaybeUninit<(u32, f32)>],
     sp: &mut usize,
-) {
-    // Insertion sort of the (at most eight) hits by entry distance, farthest first; ties keep
-    // lane order, identically on every instruction set.
+) -> u32 {
+    let i = mask.trailing_zeros() as usize;
+    let rest = mask & (mask - 1);
+    if rest == 0 {
+        return n.child[i];
+    }
+    let j = rest.trailing_zeros() as usize;
+    if rest & (rest - 1) == 0 {
+        let (near, far) = if t[i] < t[j] { (i, j) } else { (j, i) };
+        stack[*sp].write((n.child[far], t[far]));
+        *sp += 1;
+        return n.child[near];
+    }
+    // Three or more: insertion sort, farthest first.
     let mut order = [(0u32, 0f32); WIDTH];
     let mut k = 0;
     let mut m = mask;
@@ -478,10 +506,11 @@ fn push_ordered(
         order[j] = e;
         k += 1;
     }
-    for (slot, e) in stack[*sp..*sp + k].iter_mut().zip(&order[..k]) {
+    for (slot, e) in stack[*sp..*sp + k - 1].iter_mut().zip(&order[..k - 1]) {
         slot.write(*e);
     }
-    *sp += k;
+    *sp += k - 1;
+    order[k - 1].0
 }
 
 #[inline(always)]
@@ -493,27 +522,36 @@ fn closest_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHi
     // Not zero-filled: a few kilobytes per ray would cost more than the traversal of a small
     // mesh. Only entries below `sp` are ever read.
     let mut stack = [MaybeUninit::<(u32, f32)>::uninit(); STACK];
-    stack[0].write((w.root, tnear));
-    let mut sp = 1;
+    let mut sp = 0;
     let mut found = false;
     let mut t = [0f32; WIDTH];
-    while sp > 0 {
-        sp -= 1;
-        // SAFETY: entries below `sp` were written by the push above or `push_ordered`.
-        let (node, entry) = unsafe { stack[sp].assume_init() };
-        if entry > hit.t {
-            continue; // a closer hit was found since this entry was pushed
-        }
+    let mut node = w.root;
+    loop {
         if is_leaf(node) {
             let (block, count) = leaf_range(node);
             found |= B::leaf_closest(&w.blocks[block], count, r, tnear, hit);
-            continue;
+        } else {
+            let n = &w.nodes[node as usize];
+            let mask = B::hits(n, &br, tnear.max(-f32::MAX), hit.t.min(f32::MAX), &mut t);
+            if mask != 0 {
+                node = descend(n, mask, &t, &mut stack, &mut sp);
+                continue;
+            }
         }
-        let n = &w.nodes[node as usize];
-        let mask = B::hits(n, &br, tnear.max(-f32::MAX), hit.t.min(f32::MAX), &mut t);
-        push_ordered(n, mask, &t, &mut stack, &mut sp);
+        // The next entry still nearer than the closest hit so far.
+        loop {
+            if sp == 0 {
+                return found;
+            }
+            sp -= 1;
+            // SAFETY: entries below `sp` were written by `descend`.
+            let (next, entry) = unsafe { stack[sp].assume_init() };
+            if entry <= hit.t {
+                node = next;
+                break;
+            }
+        }
     }
-    found
 }
 
 #[inline(always)]
@@ -523,29 +561,38 @@ fn any_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool 
     }
     let br = box_ray(r);
     let mut stack = [MaybeUninit::<u32>::uninit(); STACK];
-    stack[0].write(w.root);
-    let mut sp = 1;
+    let mut sp = 0;
     let mut t = [0f32; WIDTH];
-    while sp > 0 {
-        sp -= 1;
-        // SAFETY: entries below `sp` were written.
-        let node = unsafe { stack[sp].assume_init() };
+    let mut node = w.root;
+    loop {
         if is_leaf(node) {
             let (block, count) = leaf_range(node);
             if B::leaf_any(&w.blocks[block], count, r, tnear, tfar) {
                 return true;
             }
-            continue;
+        } else {
+            let n = &w.nodes[node as usize];
+            // Shadow rays want any occluder, not the nearest: no sorting. The highest lane is
+            // visited next, the others pushed.
+            let mut m = B::hits(n, &br, tnear.max(-f32::MAX), tfar.min(f32::MAX), &mut t);
+            if m != 0 {
+                let last = 31 - m.leading_zeros() as usize;
+                m &= !(1 << last);
+                while m != 0 {
+                    let i = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    stack[sp].write(n.child[i]);
+                    sp += 1;
+                }
+                node = n.child[last];
+                continue;
+            }
         }
-        let n = &w.nodes[node as usize];
-        // Shadow rays want any occluder, not the nearest: skip the sorting.
-        let mut m = B::hits(n, &br, tnear.max(-f32::MAX), tfar.min(f32::MAX), &mut t);
-        while m != 0 {
-            let i = m.trailing_zeros() as usize;
-            m &= m - 1;
-            stack[sp].write(n.child[i]);
-            sp += 1;
+        if sp == 0 {
+            return false;
         }
+        sp -= 1;
+        // SAFETY: entries below `sp` were written above.
+        node = unsafe { stack[sp].assume_init() };
     }
-    false
 }
