@@ -467,17 +467,18 @@ pub(crate) fn box_ray(r: &RayPre) -> BoxRay {
 }
 
 /// Orders the hit children of `n` by entry distance: returns the nearest and pushes the others
-/// farthest first, so that they are visited in order. One hit, the common case deep in the
-/// tree, touches no stack. Ties keep the higher lane first, identically on every instruction
-/// set.
+/// farthest first, so that they are visited in order (`FAR`: the reverse, farthest first).
+/// One hit, the common case deep in the tree, touches no stack. Ties keep the higher lane
+/// first, identically on every instruction set.
 #[inline(always)]
-fn descend(
+fn descend<const FAR: bool>(
     n: &WideNode,
     mask: u32,
     t: &[f32; WIDTH],
     stack: &mut [MaybeUninit<(u32, f32)>],
     sp: &mut usize,
 ) -> u32 {
+    let before = |a: f32, b: f32| if FAR { a > b } else { a < b };
     let i = mask.trailing_zeros() as usize;
     let rest = mask & (mask - 1);
     if rest == 0 {
@@ -485,7 +486,7 @@ fn descend(
     }
     let j = rest.trailing_zeros() as usize;
     if rest & (rest - 1) == 0 {
-        let (near, far) = if t[i] < t[j] { (i, j) } else { (j, i) };
+        let (near, far) = if before(t[i], t[j]) { (i, j) } else { (j, i) };
         stack[*sp].write((n.child[far], t[far]));
         *sp += 1;
         return n.child[near];
@@ -499,7 +500,7 @@ fn descend(
         m &= m - 1;
         let e = (n.child[i], t[i]);
         let mut j = k;
-        while j > 0 && order[j - 1].1 < e.1 {
+        while j > 0 && before(order[j - 1].1, e.1) {
             order[j] = order[j - 1];
             j -= 1;
         }
@@ -534,7 +535,7 @@ fn closest_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHi
             let n = &w.nodes[node as usize];
             let mask = B::hits(n, &br, tnear.max(-f32::MAX), hit.t.min(f32::MAX), &mut t);
             if mask != 0 {
-                node = descend(n, mask, &t, &mut stack, &mut sp);
+                node = descend::<false>(n, mask, &t, &mut stack, &mut sp);
                 continue;
             }
         }
@@ -560,7 +561,7 @@ fn any_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool 
         return false;
     }
     let br = box_ray(r);
-    let mut stack = [MaybeUninit::<u32>::uninit(); STACK];
+    let mut stack = [MaybeUninit::<(u32, f32)>::uninit(); STACK];
     let mut sp = 0;
     let mut t = [0f32; WIDTH];
     let mut node = w.root;
@@ -572,19 +573,14 @@ fn any_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool 
             }
         } else {
             let n = &w.nodes[node as usize];
-            // Shadow rays want any occluder, not the nearest: no sorting. The highest lane is
-            // visited next, the others pushed.
-            let mut m = B::hits(n, &br, tnear.max(-f32::MAX), tfar.min(f32::MAX), &mut t);
+            // Shadow rays start on a surface and run to a light: the boxes around the
+            // origin are always entered but rarely hold the occluder (the origin's own
+            // triangle lies before `tnear`), so the farthest child goes first. Callgrind,
+            // instructions per shadow ray of a 512x512 view, lane order / nearest first /
+            // farthest first: bunny 1,722 / 2,066 / 1,679, armadillo 1,796 / - / 1,656.
+            let m = B::hits(n, &br, tnear.max(-f32::MAX), tfar.min(f32::MAX), &mut t);
             if m != 0 {
-                let last = 31 - m.leading_zeros() as usize;
-                m &= !(1 << last);
-                while m != 0 {
-                    let i = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    stack[sp].write(n.child[i]);
-                    sp += 1;
-                }
-                node = n.child[last];
+                node = descend::<true>(n, m, &t, &mut stack, &mut sp);
                 continue;
             }
         }
@@ -592,7 +588,7 @@ fn any_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool 
             return false;
         }
         sp -= 1;
-        // SAFETY: entries below `sp` were written above.
-        node = unsafe { stack[sp].assume_init() };
+        // SAFETY: entries below `sp` were written by `descend`.
+        node = unsafe { stack[sp].assume_init() }.0;
     }
 }
