@@ -43,6 +43,8 @@ use crate::math::{Aabb, RayPre};
 /// for triangle meshes, its 8-wide collapse for single rays.
 #[derive(Clone, Debug)]
 pub struct Bvh {
+    /// The binary tree. A refit of a mesh's tree refits only the wide tree, so read the boxes
+    /// through `node_bounds` (they are current there); the topology never changes.
     pub nodes: Vec<Node>,
     /// Primitive indices in leaf order; leaves reference ranges of this array.
     pub prims: Vec<u32>,
@@ -91,18 +93,23 @@ impl Bvh {
     /// root times node cost).
     pub fn sah_cost(&self) -> f32 {
         // Areas in double precision: boxes of huge objects overflow single precision.
-        let area = |n: &Node| {
-            let e = (n.max - n.min).as_dvec3();
+        let area = |i: usize| {
+            let b = self.node_bounds(i);
+            let e = (b.max - b.min).as_dvec3();
             2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
         };
-        let root = area(&self.nodes[0]);
-        if self.is_empty() || !(root > 0.0 && root.is_finite()) {
+        if self.is_empty() {
+            return 0.0;
+        }
+        let root = area(0);
+        if !(root > 0.0 && root.is_finite()) {
             return 0.0;
         }
         self.nodes
             .iter()
-            .map(|n| {
-                let a = (area(n) / root) as f32;
+            .enumerate()
+            .map(|(i, n)| {
+                let a = (area(i) / root) as f32;
                 if n.is_leaf() {
                     SAH.leaf(a, n.count() as usize)
                 } else {
@@ -110,6 +117,11 @@ impl Bvh {
                 }
             })
             .sum()
+    }
+
+    /// The current box of binary node `i` (see `nodes`).
+    pub fn node_bounds(&self, i: usize) -> Aabb {
+        self.wide.binary_bounds(&self.nodes, i)
     }
 
     /// Depth of the deepest leaf (root = 1).
@@ -137,10 +149,7 @@ impl Accel for Bvh {
 
     fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Box<dyn Accel>> {
         let mut b = self.try_clone()?;
-        ctx.pool.install(|| {
-            b.refit(mesh);
-            b.wide.refit(&b.nodes, mesh);
-        });
+        ctx.pool.install(|| b.refit(mesh));
         Ok(Box::new(b))
     }
 
@@ -153,10 +162,7 @@ impl Accel for Bvh {
         if s.topology != self.topology {
             return false;
         }
-        ctx.pool.install(|| {
-            s.refit(mesh);
-            s.wide.refit(&s.nodes, mesh);
-        });
+        ctx.pool.install(|| s.refit(mesh));
         true
     }
 
@@ -168,7 +174,7 @@ impl Accel for Bvh {
         if self.is_empty() {
             Aabb::EMPTY
         } else {
-            self.nodes[0].bounds()
+            self.node_bounds(0)
         }
     }
 

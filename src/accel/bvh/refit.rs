@@ -93,11 +93,28 @@ impl Bvh {
     }
 
     /// Refits to `mesh`, which must have the connectivity the tree was built for. Runs on the
-    /// current rayon pool (the caller installs the context's).
+    /// current rayon pool (the caller installs the context's). With the wide collapse, only
+    /// the wide tree is refitted, and the binary boxes are read through it (`node_bounds`).
     pub fn refit(&mut self, mesh: &TriangleMesh) {
         if self.is_empty() {
             return;
         }
+        if self.wide.blocks.is_empty() {
+            fit(&mut self.nodes, &self.prims, &|p| mesh.triangle_bounds(p));
+            return;
+        }
+        let root = self.wide.refit(mesh);
+        if self.nodes.len() == 1 {
+            // A one-leaf tree has no lanes to hold its box.
+            self.nodes[0].set_bounds(root);
+        }
+    }
+
+    /// The refit before the wide tree was refitted directly: the binary tree from the mesh,
+    /// then the wide tree from the binary tree and the mesh. The tests' reference.
+    #[cfg(test)]
+    pub(crate) fn refit_two_pass(&mut self, mesh: &TriangleMesh) {
         fit(&mut self.nodes, &self.prims, &|p| mesh.triangle_bounds(p));
+        self.wide.refit_from_binary(&self.nodes, mesh);
     }
 }

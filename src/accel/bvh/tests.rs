@@ -64,12 +64,12 @@ fn check_invariants(bvh: &Bvh, mesh: &TriangleMesh) {
         if n.is_leaf() {
             assert!(n.count() as usize <= MAX_LEAF && n.count() > 0);
             for &p in &bvh.prims[n.offset as usize..(n.offset + n.count()) as usize] {
-                assert!(n.bounds().contains(&mesh.triangle_bounds(p)));
+                assert!(bvh.node_bounds(i).contains(&mesh.triangle_bounds(p)));
             }
         } else {
             for c in [n.offset as usize, n.offset as usize + 1] {
                 assert!(c > i, "children follow parents");
-                assert!(n.bounds().contains(&bvh.nodes[c].bounds()));
+                assert!(bvh.node_bounds(i).contains(&bvh.node_bounds(c)));
                 stack.push(c);
             }
         }
@@ -259,6 +259,9 @@ fn refit_into_a_spare_equals_a_fresh_refit() {
     // SAFETY: both are `Bvh`s made above.
     let (a, b) = unsafe { (&*a, &*b) };
     assert_eq!(a.nodes, b.nodes);
+    for i in 0..a.nodes.len() {
+        assert_eq!(a.node_bounds(i), b.node_bounds(i));
+    }
     assert_eq!(a.wide.blocks.len(), b.wide.blocks.len());
     for (x, y) in a.wide.blocks.iter().zip(&b.wide.blocks) {
         assert_eq!((x.v, x.prim, x.degenerate), (y.v, y.prim, y.degenerate));
@@ -269,4 +272,116 @@ fn refit_into_a_spare_equals_a_fresh_refit() {
     // Another build's tree is refused.
     let mut other: Box<dyn Accel> = Box::new(Bvh::build(&mesh, &ctx).unwrap());
     assert!(!bvh.refit_into(other.as_mut(), &mesh, &ctx));
+}
+
+/// The wide tree's current boxes, lane by lane, with the blocks.
+fn wide_state(b: &Bvh) -> Vec<u8> {
+    let mut out = Vec::new();
+    for n in &b.wide.nodes {
+        for x in n.min.iter().chain(&n.max).flatten() {
+            out.extend(x.to_bits().to_le_bytes());
+        }
+        for c in n.child {
+            out.extend(c.to_le_bytes());
+        }
+    }
+    for k in &b.wide.blocks {
+        for x in k.v.iter().flatten().flatten() {
+            out.extend(x.to_bits().to_le_bytes());
+        }
+        for p in k.prim {
+            out.extend(p.to_le_bytes());
+        }
+        out.push(k.degenerate);
+    }
+    out
+}
+
+/// Moves every vertex, collapsing some triangles to lines and points (degenerate after the
+/// move, not before) and flattening some onto axis planes.
+fn deform(mesh: &mut TriangleMesh, k: f32) {
+    for (i, v) in mesh.vertices.iter_mut().enumerate() {
+        *v = Vec3::new(
+            v.x * 0.5 + (k * v.y).sin(),
+            v.y + 2.0 * (v.x * 0.3).cos(),
+            v.z * k,
+        );
+        match i % 97 {
+            0 => *v = Vec3::ZERO,
+            1 => *v = Vec3::new(v.x, 0.0, 0.0),
+            _ => {}
+        }
+    }
+    for t in mesh.triangles.iter().step_by(13) {
+        let p = mesh.vertices[t[0] as usize];
+        mesh.vertices[t[1] as usize] = p;
+    }
+}
+
+#[test]
+fn direct_wide_refit_equals_the_two_pass_refit() {
+    let pool = pool();
+    for build in ALL_BUILDS {
+        let ctx = BuildCtx { pool: &pool, build };
+        // Sizes straddle the one-leaf tree and the sequential and parallel refit paths.
+        for (n, seed) in [(1, 1), (5, 2), (300, 3), (20000, 4), (70000, 5)] {
+            let mut mesh = random_mesh(n, seed);
+            let bvh = Bvh::build(&mesh, &ctx).unwrap();
+            for k in [1.5, 0.7] {
+                deform(&mut mesh, k);
+                let mut direct = bvh.try_clone().unwrap();
+                pool.install(|| direct.refit(&mesh));
+                let mut two = bvh.try_clone().unwrap();
+                two.refit_two_pass(&mesh);
+                assert_eq!(wide_state(&direct), wide_state(&two), "{build:?} {n}");
+                for i in 0..bvh.nodes.len() {
+                    assert_eq!(
+                        direct.node_bounds(i),
+                        two.nodes[i].bounds(),
+                        "{build:?} {n}"
+                    );
+                }
+                assert_eq!(direct.sah_cost(), two.sah_cost());
+                assert_eq!(Accel::bounds(&direct), two.nodes[0].bounds());
+                check_invariants(&direct, &mesh);
+                // Every box is tight: the union of its triangles' (a fresh fit's).
+                let mut fresh = direct.nodes.clone();
+                super::refit::fit(&mut fresh, &direct.prims, &|p| mesh.triangle_bounds(p));
+                for (i, f) in fresh.iter().enumerate() {
+                    assert_eq!(direct.node_bounds(i), f.bounds());
+                }
+                let degenerate = direct.wide.blocks.iter().map(|b| b.degenerate.count_ones());
+                if n >= 300 {
+                    assert!(degenerate.sum::<u32>() > 0, "the deformation makes slivers");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn refitted_trees_trace_like_brute_force_after_repeated_refits() {
+    let pool = pool();
+    let ctx = BuildCtx {
+        pool: &pool,
+        build: BuildKind::BinnedSah,
+    };
+    let mut mesh = random_mesh(20000, 11);
+    let bvh = Bvh::build(&mesh, &ctx).unwrap();
+    let mut spare: Box<dyn Accel> = bvh.updated(&mesh, &ctx).unwrap();
+    let mut rng = Rng(3);
+    for k in [1.2, 0.8, 1.7] {
+        deform(&mut mesh, k);
+        assert!(bvh.refit_into(spare.as_mut(), &mesh, &ctx));
+        for _ in 0..300 {
+            let r = RayPre::new(rng.vec() * 14.0 - 2.0, rng.vec() - 0.5);
+            let mut h = ObjHit::miss(f32::INFINITY);
+            let found = spare.intersect(&mesh, &r, 0.0, &mut h);
+            let b = brute(&mesh, &r);
+            assert_eq!(found, b.is_some());
+            if let Some((t, p)) = b {
+                assert!(p == h.prim || (t - h.t).abs() <= 1e-4 * t.abs());
+            }
+        }
+    }
 }

@@ -90,17 +90,30 @@ impl TriBlock {
             prim: [u32::MAX; WIDTH],
             degenerate: 0,
         };
-        for (lane, &p) in prims.iter().enumerate() {
-            let tri = mesh.triangle(p);
-            b.degenerate |= (is_degenerate(&tri) as u8) << lane;
+        b.prim[..prims.len()].copy_from_slice(prims);
+        b.refit(prims.len(), mesh);
+        b
+    }
+
+    /// Rewrites the first `count` lanes from `mesh` and returns their bounds.
+    #[inline]
+    fn refit(&mut self, count: usize, mesh: &TriangleMesh) -> Aabb {
+        let mut bounds = Aabb::EMPTY;
+        self.degenerate = 0;
+        for lane in 0..count.min(WIDTH) {
+            let tri = mesh.triangle(self.prim[lane]);
+            bounds = bounds.union(Aabb::new(
+                tri[0].min(tri[1]).min(tri[2]),
+                tri[0].max(tri[1]).max(tri[2]),
+            ));
+            self.degenerate |= (is_degenerate(&tri) as u8) << lane;
             for (vi, vert) in tri.iter().enumerate() {
                 for k in 0..3 {
-                    b.v[vi][k][lane] = vert[k];
+                    self.v[vi][k][lane] = vert[k];
                 }
             }
-            b.prim[lane] = p;
         }
-        b
+        bounds
     }
 
     /// The triangle in `lane`.
@@ -124,11 +137,10 @@ pub struct WideBvh {
     pub nodes: Vec<WideNode>,
     pub root: u32,
     pub blocks: Vec<TriBlock>,
-    /// The binary node behind each lane (`EMPTY` for empty lanes), so a refit of the binary
-    /// tree carries over by copying boxes instead of collapsing again.
-    src: Vec<[u32; WIDTH]>,
-    /// Triangle count of each block.
-    counts: Vec<u8>,
+    /// For each binary node that became a lane, `node * WIDTH + lane` (`EMPTY` for the binary
+    /// nodes opened inside a wide node): a refit fits only the wide tree, and the binary
+    /// boxes are read through the lanes (`binary_bounds`).
+    lane_of: Vec<u32>,
 }
 
 impl WideBvh {
@@ -141,12 +153,12 @@ impl WideBvh {
             nodes: try_vec(bin.len() / 4 + 1)?,
             root: EMPTY,
             blocks: try_vec(bin.len() / 2 + 1)?,
-            src: try_vec(bin.len() / 4 + 1)?,
-            counts: try_vec(bin.len() / 2 + 1)?,
+            lane_of: try_vec(bin.len())?,
         };
         if prims.is_empty() {
             return Ok(w);
         }
+        w.lane_of.resize(bin.len(), EMPTY);
         w.root = if bin[0].is_leaf() {
             w.leaf(&bin[0], prims, mesh)?
         } else {
@@ -161,8 +173,7 @@ impl WideBvh {
             nodes: try_copy(&self.nodes)?,
             root: self.root,
             blocks: try_copy(&self.blocks)?,
-            src: try_copy(&self.src)?,
-            counts: try_copy(&self.counts)?,
+            lane_of: try_copy(&self.lane_of)?,
         })
     }
 
@@ -173,7 +184,6 @@ impl WideBvh {
             "builders make leaves of at most {WIDTH} triangles"
         );
         try_push(&mut self.blocks, TriBlock::new(range, mesh))?;
-        try_push(&mut self.counts, range.len() as u8)?;
         Ok(leaf_ref(self.blocks.len() as u32 - 1, n.count()))
     }
 
@@ -181,7 +191,6 @@ impl WideBvh {
     fn open(&mut self, bin: &[Node], i: usize, prims: &[u32], mesh: &TriangleMesh) -> Result<u32> {
         let at = self.nodes.len();
         try_push(&mut self.nodes, WideNode::EMPTY_NODE)?;
-        try_push(&mut self.src, [EMPTY; WIDTH])?;
         let mut kids = [0usize; WIDTH];
         kids[0] = bin[i].offset as usize;
         kids[1] = kids[0] + 1;
@@ -209,34 +218,55 @@ impl WideBvh {
                 self.open(bin, k, prims, mesh)?
             };
             self.nodes[at].set(lane, node.bounds(), r);
-            self.src[at][lane] = k as u32;
+            self.lane_of[k] = (at * WIDTH + lane) as u32;
         }
         Ok(at as u32)
     }
 
-    /// Carries a refit of the binary tree over: boxes from the lanes' binary nodes, and the
-    /// moved vertices into the triangle blocks. O(n), no allocation.
-    /// Runs on the current rayon pool: nodes and blocks are independent of each other.
-    pub fn refit(&mut self, bin: &[Node], mesh: &TriangleMesh) {
-        use rayon::prelude::*;
-        // Chunks of a few thousand: enough work per task to pay for the scheduling.
-        const CHUNK: usize = 2048;
-        let nodes = self.nodes.par_iter_mut().zip(self.src.par_iter());
-        nodes.with_min_len(CHUNK).for_each(|(node, src)| {
-            for (lane, &k) in src.iter().enumerate() {
-                if k != EMPTY {
-                    let b = bin[k as usize].bounds();
-                    for a in 0..3 {
-                        node.min[a][lane] = b.min[a];
-                        node.max[a][lane] = b.max[a];
-                    }
-                }
+    /// Refits to `mesh` (reference section 6.4.1) bottom-up over the wide tree alone: each
+    /// block is rewritten from the mesh, giving its lane's box, and each inner lane's box is
+    /// the union of its child's lanes. The binary tree is not touched: its boxes are the
+    /// lanes' (`binary_bounds`), so one pass over the triangles and the wide nodes does it.
+    /// A depth-first sweep, which visits nodes and blocks in memory order (the collapse laid
+    /// them out depth-first). O(n), no allocation. Runs on the current rayon pool: the
+    /// subtrees below the top two levels are independent tasks.
+    /// Returns the root's box.
+    pub fn refit(&mut self, mesh: &TriangleMesh) -> Aabb {
+        if self.root == EMPTY {
+            return Aabb::EMPTY;
+        }
+        let par_depth = if self.blocks.len() < PAR_BLOCKS {
+            0
+        } else {
+            PAR_DEPTH
+        };
+        let w = Shared {
+            nodes: self.nodes.as_mut_ptr(),
+            n_nodes: self.nodes.len(),
+            blocks: self.blocks.as_mut_ptr(),
+            n_blocks: self.blocks.len(),
+            mesh,
+        };
+        fit_ref(&w, self.root, par_depth)
+    }
+
+    /// The refit as it was before the wide tree was refitted directly: lanes copied from the
+    /// binary tree `bin` (already refitted), blocks rewritten from the mesh.
+    #[cfg(test)]
+    pub(crate) fn refit_from_binary(&mut self, bin: &[Node], mesh: &TriangleMesh) {
+        for (k, &at) in self.lane_of.iter().enumerate() {
+            if at != EMPTY {
+                let (node, lane) = (&mut self.nodes[at as usize / WIDTH], at as usize % WIDTH);
+                let r = node.child[lane];
+                node.set(lane, bin[k].bounds(), r);
             }
-        });
-        let blocks = self.blocks.par_iter_mut().zip(self.counts.par_iter());
-        blocks.with_min_len(CHUNK).for_each(|(block, &count)| {
+        }
+        for block in &mut self.blocks {
             block.degenerate = 0;
-            for lane in 0..count as usize {
+            for lane in 0..WIDTH {
+                if block.prim[lane] == u32::MAX {
+                    break;
+                }
                 let tri = mesh.triangle(block.prim[lane]);
                 block.degenerate |= (is_degenerate(&tri) as u8) << lane;
                 for (vi, vert) in tri.iter().enumerate() {
@@ -245,13 +275,113 @@ impl WideBvh {
                     }
                 }
             }
-        });
+        }
+    }
+
+    /// The box of binary node `i` of `bin` (the tree this one was collapsed from), current
+    /// after refits: a lane's box, or for a node opened inside a wide node, the union of its
+    /// children's. Nodes of a tree without the collapse keep their own boxes.
+    pub fn binary_bounds(&self, bin: &[Node], i: usize) -> Aabb {
+        if self.lane_of.is_empty() {
+            return bin[i].bounds();
+        }
+        let at = self.lane_of[i];
+        if at != EMPTY {
+            let (node, lane) = (&self.nodes[at as usize / WIDTH], at as usize % WIDTH);
+            return Aabb::new(
+                Vec3::new(node.min[0][lane], node.min[1][lane], node.min[2][lane]),
+                Vec3::new(node.max[0][lane], node.max[1][lane], node.max[2][lane]),
+            );
+        }
+        let n = &bin[i];
+        if n.is_leaf() {
+            // A one-leaf tree: no lanes, and `Bvh::refit` keeps the leaf's box.
+            return n.bounds();
+        }
+        let l = n.offset as usize;
+        self.binary_bounds(bin, l)
+            .union(self.binary_bounds(bin, l + 1))
     }
 
     pub fn memory_bytes(&self) -> usize {
         self.nodes.capacity() * std::mem::size_of::<WideNode>()
             + self.blocks.capacity() * std::mem::size_of::<TriBlock>()
-            + self.src.capacity() * std::mem::size_of::<[u32; WIDTH]>()
-            + self.counts.capacity()
+            + self.lane_of.capacity() * 4
     }
+}
+
+/// Refits below this many blocks run on the calling thread only.
+const PAR_BLOCKS: usize = 4096;
+/// Subtrees below the top `PAR_DEPTH` levels of wide nodes (up to 8^PAR_DEPTH) are refitted as
+/// separate tasks: plenty for two threads to balance, few enough to cost little to schedule.
+const PAR_DEPTH: usize = 2;
+
+/// The node and block arrays shared by refit tasks. Each task writes only the nodes and blocks
+/// of its own subtree, and a tree reaches every node and block exactly once (the collapse gives
+/// each wide node one parent lane and each block one leaf lane), so the writes never overlap.
+struct Shared<'a> {
+    nodes: *mut WideNode,
+    n_nodes: usize,
+    blocks: *mut TriBlock,
+    n_blocks: usize,
+    mesh: &'a TriangleMesh,
+}
+// SAFETY: the pointers are only dereferenced as described above.
+unsafe impl Send for Shared<'_> {}
+unsafe impl Sync for Shared<'_> {}
+
+/// Refits what child reference `r` points to and returns its box.
+fn fit_ref(w: &Shared, r: u32, par_depth: usize) -> Aabb {
+    if is_leaf(r) {
+        let (first, count) = leaf_range(r);
+        assert!(first < w.n_blocks);
+        // SAFETY: in bounds, and block `first` is reached only through this lane (above).
+        let block = unsafe { &mut *w.blocks.add(first) };
+        block.refit(count, w.mesh)
+    } else {
+        fit_node(w, r as usize, par_depth)
+    }
+}
+
+/// Refits wide node `j`'s children, then its lanes; returns the union of its lanes.
+fn fit_node(w: &Shared, j: usize, par_depth: usize) -> Aabb {
+    assert!(j < w.n_nodes);
+    // SAFETY: in bounds, and node `j` is read and written only by this call (above); the
+    // children are other nodes and blocks.
+    let child = unsafe { (*w.nodes.add(j)).child };
+    // Lanes are filled from the first: the used ones are a prefix.
+    let n = child.iter().take_while(|&&c| c != EMPTY).count();
+    let mut boxes = [Aabb::EMPTY; WIDTH];
+    if par_depth > 0 {
+        fit_lanes_par(w, &child[..n], &mut boxes[..n], par_depth - 1);
+    } else {
+        for (b, &c) in boxes.iter_mut().zip(&child[..n]) {
+            *b = fit_ref(w, c, 0);
+        }
+    }
+    // SAFETY: as above.
+    let node = unsafe { &mut *w.nodes.add(j) };
+    let mut all = Aabb::EMPTY;
+    for (lane, b) in boxes[..n].iter().enumerate() {
+        for a in 0..3 {
+            node.min[a][lane] = b.min[a];
+            node.max[a][lane] = b.max[a];
+        }
+        all = all.union(*b);
+    }
+    all
+}
+
+/// `fit_ref` of the children `refs` into `out`, split in halves across the pool.
+fn fit_lanes_par(w: &Shared, refs: &[u32], out: &mut [Aabb], par_depth: usize) {
+    if let [r] = refs {
+        out[0] = fit_ref(w, *r, par_depth);
+        return;
+    }
+    let mid = refs.len() / 2;
+    let (a, b) = out.split_at_mut(mid);
+    rayon::join(
+        || fit_lanes_par(w, &refs[..mid], a, par_depth),
+        || fit_lanes_par(w, &refs[mid..], b, par_depth),
+    );
 }
