@@ -351,6 +351,20 @@ fn fit_node(w: &Shared, j: usize, par_depth: usize) -> Aabb {
     let child = unsafe { (*w.nodes.add(j)).child };
     // Lanes are filled from the first: the used ones are a prefix.
     let n = child.iter().take_while(|&&c| c != EMPTY).count();
+    // The children's memory is read and rewritten next: ask for all of it at once (the
+    // sweep is bound by memory latency, one child after another otherwise).
+    for &c in &child[..n] {
+        if is_leaf(c) {
+            let first = leaf_range(c).0.min(w.n_blocks - 1);
+            prefetch(
+                w.blocks.wrapping_add(first) as *const u8,
+                size_of::<TriBlock>(),
+            );
+        } else {
+            let k = (c as usize).min(w.n_nodes - 1);
+            prefetch(w.nodes.wrapping_add(k) as *const u8, size_of::<WideNode>());
+        }
+    }
     let mut boxes = [Aabb::EMPTY; WIDTH];
     if par_depth > 0 {
         fit_lanes_par(w, &child[..n], &mut boxes[..n], par_depth - 1);
@@ -370,6 +384,17 @@ fn fit_node(w: &Shared, j: usize, par_depth: usize) -> Aabb {
         all = all.union(*b);
     }
     all
+}
+
+/// Hints that the `len` bytes at `p` will be written soon (no effect on results).
+#[inline(always)]
+fn prefetch(p: *const u8, len: usize) {
+    #[cfg(target_arch = "x86_64")]
+    for off in (0..len).step_by(64) {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: a prefetch never faults, whatever the address.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(off) as *const i8) };
+    }
 }
 
 /// `fit_ref` of the children `refs` into `out`, split in halves across the pool.
