@@ -45,7 +45,7 @@ use crate::math::{Aabb, RayPre};
 pub struct Bvh {
     /// The binary tree. A refit of a mesh's tree refits only the wide tree, so read the boxes
     /// through `node_bounds` (they are current there); the topology never changes.
-    pub nodes: Vec<Node>,
+    pub(crate) nodes: Vec<Node>,
     /// Primitive indices in leaf order; leaves reference ranges of this array.
     pub prims: Vec<u32>,
     pub wide: WideBvh,
