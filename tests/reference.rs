@@ -250,6 +250,41 @@ fn deformed_case(label: &str, mesh: &MeshData, motion: RtaMotion) {
     }
 }
 
+/// A few percent of the vertices move each frame (a partial refit), over enough frames that
+/// the double buffer's spare, two frames old, is refitted too.
+#[test]
+fn bunny_locally_deformed_refit() {
+    let mesh = load_mesh("bunny.off");
+    let ctx = Ctx::new(2);
+    let obj = ctx.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_DEFORMABLE, &mesh);
+    let inst = ctx.instantiate(obj, &IDENTITY);
+    ctx.end_frame();
+    let (lo, hi) = bounds(&mesh.vertices);
+    let cut = lo[1] + 0.95 * (hi[1] - lo[1]); // the ears' tips
+    let mut moved = mesh.clone();
+    for frame in 0..5 {
+        let dz = 0.02 * (hi[2] - lo[2]) * (frame as f32 + 1.0);
+        for (v, p) in moved.vertices.iter_mut().zip(&mesh.vertices) {
+            if p[1] > cut {
+                v[2] = p[2] + dz;
+            }
+        }
+        update(&ctx, obj, &moved);
+        let tris: Vec<RefTri> = world_triangles(&moved, &IDENTITY)
+            .into_iter()
+            .enumerate()
+            .map(|(p, t)| (t, p as u32, inst))
+            .collect();
+        let (lo, hi) = bounds(&moved.vertices);
+        check_all_paths(
+            &format!("bunny ears frame {frame}"),
+            &ctx,
+            &tris,
+            &rays_for(lo, hi, 300, 16, frame),
+        );
+    }
+}
+
 #[test]
 fn armadillo_deformed_refit() {
     deformed_case(

@@ -52,13 +52,27 @@ pub trait Accel: Send + Sync {
 
     /// A structure for `mesh`, which has the connectivity this one was built for and moved
     /// vertices (refit for a BVH); fails only with `OutOfMemory`, leaving `self` as it was.
-    fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Box<dyn Accel>>;
+    /// `fitted`, when known, holds the vertices `self` fits now: an engine may then update
+    /// only what lies around the vertices that moved.
+    fn updated(
+        &self,
+        mesh: &TriangleMesh,
+        fitted: Option<&TriangleMesh>,
+        ctx: &BuildCtx,
+    ) -> Result<Box<dyn Accel>>;
 
     /// Turns `spare`, an older version of this structure that no frame uses any more, into
     /// what `updated` would return, in its own memory: double buffering, so a refit copies and
     /// allocates nothing. False (and `spare` unusable) when it cannot: another engine, or
-    /// another topology; the caller then uses `updated`.
-    fn refit_into(&self, _spare: &mut dyn Accel, _mesh: &TriangleMesh, _ctx: &BuildCtx) -> bool {
+    /// another topology; the caller then uses `updated`. `fitted`: the vertices `spare`
+    /// fits now, as for `updated`.
+    fn refit_into(
+        &self,
+        _spare: &mut dyn Accel,
+        _mesh: &TriangleMesh,
+        _fitted: Option<&TriangleMesh>,
+        _ctx: &BuildCtx,
+    ) -> bool {
         false
     }
 

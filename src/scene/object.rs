@@ -132,19 +132,22 @@ impl ObjectSlot {
             let accel = build_accel(self.kind, &mesh, &ctx)?;
             Ok(ObjectGeom { mesh, accel })
         };
-        let refit = |mesh: TriangleMesh, from: &dyn Accel| -> Result<ObjectGeom> {
+        let refit = |mesh: TriangleMesh, from: &dyn Accel, fresh: bool| -> Result<ObjectGeom> {
             // The spare, if no frame holds it any more (`try_unwrap`: we are its only owner).
             let spare = self.spare.lock().ok().and_then(|mut s| s.take());
             if let Some(Ok(mut old)) = spare.map(Arc::try_unwrap) {
-                if from.refit_into(old.accel.as_mut(), &mesh, &ctx) {
+                // The spare fits its own vertices: a partial refit compares against those.
+                if from.refit_into(old.accel.as_mut(), &mesh, Some(&old.mesh), &ctx) {
                     return Ok(ObjectGeom {
                         accel: old.accel,
                         mesh,
                     });
                 }
             }
+            // `from` fits the current vertices, unless it is a fresh background build.
+            let fitted = (!fresh).then_some(&self.geom.mesh);
             Ok(ObjectGeom {
-                accel: from.updated(&mesh, &ctx)?,
+                accel: from.updated(&mesh, fitted, &ctx)?,
                 mesh,
             })
         };
@@ -165,7 +168,7 @@ impl ObjectSlot {
                     rebuild(mesh)?
                 }
                 UpdateKind::RefitOrRebuild => {
-                    let g = refit(mesh, self.geom.accel.as_ref())?;
+                    let g = refit(mesh, self.geom.accel.as_ref(), false)?;
                     if g.accel.sah_cost() > self.rebuild_threshold * self.sah_at_build {
                         out.rebuilt = true;
                         rebuild(g.mesh)?
@@ -185,12 +188,14 @@ impl ObjectSlot {
                     match result.and_then(|r| r.as_ref().ok()) {
                         Some(fresh) => {
                             out.rebuilt = true;
-                            refit(mesh, fresh.as_ref())?
+                            refit(mesh, fresh.as_ref(), true)?
                         }
-                        None => refit(mesh, self.geom.accel.as_ref())?,
+                        None => refit(mesh, self.geom.accel.as_ref(), false)?,
                     }
                 }
-                UpdateKind::Refit | UpdateKind::Default => refit(mesh, self.geom.accel.as_ref())?,
+                UpdateKind::Refit | UpdateKind::Default => {
+                    refit(mesh, self.geom.accel.as_ref(), false)?
+                }
             }
         };
         out.geom = Arc::new(geom);

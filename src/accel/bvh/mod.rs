@@ -147,23 +147,34 @@ impl Accel for Bvh {
         })
     }
 
-    fn updated(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Box<dyn Accel>> {
+    fn updated(
+        &self,
+        mesh: &TriangleMesh,
+        fitted: Option<&TriangleMesh>,
+        ctx: &BuildCtx,
+    ) -> Result<Box<dyn Accel>> {
         let mut b = self.try_clone()?;
-        ctx.pool.install(|| b.refit(mesh));
+        ctx.pool.install(|| b.refit_from(mesh, fitted))?;
         Ok(Box::new(b))
     }
 
     /// A spare refitted from the same build has this tree's topology exactly, and a refit
     /// rewrites every box and every triangle block from the mesh: nothing to copy.
-    fn refit_into(&self, spare: &mut dyn Accel, mesh: &TriangleMesh, ctx: &BuildCtx) -> bool {
+    fn refit_into(
+        &self,
+        spare: &mut dyn Accel,
+        mesh: &TriangleMesh,
+        fitted: Option<&TriangleMesh>,
+        ctx: &BuildCtx,
+    ) -> bool {
         let Some(s) = spare.as_any_mut().downcast_mut::<Bvh>() else {
             return false;
         };
         if s.topology != self.topology {
             return false;
         }
-        ctx.pool.install(|| s.refit(mesh));
-        true
+        // A failed allocation for the partial refit's marks leaves `s` unusable.
+        ctx.pool.install(|| s.refit_from(mesh, fitted)).is_ok()
     }
 
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any {

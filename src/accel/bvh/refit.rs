@@ -110,6 +110,26 @@ impl Bvh {
         }
     }
 
+    /// Refits to `mesh` from `fitted`, the vertices the tree fits now: when few of them moved,
+    /// only the blocks holding their triangles and the boxes above those are rewritten (the
+    /// result is the full refit's, bit for bit: untouched boxes are the same unions of the
+    /// same vertices). Fails only with `OutOfMemory`, before changing anything.
+    pub(crate) fn refit_from(
+        &mut self,
+        mesh: &TriangleMesh,
+        fitted: Option<&TriangleMesh>,
+    ) -> Result<()> {
+        let Some(old) = fitted.filter(|_| !self.wide.blocks.is_empty() && self.nodes.len() > 1)
+        else {
+            self.refit(mesh);
+            return Ok(());
+        };
+        if !self.wide.refit_partial(mesh, old)? {
+            self.refit(mesh);
+        }
+        Ok(())
+    }
+
     /// The refit before the wide tree was refitted directly: the binary tree from the mesh,
     /// then the wide tree from the binary tree and the mesh. The tests' reference.
     #[cfg(test)]

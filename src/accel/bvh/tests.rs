@@ -179,7 +179,7 @@ fn traversal_case(pool: &rayon::ThreadPool, build: BuildKind) {
             v.z * 1.5,
         );
     }
-    let refit = bvh.updated(&mesh, &ctx).unwrap();
+    let refit = bvh.updated(&mesh, None, &ctx).unwrap();
     check(refit.as_ref(), &mesh, &mut rng);
 }
 
@@ -246,12 +246,12 @@ fn refit_into_a_spare_equals_a_fresh_refit() {
     let mut mesh = random_mesh(2000, 9);
     let bvh = Bvh::build(&mesh, &ctx).unwrap();
     // The spare: an older version of the same build (itself refitted once).
-    let mut spare: Box<dyn Accel> = bvh.updated(&mesh, &ctx).unwrap();
+    let mut spare: Box<dyn Accel> = bvh.updated(&mesh, None, &ctx).unwrap();
     for v in mesh.vertices.iter_mut() {
         *v += Vec3::new(v.y.sin(), 0.3, v.x.cos()) * 0.2;
     }
-    let fresh = bvh.updated(&mesh, &ctx).unwrap();
-    assert!(bvh.refit_into(spare.as_mut(), &mesh, &ctx));
+    let fresh = bvh.updated(&mesh, None, &ctx).unwrap();
+    assert!(bvh.refit_into(spare.as_mut(), &mesh, None, &ctx));
     let (a, b) = (
         fresh.as_ref() as *const dyn Accel as *const Bvh,
         spare.as_ref() as *const dyn Accel as *const Bvh,
@@ -271,7 +271,7 @@ fn refit_into_a_spare_equals_a_fresh_refit() {
     }
     // Another build's tree is refused.
     let mut other: Box<dyn Accel> = Box::new(Bvh::build(&mesh, &ctx).unwrap());
-    assert!(!bvh.refit_into(other.as_mut(), &mesh, &ctx));
+    assert!(!bvh.refit_into(other.as_mut(), &mesh, None, &ctx));
 }
 
 /// The wide tree's current boxes, lane by lane, with the blocks.
@@ -368,11 +368,11 @@ fn refitted_trees_trace_like_brute_force_after_repeated_refits() {
     };
     let mut mesh = random_mesh(20000, 11);
     let bvh = Bvh::build(&mesh, &ctx).unwrap();
-    let mut spare: Box<dyn Accel> = bvh.updated(&mesh, &ctx).unwrap();
+    let mut spare: Box<dyn Accel> = bvh.updated(&mesh, None, &ctx).unwrap();
     let mut rng = Rng(3);
     for k in [1.2, 0.8, 1.7] {
         deform(&mut mesh, k);
-        assert!(bvh.refit_into(spare.as_mut(), &mesh, &ctx));
+        assert!(bvh.refit_into(spare.as_mut(), &mesh, None, &ctx));
         for _ in 0..300 {
             let r = RayPre::new(rng.vec() * 14.0 - 2.0, rng.vec() - 0.5);
             let mut h = ObjHit::miss(f32::INFINITY);
@@ -384,4 +384,79 @@ fn refitted_trees_trace_like_brute_force_after_repeated_refits() {
             }
         }
     }
+}
+
+/// A torus mesh (shared vertices: a moved vertex dirties all its triangles).
+fn torus_mesh() -> TriangleMesh {
+    let m = crate::geometry::shapes::torus(120, 60, 3.0, 1.0);
+    let v = m.vertices.iter().map(|p| Vec3::from_array(*p)).collect();
+    TriangleMesh::new(v, m.triangles.into())
+}
+
+#[test]
+fn partial_refit_equals_the_full_refit() {
+    let pool = pool();
+    for build in ALL_BUILDS {
+        let ctx = BuildCtx { pool: &pool, build };
+        for (name, mut mesh) in [("soup", random_mesh(20000, 7)), ("torus", torus_mesh())] {
+            let mut cur = Bvh::build(&mesh, &ctx).unwrap();
+            let mut rng = Rng(9);
+            // Nothing, a few, some and most vertices moved (the last refits in full).
+            for share in [0.0, 0.001, 0.05, 0.9] {
+                let old = mesh.clone();
+                for v in mesh.vertices.iter_mut() {
+                    if rng.next_f32() < share {
+                        *v += (rng.vec() - 0.5) * 2.0;
+                    }
+                }
+                let mut full = cur.try_clone().unwrap();
+                pool.install(|| full.refit(&mesh));
+                let mut part = cur.try_clone().unwrap();
+                let partial = pool
+                    .install(|| part.wide.refit_partial(&mesh, &old))
+                    .unwrap();
+                assert_eq!(partial, share < 0.1, "{build:?} {name} {share}");
+                if !partial {
+                    pool.install(|| part.refit(&mesh));
+                }
+                let what = format!("{build:?} {name} {share}");
+                assert_eq!(wide_state(&part), wide_state(&full), "{what}");
+                for i in 0..cur.nodes.len() {
+                    assert_eq!(part.node_bounds(i), full.node_bounds(i), "{what}");
+                }
+                assert_eq!(part.sah_cost(), full.sah_cost(), "{what}");
+                check_invariants(&part, &mesh);
+                // Through the trait, as the scene calls it, and into a spare that fits an
+                // older mesh than `cur` (the double buffer's).
+                let mut via = cur.updated(&mesh, Some(&old), &ctx).unwrap();
+                let via = via.as_any_mut().downcast_mut::<Bvh>().unwrap();
+                assert_eq!(wide_state(via), wide_state(&full), "{what}");
+                cur = part;
+            }
+        }
+    }
+}
+
+#[test]
+fn partial_refit_into_a_spare_compares_with_the_spares_vertices() {
+    let pool = pool();
+    let ctx = BuildCtx {
+        pool: &pool,
+        build: BuildKind::BinnedSah,
+    };
+    let m0 = torus_mesh();
+    let bvh = Bvh::build(&m0, &ctx).unwrap();
+    // Frame 1 moves vertex 10, frame 2 vertex 500: the spare (fitting frame 0) must take
+    // both, although frame 2 differs from frame 1 by one vertex only.
+    let mut m1 = m0.clone();
+    m1.vertices[10] += Vec3::splat(0.5);
+    let cur = bvh.updated(&m1, Some(&m0), &ctx).unwrap();
+    let mut m2 = m1.clone();
+    m2.vertices[500] -= Vec3::splat(0.5);
+    let mut spare: Box<dyn Accel> = Box::new(bvh.try_clone().unwrap());
+    assert!(cur.refit_into(spare.as_mut(), &m2, Some(&m0), &ctx));
+    let mut full = bvh.try_clone().unwrap();
+    pool.install(|| full.refit(&m2));
+    let spare = spare.as_any_mut().downcast_mut::<Bvh>().unwrap();
+    assert_eq!(wide_state(spare), wide_state(&full));
 }

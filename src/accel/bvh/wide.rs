@@ -49,6 +49,18 @@ pub struct WideNode {
 }
 
 impl WideNode {
+    /// Union of the used lanes' boxes.
+    fn bounds(&self) -> Aabb {
+        (0..WIDTH)
+            .take_while(|&l| self.child[l] != EMPTY)
+            .fold(Aabb::EMPTY, |b, l| {
+                b.union(Aabb::new(
+                    Vec3::new(self.min[0][l], self.min[1][l], self.min[2][l]),
+                    Vec3::new(self.max[0][l], self.max[1][l], self.max[2][l]),
+                ))
+            })
+    }
+
     const EMPTY_NODE: WideNode = WideNode {
         min: [[f32::INFINITY; WIDTH]; 3],
         max: [[f32::INFINITY; WIDTH]; 3],
@@ -307,6 +319,76 @@ impl WideBvh {
         self.nodes.capacity() * std::mem::size_of::<WideNode>()
             + self.blocks.capacity() * std::mem::size_of::<TriBlock>()
             + self.lane_of.capacity() * 4
+    }
+}
+
+/// A refit is partial when at most this share of the vertices moved (1/PARTIAL_SHARE);
+/// beyond it, marking what moved costs more than it saves.
+const PARTIAL_SHARE: usize = 8;
+
+impl WideBvh {
+    /// The partial refit of reference section 6.4.1: rewrites only the blocks holding a
+    /// triangle with a vertex that differs (bit for bit) between `old`, the vertices the tree
+    /// fits now, and `mesh`, and the lanes above them. False, having changed nothing, when
+    /// too many vertices moved for it to pay (the caller refits in full). The walk still
+    /// visits every wide node (a fifth of the blocks' memory), not the clean blocks.
+    pub(crate) fn refit_partial(
+        &mut self,
+        mesh: &TriangleMesh,
+        old: &TriangleMesh,
+    ) -> Result<bool> {
+        let n = mesh.vertices.len();
+        if self.root == EMPTY || old.vertices.len() != n || is_leaf(self.root) {
+            return Ok(false);
+        }
+        let mut moved: Vec<bool> = try_vec(n)?;
+        let (mut count, limit) = (0, n / PARTIAL_SHARE);
+        for (a, b) in mesh.vertices.iter().zip(&old.vertices) {
+            let m = a.to_array().map(f32::to_bits) != b.to_array().map(f32::to_bits);
+            count += m as usize;
+            if count > limit {
+                return Ok(false); // early: a deformation of everything costs a few compares
+            }
+            moved.push(m);
+        }
+        let mut dirty: Vec<bool> = try_vec(self.blocks.len())?;
+        dirty.extend(self.blocks.iter().map(|b| {
+            b.prim.iter().take_while(|&&p| p != u32::MAX).any(|&p| {
+                mesh.triangles[p as usize]
+                    .iter()
+                    .any(|&v| moved[v as usize])
+            })
+        }));
+        self.fit_dirty(self.root as usize, &dirty, mesh);
+        Ok(true)
+    }
+
+    /// Refits the dirty blocks below wide node `j` and the lanes above them; whether any
+    /// lane of `j` changed.
+    fn fit_dirty(&mut self, j: usize, dirty: &[bool], mesh: &TriangleMesh) -> bool {
+        let child = self.nodes[j].child;
+        let mut changed = false;
+        for (lane, &c) in child.iter().enumerate().take_while(|(_, &c)| c != EMPTY) {
+            let b = if is_leaf(c) {
+                let (first, count) = leaf_range(c);
+                if !dirty[first] {
+                    continue;
+                }
+                self.blocks[first].refit(count, mesh)
+            } else {
+                if !self.fit_dirty(c as usize, dirty, mesh) {
+                    continue;
+                }
+                self.nodes[c as usize].bounds()
+            };
+            let node = &mut self.nodes[j];
+            for a in 0..3 {
+                node.min[a][lane] = b.min[a];
+                node.max[a][lane] = b.max[a];
+            }
+            changed = true;
+        }
+        changed
     }
 }
 
