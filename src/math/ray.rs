@@ -1,4 +1,4 @@
-use glam::{Affine3A, Vec3};
+use glam::{Affine3A, Vec3, Vec3A};
 
 /// A ray with its valid interval: hits are reported only for `tnear < t < tfar`, with `t` in
 /// units of `dir` as given (directions need not be normalized).
@@ -68,7 +68,9 @@ const TINY: f32 = f32::MIN_POSITIVE;
 
 /// Reciprocal used for slab tests. A zero component becomes a huge finite value of the same
 /// sign, so no NaN arises; box tests decide such axes by containment (`RayPre::parallel`).
-#[inline]
+/// `RayPre::new` computes it three lanes at a time; this is the definition it is tested
+/// against.
+#[cfg(test)]
 fn safe_rcp(d: f32) -> f32 {
     if d.abs() < TINY {
         1.0 / TINY.copysign(d)
@@ -78,10 +80,23 @@ fn safe_rcp(d: f32) -> f32 {
 }
 
 impl RayPre {
-    /// Precomputes a ray; the caller has checked [`Ray::is_traceable`].
+    /// Precomputes a ray; the caller has checked [`Ray::is_traceable`]. Each quantity is one
+    /// IEEE operation per component (as `safe_rcp` and the shear's divisions), computed
+    /// three lanes at a time: every ray of every path is precomputed here, so this is worth
+    /// a few instructions per ray.
     #[inline]
     pub fn new(org: Vec3, dir: Vec3) -> Self {
-        let a = dir.abs();
+        /// `[kx, ky, kz]` by `2 kz + (dir[kz] < 0)`.
+        const PERM: [[u8; 3]; 6] = [
+            [1, 2, 0],
+            [2, 1, 0],
+            [2, 0, 1],
+            [0, 2, 1],
+            [0, 1, 2],
+            [1, 0, 2],
+        ];
+        let d = Vec3A::from(dir);
+        let a = d.abs();
         let kz = if a.x >= a.y && a.x >= a.z {
             0
         } else if a.y >= a.z {
@@ -89,21 +104,17 @@ impl RayPre {
         } else {
             2
         };
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
-        if dir[kz] < 0.0 {
-            std::mem::swap(&mut kx, &mut ky);
-        }
+        let k = PERM[2 * kz + (dir[kz] < 0.0) as usize];
+        let tiny = a.cmplt(Vec3A::splat(TINY));
+        let safe = Vec3A::select(tiny, Vec3A::splat(TINY).copysign(d), d);
         let dz = dir[kz];
         Self {
             org,
             dir,
-            inv_dir: Vec3::new(safe_rcp(dir.x), safe_rcp(dir.y), safe_rcp(dir.z)),
-            parallel: (0..3)
-                .filter(|&k| dir[k].abs() < TINY)
-                .fold(0, |m, k| m | (1 << k)),
-            k: [kx as u8, ky as u8, kz as u8],
-            s: Vec3::new(dir[kx] / dz, dir[ky] / dz, 1.0 / dz),
+            inv_dir: (Vec3A::ONE / safe).into(),
+            parallel: tiny.bitmask() as u8,
+            k,
+            s: (Vec3A::new(dir[k[0] as usize], dir[k[1] as usize], 1.0) / dz).into(),
         }
     }
 }
@@ -111,6 +122,67 @@ impl RayPre {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `RayPre::new` against its scalar definition, bit for bit, on directions with zero,
+    /// negative zero, subnormal, tiny, huge and tied components.
+    #[test]
+    fn precomputation_matches_the_scalar_definition() {
+        let vals = [
+            0.0,
+            -0.0,
+            1e-40,
+            -1e-40,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            1e-20,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            3.0,
+            -7.25,
+            1e30,
+            -1e30,
+        ];
+        let mut n = 0;
+        for &x in &vals {
+            for &y in &vals {
+                for &z in &vals {
+                    let dir = Vec3::new(x, y, z);
+                    if !Ray::new(Vec3::ZERO, dir).is_traceable() {
+                        continue;
+                    }
+                    let p = RayPre::new(Vec3::new(1.0, 2.0, 3.0), dir);
+                    let a = dir.abs();
+                    let kz = if a.x >= a.y && a.x >= a.z {
+                        0
+                    } else if a.y >= a.z {
+                        1
+                    } else {
+                        2
+                    };
+                    let mut kx = (kz + 1) % 3;
+                    let mut ky = (kx + 1) % 3;
+                    if dir[kz] < 0.0 {
+                        std::mem::swap(&mut kx, &mut ky);
+                    }
+                    assert_eq!(p.k, [kx as u8, ky as u8, kz as u8], "{dir}");
+                    let bits = |v: Vec3| v.to_array().map(f32::to_bits);
+                    let inv = Vec3::new(safe_rcp(dir.x), safe_rcp(dir.y), safe_rcp(dir.z));
+                    assert_eq!(bits(p.inv_dir), bits(inv), "{dir}");
+                    let par = (0..3)
+                        .filter(|&k| dir[k].abs() < TINY)
+                        .fold(0, |m, k| m | (1 << k));
+                    assert_eq!(p.parallel, par, "{dir}");
+                    let dz = dir[kz];
+                    let sh = Vec3::new(dir[kx] / dz, dir[ky] / dz, 1.0 / dz);
+                    assert_eq!(bits(p.s), bits(sh), "{dir}");
+                    n += 1;
+                }
+            }
+        }
+        assert!(n > 3000);
+    }
 
     #[test]
     fn traceable() {

@@ -428,6 +428,25 @@ mod x86 {
     }
 }
 
+impl WideBvh {
+    /// Node `i`, unchecked: traversal follows references the collapse wrote, always in range
+    /// (the fields are crate-private, so no one else writes them). Checked in debug builds.
+    #[inline(always)]
+    fn node(&self, i: usize) -> &WideNode {
+        debug_assert!(i < self.nodes.len());
+        // SAFETY: as above.
+        unsafe { self.nodes.get_unchecked(i) }
+    }
+
+    /// Block `i`, unchecked as `node`.
+    #[inline(always)]
+    fn block(&self, i: usize) -> &TriBlock {
+        debug_assert!(i < self.blocks.len());
+        // SAFETY: as for `node`.
+        unsafe { self.blocks.get_unchecked(i) }
+    }
+}
+
 /// Closest hit with `tnear < t < hit.t`; updates `hit` and returns whether one was found.
 pub fn closest(isa: Isa, w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
     match isa {
@@ -530,9 +549,9 @@ fn closest_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHi
     loop {
         if is_leaf(node) {
             let (block, count) = leaf_range(node);
-            found |= B::leaf_closest(&w.blocks[block], count, r, tnear, hit);
+            found |= B::leaf_closest(w.block(block), count, r, tnear, hit);
         } else {
-            let n = &w.nodes[node as usize];
+            let n = w.node(node as usize);
             let mask = B::hits(n, &br, tnear.max(-f32::MAX), hit.t.min(f32::MAX), &mut t);
             if mask != 0 {
                 node = descend::<false>(n, mask, &t, &mut stack, &mut sp);
@@ -568,11 +587,11 @@ fn any_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool 
     loop {
         if is_leaf(node) {
             let (block, count) = leaf_range(node);
-            if B::leaf_any(&w.blocks[block], count, r, tnear, tfar) {
+            if B::leaf_any(w.block(block), count, r, tnear, tfar) {
                 return true;
             }
         } else {
-            let n = &w.nodes[node as usize];
+            let n = w.node(node as usize);
             // Shadow rays start on a surface and run to a light: the boxes around the
             // origin are always entered but rarely hold the occluder (the origin's own
             // triangle lies before `tnear`), so the farthest child goes first. Callgrind,

@@ -144,11 +144,13 @@ impl TriBlock {
 
 /// The wide tree: `root` is a node index, or a leaf reference for a one-leaf tree. Leaf
 /// references hold a block index and the block's triangle count.
+/// Fields are crate-private: only the collapse makes one, so every child reference is in
+/// range and traversal indexes without bounds checks (`traverse_wide`).
 #[derive(Clone, Debug, Default)]
 pub struct WideBvh {
-    pub nodes: Vec<WideNode>,
-    pub root: u32,
-    pub blocks: Vec<TriBlock>,
+    pub(crate) nodes: Vec<WideNode>,
+    pub(crate) root: u32,
+    pub(crate) blocks: Vec<TriBlock>,
     /// For each binary node that became a lane, `node * WIDTH + lane` (`EMPTY` for the binary
     /// nodes opened inside a wide node): a refit fits only the wide tree, and the binary
     /// boxes are read through the lanes (`binary_bounds`).
