@@ -1,69 +1,162 @@
 //! Binned SAH build (reference section 6.4.2, after Wald 2007 and Shevtsov et al. 2007):
-//! primitives are represented by their centroids, the centroid bounds are split into `BINS`
-//! equal bins along their longest axis, each bin records its primitive count and the real
-//! bounds of its primitives, and the SAH is evaluated at the `BINS - 1` bin boundaries. The
+//! primitives are represented by their centroids, the centroid bounds are split into equal
+//! bins along each of the three axes, each bin records its primitive count and the real
+//! bounds of its primitives, and the SAH is evaluated at every bin boundary of every axis. The
 //! chosen split partitions the primitive references in place, quicksort-style, so a build is
-//! O(N log N). Large nodes bin in parallel and the two subtrees of a split are built in
-//! parallel (rayon, on the context's pool).
+//! O(N log N). Large nodes use more bins (32) where a split matters most; nodes of a few
+//! primitives are split by a full sweep over the sorted centroids (section 6.1), as cheap as
+//! binning at that size and exact. Large nodes bin in parallel and the two subtrees of a split
+//! are built in parallel (rayon, on the context's pool).
+//!
+//! Boxes are kept as pairs of `Vec4` (one SSE register each on x86-64, baseline there): a
+//! union is two instructions, where `Vec3`'s NaN-aware scalar min/max cost several per lane.
 
+use glam::Vec4;
 use rayon::prelude::*;
 
 use super::node::Node;
-use super::topdown::{build_tree, partition, Splitter, Step};
+use super::topdown::{build_tree, Splitter, Step};
 use crate::accel::SAH;
 use crate::error::{try_vec, Result};
 use crate::math::{Aabb, Vec3};
 
-/// Number of bins; the reference reports 8-16 bins give near full-SAH quality.
+/// Bins of nodes below `WIDE_BINNING` primitives; the reference reports 8-16 bins give near
+/// full-SAH quality.
 const BINS: usize = 16;
+/// Bins of larger nodes: the per-node cost of more bins is nothing there, and the top splits
+/// weigh most in the SAH.
+const MAX_BINS: usize = 32;
+const WIDE_BINNING: usize = 1024;
+/// Nodes of at most this many primitives are split by a full sweep instead of binning.
+const SWEEP_MAX: usize = 8;
 /// Leaves hold at most this many primitives: larger sets are always split (by index when their
 /// centroids coincide).
 pub(crate) const MAX_LEAF: usize = 8;
 /// Above this size a node bins its primitives in parallel.
-const PAR_BINNING: usize = 64 * 1024;
+const PAR_BINNING: usize = 32 * 1024;
+const PAR_CHUNK: usize = 8192;
 /// Past this depth only median splits are made, bounding the depth (and so the traversal
 /// stack) by `MAX_SAH_DEPTH + 32` whatever the geometry.
 const MAX_SAH_DEPTH: usize = 64;
 pub(crate) const MAX_DEPTH: usize = MAX_SAH_DEPTH + 33;
 
-/// A primitive reference: its bounds and index in the input.
+/// A box as two `Vec4`; the `w` lanes are not part of the box.
 #[derive(Clone, Copy, Debug)]
-pub struct PrimRef {
-    pub bounds: Aabb,
-    pub prim: u32,
+struct Box4 {
+    lo: Vec4,
+    hi: Vec4,
 }
 
-impl PrimRef {
-    #[inline]
-    fn centroid(&self) -> Vec3 {
-        self.bounds.center()
+impl Box4 {
+    const EMPTY: Box4 = Box4 {
+        lo: Vec4::splat(f32::INFINITY),
+        hi: Vec4::splat(f32::NEG_INFINITY),
+    };
+
+    /// Grows to contain `[lo, hi]`. The new values come first: SSE's min/max return their
+    /// second operand when either is NaN, so a NaN coordinate is ignored, as `Vec3::min`
+    /// would.
+    #[inline(always)]
+    fn extend(&mut self, lo: Vec4, hi: Vec4) {
+        self.lo = lo.min(self.lo);
+        self.hi = hi.max(self.hi);
+    }
+
+    #[inline(always)]
+    fn grow(&mut self, p: Vec4) {
+        self.extend(p, p);
+    }
+
+    #[inline(always)]
+    fn union(mut self, o: Box4) -> Box4 {
+        self.extend(o.lo, o.hi);
+        self
+    }
+
+    /// Surface area (as `Aabb::area`, but only ever asked of non-empty boxes).
+    #[inline(always)]
+    fn area(&self) -> f32 {
+        let e = self.hi - self.lo;
+        2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
+    }
+
+    fn aabb(&self) -> Aabb {
+        Aabb::new(self.lo.truncate(), self.hi.truncate())
     }
 }
 
-/// Bounds of a set of primitives and of their centroids.
+/// A primitive reference: its bounds, with the primitive index in the bits of `lo.w`.
+#[derive(Clone, Copy, Debug)]
+pub struct PrimRef {
+    lo: Vec4,
+    /// `w` is 0.
+    hi: Vec4,
+}
+
+impl PrimRef {
+    fn new(b: &Aabb, prim: u32) -> Self {
+        PrimRef {
+            lo: b.min.extend(f32::from_bits(prim)),
+            hi: b.max.extend(0.0),
+        }
+    }
+
+    #[inline(always)]
+    fn prim(&self) -> u32 {
+        self.lo.w.to_bits()
+    }
+
+    /// The lower corner with `w` = 0: the index bits are often a denormal, which would slow
+    /// down arithmetic on that lane.
+    #[inline(always)]
+    fn lo(&self) -> Vec4 {
+        Vec4::select(
+            glam::BVec4A::new(true, true, true, false),
+            self.lo,
+            Vec4::ZERO,
+        )
+    }
+
+    /// Twice the centroid (`w` = 0): binning only compares centroids, so the halving is left
+    /// out.
+    #[inline(always)]
+    fn c2(&self) -> Vec4 {
+        self.lo() + self.hi
+    }
+}
+
+/// Bounds of a set of primitives and of their (doubled) centroids.
 #[derive(Clone, Copy, Debug)]
 struct SetBounds {
-    geom: Aabb,
-    cent: Aabb,
+    geom: Box4,
+    cent: Box4,
 }
 
 impl SetBounds {
     const EMPTY: SetBounds = SetBounds {
-        geom: Aabb::EMPTY,
-        cent: Aabb::EMPTY,
+        geom: Box4::EMPTY,
+        cent: Box4::EMPTY,
     };
 
+    #[inline(always)]
+    fn add(&mut self, r: &PrimRef) {
+        let lo = r.lo();
+        self.geom.extend(lo, r.hi);
+        self.cent.grow(lo + r.hi);
+    }
+
     fn of(refs: &[PrimRef]) -> Self {
-        let grow = |s: SetBounds, r: &PrimRef| SetBounds {
-            geom: s.geom.union(r.bounds),
-            cent: s.cent.grow(r.centroid()),
+        let fold = |c: &[PrimRef]| {
+            let mut s = Self::EMPTY;
+            c.iter().for_each(|r| s.add(r));
+            s
         };
         if refs.len() >= PAR_BINNING {
-            refs.par_chunks(8192)
-                .map(|c| c.iter().fold(Self::EMPTY, grow))
+            refs.par_chunks(PAR_CHUNK)
+                .map(fold)
                 .reduce(|| Self::EMPTY, Self::union)
         } else {
-            refs.iter().fold(Self::EMPTY, grow)
+            fold(refs)
         }
     }
 
@@ -75,53 +168,99 @@ impl SetBounds {
     }
 }
 
+/// Maps doubled centroids to bins, on all three axes at once.
+#[derive(Clone, Copy)]
+struct BinMap {
+    lo: Vec4,
+    /// 0 on axes that cannot be split (no extent), putting everything in bin 0.
+    scale: Vec4,
+    last: Vec4,
+}
+
+impl BinMap {
+    fn new(cent: &Box4, bins: usize) -> Self {
+        let ext = cent.hi - cent.lo;
+        let (mut lo, mut scale) = ([0.0; 4], [0.0; 4]);
+        for k in 0..3 {
+            if ext[k] > 0.0 && ext[k].is_finite() {
+                lo[k] = cent.lo[k];
+                scale[k] = bins as f32 * (1.0 - 1e-6) / ext[k];
+            }
+        }
+        BinMap {
+            lo: Vec4::from_array(lo),
+            scale: Vec4::from_array(scale),
+            last: Vec4::splat((bins - 1) as f32),
+        }
+    }
+
+    /// Bin of `c2` on each axis; binning and partitioning both use this, so they agree.
+    #[inline(always)]
+    fn bins(&self, c2: Vec4) -> [usize; 3] {
+        // `max` first: a NaN (0 times infinity for huge scales) lands in bin 0.
+        let f = ((c2 - self.lo) * self.scale).max(Vec4::ZERO).min(self.last);
+        to_indices(f)
+    }
+}
+
+/// Truncates the first three lanes (in `0..MAX_BINS`) to indices.
+#[inline(always)]
+fn to_indices(f: Vec4) -> [usize; 3] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_cvtsi128_si32, _mm_cvttps_epi32, _mm_shuffle_epi32};
+        // One conversion for the three lanes.
+        // SAFETY: SSE2 is part of the x86-64 baseline, always available.
+        unsafe {
+            let i = _mm_cvttps_epi32(f.into());
+            [
+                _mm_cvtsi128_si32(i) as usize,
+                _mm_cvtsi128_si32(_mm_shuffle_epi32::<0x55>(i)) as usize,
+                _mm_cvtsi128_si32(_mm_shuffle_epi32::<0xAA>(i)) as usize,
+            ]
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        [f.x as usize, f.y as usize, f.z as usize]
+    }
+}
+
+/// Per axis, per bin: primitive count and bounds.
 #[derive(Clone, Copy)]
 struct Bins {
-    count: [u32; BINS],
-    bounds: [SetBounds; BINS],
+    count: [[u32; MAX_BINS]; 3],
+    bounds: [[Box4; MAX_BINS]; 3],
 }
 
 impl Bins {
     const EMPTY: Bins = Bins {
-        count: [0; BINS],
-        bounds: [SetBounds::EMPTY; BINS],
+        count: [[0; MAX_BINS]; 3],
+        bounds: [[Box4::EMPTY; MAX_BINS]; 3],
     };
 
-    /// Bins `refs` into `self`, in place: a fold passing `Bins` (about 1 KB) by value copied
-    /// it for every primitive.
+    /// Bins `refs` into `self`, in place (a fold passing `Bins` by value copies it for every
+    /// primitive).
     #[inline]
     fn add_all(&mut self, refs: &[PrimRef], map: &BinMap) {
         for r in refs {
-            let i = map.bin(r);
-            self.count[i] += 1;
-            let b = &mut self.bounds[i];
-            b.geom = b.geom.union(r.bounds);
-            b.cent = b.cent.grow(r.centroid());
+            let (lo, hi) = (r.lo(), r.hi);
+            let b = map.bins(lo + hi);
+            for (k, &i) in b.iter().enumerate() {
+                self.count[k][i] += 1;
+                self.bounds[k][i].extend(lo, hi);
+            }
         }
     }
 
-    fn merge(mut self, o: Bins) -> Bins {
-        for i in 0..BINS {
-            self.count[i] += o.count[i];
-            self.bounds[i] = self.bounds[i].union(o.bounds[i]);
+    fn merge(mut self, o: &Bins, bins: usize) -> Bins {
+        for k in 0..3 {
+            for i in 0..bins {
+                self.count[k][i] += o.count[k][i];
+                self.bounds[k][i] = self.bounds[k][i].union(o.bounds[k][i]);
+            }
         }
         self
-    }
-}
-
-/// Maps a centroid coordinate to its bin.
-#[derive(Clone, Copy)]
-struct BinMap {
-    axis: usize,
-    lo: f32,
-    scale: f32,
-}
-
-impl BinMap {
-    #[inline]
-    fn bin(&self, r: &PrimRef) -> usize {
-        let c = r.centroid()[self.axis];
-        (((c - self.lo) * self.scale) as usize).min(BINS - 1)
     }
 }
 
@@ -154,111 +293,236 @@ pub fn build(prim_bounds: &[Aabb]) -> Result<Built> {
     prim_bounds
         .par_iter()
         .enumerate()
-        .map(|(i, &b)| PrimRef {
-            bounds: b,
-            prim: i as u32,
-        })
+        .map(|(i, b)| PrimRef::new(b, i as u32))
         .collect_into_vec(&mut refs);
     let set = SetBounds::of(&refs);
     let nodes = build_tree(&Binned, &mut refs, set)?;
     let mut prims = try_vec(refs.len())?;
-    prims.extend(refs.iter().map(|r| r.prim));
+    prims.extend(refs.iter().map(PrimRef::prim));
     Ok(Built { nodes, prims })
 }
 
-/// Chooses how to treat a node: leaf, SAH split between bins, or median split by index when the
-/// centroids cannot be separated (or the depth limit is reached). Partitions `refs` for splits.
+/// Leaf or split for a node that has a best split of cost `cost`.
+fn leaf_or(n: usize, cost: f32, split: impl FnOnce() -> Step<SetBounds>) -> Step<SetBounds> {
+    if n <= MAX_LEAF && SAH.leaf(1.0, n) <= cost {
+        Step::Leaf
+    } else {
+        split()
+    }
+}
+
+/// SAH cost of a split, relative to the parent's area.
+#[inline(always)]
+fn split_cost(parent_area: f32, la: f32, ln: usize, ra: f32, rn: usize) -> f32 {
+    SAH.inner(1.0) + SAH.leaf(la / parent_area, ln) + SAH.leaf(ra / parent_area, rn)
+}
+
+/// Chooses how to treat a node: leaf, SAH split (swept for small nodes, binned otherwise), or
+/// median split by index when the centroids cannot be separated (or the depth limit is
+/// reached). Partitions `refs` for splits.
 fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Step<SetBounds> {
     let n = refs.len();
     if n <= 1 {
         return Step::Leaf;
     }
-    let axis = set.cent.largest_axis();
-    let extent = set.cent.extent()[axis];
-    if extent <= 0.0 || depth >= MAX_SAH_DEPTH {
+    let fallback = |refs: &mut [PrimRef]| {
         if n <= MAX_LEAF {
-            return Step::Leaf;
+            Step::Leaf
+        } else {
+            median_split(refs, set.cent.aabb().largest_axis())
         }
-        return median_split(refs, axis);
-    }
-    let map = BinMap {
-        axis,
-        lo: set.cent.min[axis],
-        scale: BINS as f32 * (1.0 - 1e-6) / extent,
     };
+    if depth >= MAX_SAH_DEPTH {
+        return fallback(refs);
+    }
+    if n <= SWEEP_MAX {
+        return sweep_small(refs, &set);
+    }
+    let nbins = if n >= WIDE_BINNING { MAX_BINS } else { BINS };
+    let map = BinMap::new(&set.cent, nbins);
+    if map.scale.truncate() == Vec3::ZERO {
+        // Coincident centroids.
+        return fallback(refs);
+    }
     let bin = |c: &[PrimRef]| {
         let mut b = Bins::EMPTY;
         b.add_all(c, &map);
         b
     };
     let bins = if n >= PAR_BINNING {
-        refs.par_chunks(8192)
+        refs.par_chunks(PAR_CHUNK)
             .map(bin)
-            .reduce(|| Bins::EMPTY, Bins::merge)
+            .reduce(|| Bins::EMPTY, |a, b| a.merge(&b, nbins))
     } else {
         bin(refs)
     };
 
-    // Sweep from the right to get the right-hand side of every boundary, then from the left.
-    let mut right_acc = [SetBounds::EMPTY; BINS];
-    let mut right_cnt = [0u32; BINS];
-    let (mut acc, mut cnt) = (SetBounds::EMPTY, 0u32);
-    for i in (1..BINS).rev() {
-        acc = acc.union(bins.bounds[i]);
-        cnt += bins.count[i];
-        right_acc[i] = acc;
-        right_cnt[i] = cnt;
-    }
     let parent_area = set.geom.area().max(f32::MIN_POSITIVE);
-    let (mut best, mut best_cost) = (0usize, f32::INFINITY);
-    let (mut acc, mut cnt) = (SetBounds::EMPTY, 0u32);
-    for i in 1..BINS {
-        acc = acc.union(bins.bounds[i - 1]);
-        cnt += bins.count[i - 1];
-        if cnt == 0 || right_cnt[i] == 0 {
+    let (mut best_cost, mut best_axis, mut best) = (f32::INFINITY, 0, 0);
+    for k in 0..3 {
+        if map.scale[k] == 0.0 {
             continue;
         }
-        let cost = SAH.inner(1.0)
-            + SAH.leaf(acc.geom.area() / parent_area, cnt as usize)
-            + SAH.leaf(
-                right_acc[i].geom.area() / parent_area,
+        let (count, bounds) = (&bins.count[k], &bins.bounds[k]);
+        // Sweep from the right for the right-hand side of every boundary, then from the left.
+        let mut right_area = [0f32; MAX_BINS];
+        let mut right_cnt = [0u32; MAX_BINS];
+        let (mut acc, mut cnt) = (Box4::EMPTY, 0u32);
+        for i in (1..nbins).rev() {
+            acc = acc.union(bounds[i]);
+            cnt += count[i];
+            right_area[i] = acc.area();
+            right_cnt[i] = cnt;
+        }
+        let (mut acc, mut cnt) = (Box4::EMPTY, 0u32);
+        for i in 1..nbins {
+            acc = acc.union(bounds[i - 1]);
+            cnt += count[i - 1];
+            if cnt == 0 || right_cnt[i] == 0 {
+                continue;
+            }
+            let cost = split_cost(
+                parent_area,
+                acc.area(),
+                cnt as usize,
+                right_area[i],
                 right_cnt[i] as usize,
             );
-        if cost < best_cost {
-            best_cost = cost;
-            best = i;
+            if cost < best_cost {
+                (best_cost, best_axis, best) = (cost, k, i);
+            }
         }
     }
     if best == 0 {
-        // All centroids fell into one bin (extremely clustered): split by index.
-        return if n <= MAX_LEAF {
-            Step::Leaf
-        } else {
-            median_split(refs, axis)
+        // All centroids fell into one bin on every axis (extremely clustered).
+        return fallback(refs);
+    }
+    leaf_or(n, best_cost, || {
+        let side = |r: std::ops::Range<usize>| {
+            r.fold(Box4::EMPTY, |a, i| a.union(bins.bounds[best_axis][i]))
         };
+        let (lgeom, rgeom) = (side(0..best), side(best..nbins));
+        let (mid, lcent, rcent) = partition(refs, |c2| map.bins(c2)[best_axis] < best);
+        debug_assert!(mid > 0 && mid < n);
+        Step::Split {
+            axis: best_axis,
+            mid,
+            left: SetBounds {
+                geom: lgeom,
+                cent: lcent,
+            },
+            right: SetBounds {
+                geom: rgeom,
+                cent: rcent,
+            },
+        }
+    })
+}
+
+/// In-place two-pointer partition by doubled centroid; returns the number of references
+/// satisfying `left` and the centroid bounds of both sides, gathered on the way.
+fn partition(refs: &mut [PrimRef], left: impl Fn(Vec4) -> bool) -> (usize, Box4, Box4) {
+    let (mut lc, mut rc) = (Box4::EMPTY, Box4::EMPTY);
+    let (mut i, mut j) = (0, refs.len());
+    loop {
+        while i < j {
+            let c = refs[i].c2();
+            if !left(c) {
+                break;
+            }
+            lc.grow(c);
+            i += 1;
+        }
+        while i < j {
+            let c = refs[j - 1].c2();
+            if left(c) {
+                break;
+            }
+            rc.grow(c);
+            j -= 1;
+        }
+        if i >= j {
+            return (i, lc, rc);
+        }
+        // refs[i] goes right and refs[j - 1] left.
+        refs.swap(i, j - 1);
+        lc.grow(refs[i].c2());
+        rc.grow(refs[j - 1].c2());
+        i += 1;
+        j -= 1;
     }
-    if n <= MAX_LEAF && SAH.leaf(1.0, n) <= best_cost {
-        return Step::Leaf;
+}
+
+/// Full sweep SAH over all three axes for a node of at most `SWEEP_MAX` primitives (reference
+/// section 6.1, Algorithm 1): orders the references by centroid on each axis and evaluates
+/// every split position with the real bounds of both sides. Sorts small integer keys, not the
+/// 32-byte references, which are permuted once for the chosen split.
+fn sweep_small(refs: &mut [PrimRef], set: &SetBounds) -> Step<SetBounds> {
+    let n = refs.len();
+    debug_assert!((2..=SWEEP_MAX).contains(&n));
+    let parent_area = set.geom.area().max(f32::MIN_POSITIVE);
+    let (mut lo, mut hi, mut c2) = (
+        [Vec4::ZERO; SWEEP_MAX],
+        [Vec4::ZERO; SWEEP_MAX],
+        [Vec4::ZERO; SWEEP_MAX],
+    );
+    for (i, r) in refs.iter().enumerate() {
+        (lo[i], hi[i]) = (r.lo(), r.hi);
+        c2[i] = lo[i] + hi[i];
     }
-    let left = bins.bounds[..best]
-        .iter()
-        .fold(SetBounds::EMPTY, |a, &b| a.union(b));
-    let mid = partition(refs, |r| map.bin(r) < best);
-    debug_assert!(mid > 0 && mid < n);
-    Step::Split {
-        axis,
-        mid,
-        left,
-        right: right_acc[best],
+    let (mut best_cost, mut best_axis, mut best) = (f32::INFINITY, 0, 0);
+    let mut orders = [[0u8; SWEEP_MAX]; 3];
+    let mut right_area = [0f32; SWEEP_MAX];
+    for (k, order) in orders.iter_mut().enumerate() {
+        // Key: the coordinate's total-order bits above the position, so ties keep their order
+        // and the sort is over plain integers.
+        let mut keys = [u64::MAX; SWEEP_MAX];
+        for i in 0..n {
+            let bits = c2[i][k].to_bits();
+            let ordered = bits ^ (((bits as i32 >> 31) as u32) >> 1) ^ (1 << 31);
+            keys[i] = (ordered as u64) << 8 | i as u64;
+        }
+        keys[..n].sort_unstable();
+        for i in 0..n {
+            order[i] = keys[i] as u8;
+        }
+        let mut acc = Box4::EMPTY;
+        for i in (1..n).rev() {
+            let j = order[i] as usize;
+            acc.extend(lo[j], hi[j]);
+            right_area[i] = acc.area();
+        }
+        let mut acc = Box4::EMPTY;
+        for i in 1..n {
+            let j = order[i - 1] as usize;
+            acc.extend(lo[j], hi[j]);
+            let cost = split_cost(parent_area, acc.area(), i, right_area[i], n - i);
+            if cost < best_cost {
+                (best_cost, best_axis, best) = (cost, k, i);
+            }
+        }
     }
+    leaf_or(n, best_cost, || {
+        let mut tmp = [refs[0]; SWEEP_MAX];
+        tmp[..n].copy_from_slice(refs);
+        let (mut left, mut right) = (SetBounds::EMPTY, SetBounds::EMPTY);
+        for (i, &j) in orders[best_axis][..n].iter().enumerate() {
+            refs[i] = tmp[j as usize];
+            if i < best { &mut left } else { &mut right }.add(&refs[i]);
+        }
+        Step::Split {
+            axis: best_axis,
+            mid: best,
+            left,
+            right,
+        }
+    })
 }
 
 /// Object-median split along `axis` (O(n) selection), used when the SAH cannot separate.
 fn median_split(refs: &mut [PrimRef], axis: usize) -> Step<SetBounds> {
     let mid = refs.len() / 2;
-    refs.select_nth_unstable_by(mid, |a, b| {
-        a.centroid()[axis].total_cmp(&b.centroid()[axis])
-    });
+    refs.select_nth_unstable_by(mid, |a, b| a.c2()[axis].total_cmp(&b.c2()[axis]));
     let (l, r) = refs.split_at(mid);
     Step::Split {
         axis,
@@ -275,10 +539,98 @@ impl Splitter<PrimRef> for Binned {
     type State = SetBounds;
 
     fn bounds(&self, s: &SetBounds) -> Aabb {
-        s.geom
+        s.geom.aabb()
     }
 
     fn step(&self, refs: &mut [PrimRef], s: SetBounds, depth: usize) -> Step<SetBounds> {
         decide(refs, s, depth)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::bvh::tests::Rng;
+
+    fn random_boxes(n: usize, seed: u64) -> Vec<Aabb> {
+        let mut rng = Rng(seed);
+        (0..n)
+            .map(|_| {
+                let c = rng.vec() * 10.0;
+                Aabb::new(c - rng.vec(), c + rng.vec())
+            })
+            .collect()
+    }
+
+    fn sah(b: &Built) -> f32 {
+        let root = b.nodes[0].bounds().area();
+        b.nodes
+            .iter()
+            .map(|n| {
+                let a = n.bounds().area() / root;
+                if n.is_leaf() {
+                    SAH.leaf(a, n.count() as usize)
+                } else {
+                    SAH.inner(a)
+                }
+            })
+            .sum()
+    }
+
+    #[test]
+    fn small_nodes_are_swept_exactly() {
+        // Up to SWEEP_MAX primitives every decision is the full sweep's: same cost.
+        for n in 2..=SWEEP_MAX {
+            let b = random_boxes(n, n as u64);
+            let (binned, sweep) = (
+                sah(&build(&b).unwrap()),
+                sah(&super::super::build_sweep::build(&b).unwrap()),
+            );
+            assert!(
+                (binned - sweep).abs() <= 1e-5 * sweep,
+                "{n}: {binned} vs {sweep}"
+            );
+        }
+    }
+
+    #[test]
+    fn partition_gathers_centroid_bounds() {
+        let b = random_boxes(1000, 3);
+        let mut refs: Vec<PrimRef> = b
+            .iter()
+            .enumerate()
+            .map(|(i, b)| PrimRef::new(b, i as u32))
+            .collect();
+        let (mid, lc, rc) = partition(&mut refs, |c| c.x < 10.0);
+        let (l, r) = refs.split_at(mid);
+        assert!(l.iter().all(|p| p.c2().x < 10.0) && r.iter().all(|p| p.c2().x >= 10.0));
+        for (side, c) in [(l, lc), (r, rc)] {
+            assert_eq!(c.aabb(), SetBounds::of(side).cent.aabb());
+        }
+        let mut seen: Vec<u32> = refs.iter().map(PrimRef::prim).collect();
+        seen.sort_unstable();
+        assert!(seen.iter().copied().eq(0..1000));
+    }
+
+    #[test]
+    fn unbounded_boxes_still_build() {
+        // Infinite boxes have infinite or NaN centroids: binning must put them somewhere and
+        // still split every node, and the bounds must stay free of NaN.
+        let mut b = random_boxes(300, 5);
+        for i in (0..300).step_by(7) {
+            b[i] = Aabb::new(Vec3::splat(f32::NEG_INFINITY), Vec3::splat(f32::INFINITY));
+        }
+        b[1].max.x = f32::INFINITY;
+        let built = build(&b).unwrap();
+        let mut seen = built.prims.clone();
+        seen.sort_unstable();
+        assert!(seen.iter().copied().eq(0..300));
+        for n in &built.nodes {
+            assert!(!n.min.is_nan() && !n.max.is_nan());
+            assert!(!n.is_leaf() || (1..=MAX_LEAF as u32).contains(&n.count()));
+        }
+        assert!(built.nodes[0]
+            .bounds()
+            .contains(&Aabb::new(Vec3::splat(-1e30), Vec3::splat(1e30))));
     }
 }

@@ -12,7 +12,7 @@ const ALL_BUILDS: [BuildKind; 4] = [
 ];
 
 /// Small deterministic generator (xorshift) so tests need no dependency and repeat exactly.
-pub(crate) struct Rng(u64);
+pub(crate) struct Rng(pub(crate) u64);
 impl Rng {
     pub fn next_f32(&mut self) -> f32 {
         self.0 ^= self.0 << 13;
