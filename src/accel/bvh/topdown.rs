@@ -39,7 +39,80 @@ pub(crate) fn build_tree<R: Send, P: Splitter<R>>(
     refs: &mut [R],
     root: P::State,
 ) -> Result<Vec<Node>> {
-    subtree(p, refs, 0, root, 0)
+    let tree = subtree(p, refs, 0, root, 0)?;
+    if let Part::Seq(nodes) = tree {
+        return Ok(nodes);
+    }
+    // The subtrees were built into their own arrays; each node is copied once, in parallel,
+    // into the final layout (stitching at every parallel level copied the lower nodes once per
+    // level).
+    let mut out = try_vec(tree.len())?;
+    out.resize(tree.len(), Node::leaf(Aabb::EMPTY, 0, 0));
+    let (root, rest) = out.split_at_mut(1);
+    place(tree, &mut root[0], rest, 1);
+    Ok(out)
+}
+
+/// A subtree as built: the top levels (built in parallel) as split nodes, below them arrays
+/// of nodes built sequentially, each with its root first.
+enum Part {
+    Seq(Vec<Node>),
+    Split {
+        node: Node,
+        len: usize,
+        /// Left and right.
+        kids: Vec<Part>,
+    },
+}
+
+impl Part {
+    /// Number of nodes.
+    fn len(&self) -> usize {
+        match self {
+            Part::Seq(v) => v.len(),
+            Part::Split { len, .. } => *len,
+        }
+    }
+}
+
+/// Writes `part` with its root at `root` and its other nodes in `rest`, which starts at index
+/// `base` of the final array. The layout is [root, left root, right root, rest of left, rest of
+/// right], recursively: children adjacent and after their parent.
+fn place(part: Part, root: &mut Node, rest: &mut [Node], base: usize) {
+    match part {
+        Part::Seq(v) => {
+            // Local index j >= 1 lands at base + j - 1.
+            let shift = |n: &Node| {
+                if n.is_leaf() {
+                    *n
+                } else {
+                    Node {
+                        offset: n.offset + base as u32 - 1,
+                        ..*n
+                    }
+                }
+            };
+            *root = shift(&v[0]);
+            for (d, s) in rest.iter_mut().zip(&v[1..]) {
+                *d = shift(s);
+            }
+        }
+        Part::Split { node, kids, .. } => {
+            *root = Node {
+                offset: base as u32,
+                ..node
+            };
+            let [l, r]: [Part; 2] = kids.try_into().unwrap_or_else(|_| unreachable!());
+            let (roots, rest) = rest.split_at_mut(2);
+            let (lroot, rroot) = roots.split_at_mut(1);
+            let (lrest, rrest) = rest.split_at_mut(l.len() - 1);
+            let rbase = base + 2 + lrest.len();
+            rayon::join(
+                || place(l, &mut lroot[0], lrest, base + 2),
+                || place(r, &mut rroot[0], rrest, rbase),
+            );
+        }
+    }
 }
 
 fn subtree<R: Send, P: Splitter<R>>(
@@ -48,20 +121,20 @@ fn subtree<R: Send, P: Splitter<R>>(
     offset: usize,
     s: P::State,
     depth: usize,
-) -> Result<Vec<Node>> {
+) -> Result<Part> {
     if refs.len() < PAR_SUBTREE {
         // Room for the root at least, so that this push cannot allocate.
         let mut out = try_vec(refs.len().max(1))?;
         out.push(Node::leaf(Aabb::EMPTY, 0, 0));
         sequential(p, &mut out, 0, refs, offset, s, depth)?;
-        return Ok(out);
+        return Ok(Part::Seq(out));
     }
     match p.step(refs, s, depth) {
-        Step::Leaf => Ok(vec![Node::leaf(
-            p.bounds(&s),
-            offset as u32,
-            refs.len() as u32,
-        )]),
+        Step::Leaf => {
+            let mut out = try_vec(1)?;
+            out.push(Node::leaf(p.bounds(&s), offset as u32, refs.len() as u32));
+            Ok(Part::Seq(out))
+        }
         Step::Split {
             axis,
             mid,
@@ -74,26 +147,14 @@ fn subtree<R: Send, P: Splitter<R>>(
                 || subtree(p, rrefs, offset + mid, right, depth + 1),
             );
             let (l, r) = (l?, r?);
-            // Stitch: [root, left root, right root, rest of left, rest of right]. Child links
-            // inside each subtree shift by where its nodes land.
-            let mut out = try_vec(l.len() + r.len() + 1)?;
-            out.push(Node::inner(p.bounds(&s), 1, axis));
-            let shift = |n: &Node, by: u32| {
-                if n.is_leaf() {
-                    *n
-                } else {
-                    Node {
-                        offset: n.offset + by,
-                        ..*n
-                    }
-                }
-            };
-            let (lshift, rshift) = (2, l.len() as u32 + 1);
-            out.push(shift(&l[0], lshift));
-            out.push(shift(&r[0], rshift));
-            out.extend(l[1..].iter().map(|n| shift(n, lshift)));
-            out.extend(r[1..].iter().map(|n| shift(n, rshift)));
-            Ok(out)
+            let len = 1 + l.len() + r.len();
+            let mut kids = try_vec(2)?;
+            kids.extend([l, r]);
+            Ok(Part::Split {
+                node: Node::inner(p.bounds(&s), 0, axis),
+                len,
+                kids,
+            })
         }
     }
 }
