@@ -173,11 +173,21 @@ impl WideBvh {
             return Ok(w);
         }
         w.lane_of.resize(bin.len(), EMPTY);
+        // The structure is made sequentially, recording each block's first primitive and
+        // count; the blocks (random reads of the mesh) are then made in parallel, each written
+        // once.
+        let mut ranges = try_vec(bin.len() / 2 + 1)?;
         w.root = if bin[0].is_leaf() {
-            w.leaf(&bin[0], prims, mesh)?
+            w.leaf(&bin[0], &mut ranges)?
         } else {
-            w.open(bin, 0, prims, mesh)?
+            w.open(bin, 0, &mut ranges)?
         };
+        use rayon::prelude::*;
+        ranges
+            .par_iter()
+            .with_min_len(1024)
+            .map(|&(f, c)| TriBlock::new(&prims[f as usize..(f + c) as usize], mesh))
+            .collect_into_vec(&mut w.blocks);
         Ok(w)
     }
 
@@ -191,45 +201,58 @@ impl WideBvh {
         })
     }
 
-    fn leaf(&mut self, n: &Node, prims: &[u32], mesh: &TriangleMesh) -> Result<u32> {
-        let range = &prims[n.offset as usize..(n.offset + n.count()) as usize];
+    /// Records the block of leaf `n` as `(first primitive, count)`; see `collapse`.
+    fn leaf(&mut self, n: &Node, ranges: &mut Vec<(u32, u32)>) -> Result<u32> {
         assert!(
-            range.len() <= WIDTH,
+            n.count() as usize <= WIDTH,
             "builders make leaves of at most {WIDTH} triangles"
         );
-        try_push(&mut self.blocks, TriBlock::new(range, mesh))?;
-        Ok(leaf_ref(self.blocks.len() as u32 - 1, n.count()))
+        try_push(ranges, (n.offset, n.count()))?;
+        Ok(leaf_ref(ranges.len() as u32 - 1, n.count()))
     }
 
     /// Emits the wide node for binary inner node `i`, returning its index.
-    fn open(&mut self, bin: &[Node], i: usize, prims: &[u32], mesh: &TriangleMesh) -> Result<u32> {
+    fn open(&mut self, bin: &[Node], i: usize, ranges: &mut Vec<(u32, u32)>) -> Result<u32> {
         let at = self.nodes.len();
         try_push(&mut self.nodes, WideNode::EMPTY_NODE)?;
         let mut kids = [0usize; WIDTH];
+        // Surface area of each inner child, -1 for leaves (never opened); computed once per
+        // child rather than at every opening.
+        let mut areas = [-1f32; WIDTH];
+        let area = |k: usize| {
+            if bin[k].is_leaf() {
+                -1.0
+            } else {
+                bin[k].bounds().area()
+            }
+        };
         kids[0] = bin[i].offset as usize;
         kids[1] = kids[0] + 1;
+        (areas[0], areas[1]) = (area(kids[0]), area(kids[1]));
         let mut n = 2;
         while n < WIDTH {
-            // Open the inner child of largest surface area.
-            let mut best: Option<(usize, f32)> = None;
-            for (slot, &k) in kids[..n].iter().enumerate() {
-                let area = bin[k].bounds().area();
-                if !bin[k].is_leaf() && best.is_none_or(|b| area > b.1) {
-                    best = Some((slot, area));
+            // Open the inner child of largest surface area (the first of equal ones).
+            let mut slot = 0;
+            for s in 1..n {
+                if areas[s] > areas[slot] {
+                    slot = s;
                 }
             }
-            let Some((slot, _)) = best else { break };
+            if areas[slot] < 0.0 {
+                break;
+            }
             let k = kids[slot];
             kids[slot] = bin[k].offset as usize;
             kids[n] = bin[k].offset as usize + 1;
+            (areas[slot], areas[n]) = (area(kids[slot]), area(kids[n]));
             n += 1;
         }
         for (lane, &k) in kids[..n].iter().enumerate() {
             let node = &bin[k];
             let r = if node.is_leaf() {
-                self.leaf(node, prims, mesh)?
+                self.leaf(node, ranges)?
             } else {
-                self.open(bin, k, prims, mesh)?
+                self.open(bin, k, ranges)?
             };
             self.nodes[at].set(lane, node.bounds(), r);
             self.lane_of[k] = (at * WIDTH + lane) as u32;
