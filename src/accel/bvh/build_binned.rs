@@ -226,17 +226,18 @@ fn to_indices(f: Vec4) -> [usize; 3] {
     }
 }
 
-/// Per axis, per bin: primitive count and bounds.
+/// Per axis, per bin: primitive count and bounds. The bin count is a parameter so that
+/// smaller nodes do not clear and sweep bins they do not use.
 #[derive(Clone, Copy)]
-struct Bins {
-    count: [[u32; MAX_BINS]; 3],
-    bounds: [[Box4; MAX_BINS]; 3],
+struct Bins<const N: usize> {
+    count: [[u32; N]; 3],
+    bounds: [[Box4; N]; 3],
 }
 
-impl Bins {
-    const EMPTY: Bins = Bins {
-        count: [[0; MAX_BINS]; 3],
-        bounds: [[Box4::EMPTY; MAX_BINS]; 3],
+impl<const N: usize> Bins<N> {
+    const EMPTY: Self = Bins {
+        count: [[0; N]; 3],
+        bounds: [[Box4::EMPTY; N]; 3],
     };
 
     /// Bins `refs` into `self`, in place (a fold passing `Bins` by value copies it for every
@@ -253,9 +254,9 @@ impl Bins {
         }
     }
 
-    fn merge(mut self, o: &Bins, bins: usize) -> Bins {
+    fn merge(mut self, o: &Self) -> Self {
         for k in 0..3 {
-            for i in 0..bins {
+            for i in 0..N {
                 self.count[k][i] += o.count[k][i];
                 self.bounds[k][i] = self.bounds[k][i].union(o.bounds[k][i]);
             }
@@ -311,10 +312,16 @@ fn leaf_or(n: usize, cost: f32, split: impl FnOnce() -> Step<SetBounds>) -> Step
     }
 }
 
-/// SAH cost of a split, relative to the parent's area.
+/// SAH cost of a split; `inv_area` is the inverse of the parent's area (a multiplication is
+/// much cheaper than a division in these loops).
 #[inline(always)]
-fn split_cost(parent_area: f32, la: f32, ln: usize, ra: f32, rn: usize) -> f32 {
-    SAH.inner(1.0) + SAH.leaf(la / parent_area, ln) + SAH.leaf(ra / parent_area, rn)
+fn split_cost(inv_area: f32, la: f32, ln: usize, ra: f32, rn: usize) -> f32 {
+    SAH.inner(1.0) + SAH.leaf(la * inv_area, ln) + SAH.leaf(ra * inv_area, rn)
+}
+
+/// Inverse of a node's area, finite for flat and point-like nodes.
+fn inv_area(b: &Box4) -> f32 {
+    1.0 / b.area().max(f32::MIN_POSITIVE)
 }
 
 /// Chooses how to treat a node: leaf, SAH split (swept for small nodes, binned otherwise), or
@@ -338,26 +345,40 @@ fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Step<SetBounds>
     if n <= SWEEP_MAX {
         return sweep_small(refs, &set);
     }
-    let nbins = if n >= WIDE_BINNING { MAX_BINS } else { BINS };
-    let map = BinMap::new(&set.cent, nbins);
+    if n >= WIDE_BINNING {
+        binned::<MAX_BINS>(refs, set, fallback)
+    } else {
+        binned::<BINS>(refs, set, fallback)
+    }
+}
+
+/// The binned SAH split of a node with `N` bins per axis (or `fallback` when no bin boundary
+/// separates the primitives).
+fn binned<const N: usize>(
+    refs: &mut [PrimRef],
+    set: SetBounds,
+    fallback: impl FnOnce(&mut [PrimRef]) -> Step<SetBounds>,
+) -> Step<SetBounds> {
+    let n = refs.len();
+    let map = BinMap::new(&set.cent, N);
     if map.scale.truncate() == Vec3::ZERO {
         // Coincident centroids.
         return fallback(refs);
     }
     let bin = |c: &[PrimRef]| {
-        let mut b = Bins::EMPTY;
+        let mut b = Bins::<N>::EMPTY;
         b.add_all(c, &map);
         b
     };
     let bins = if n >= PAR_BINNING {
         refs.par_chunks(PAR_CHUNK)
             .map(bin)
-            .reduce(|| Bins::EMPTY, |a, b| a.merge(&b, nbins))
+            .reduce(|| Bins::EMPTY, |a, b| a.merge(&b))
     } else {
         bin(refs)
     };
 
-    let parent_area = set.geom.area().max(f32::MIN_POSITIVE);
+    let inv = inv_area(&set.geom);
     let (mut best_cost, mut best_axis, mut best) = (f32::INFINITY, 0, 0);
     for k in 0..3 {
         if map.scale[k] == 0.0 {
@@ -365,24 +386,24 @@ fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Step<SetBounds>
         }
         let (count, bounds) = (&bins.count[k], &bins.bounds[k]);
         // Sweep from the right for the right-hand side of every boundary, then from the left.
-        let mut right_area = [0f32; MAX_BINS];
-        let mut right_cnt = [0u32; MAX_BINS];
+        let mut right_area = [0f32; N];
+        let mut right_cnt = [0u32; N];
         let (mut acc, mut cnt) = (Box4::EMPTY, 0u32);
-        for i in (1..nbins).rev() {
+        for i in (1..N).rev() {
             acc = acc.union(bounds[i]);
             cnt += count[i];
             right_area[i] = acc.area();
             right_cnt[i] = cnt;
         }
         let (mut acc, mut cnt) = (Box4::EMPTY, 0u32);
-        for i in 1..nbins {
+        for i in 1..N {
             acc = acc.union(bounds[i - 1]);
             cnt += count[i - 1];
             if cnt == 0 || right_cnt[i] == 0 {
                 continue;
             }
             let cost = split_cost(
-                parent_area,
+                inv,
                 acc.area(),
                 cnt as usize,
                 right_area[i],
@@ -401,7 +422,7 @@ fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Step<SetBounds>
         let side = |r: std::ops::Range<usize>| {
             r.fold(Box4::EMPTY, |a, i| a.union(bins.bounds[best_axis][i]))
         };
-        let (lgeom, rgeom) = (side(0..best), side(best..nbins));
+        let (lgeom, rgeom) = (side(0..best), side(best..N));
         let (mid, lcent, rcent) = partition(refs, |c2| map.bins(c2)[best_axis] < best);
         debug_assert!(mid > 0 && mid < n);
         Step::Split {
@@ -419,38 +440,29 @@ fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Step<SetBounds>
     })
 }
 
-/// In-place two-pointer partition by doubled centroid; returns the number of references
-/// satisfying `left` and the centroid bounds of both sides, gathered on the way.
+/// In-place partition by doubled centroid; returns the number of references satisfying
+/// `left` and the centroid bounds of both sides, gathered on the way. Branch-free (Lomuto's
+/// scheme with an unconditional swap): which side a reference goes to is as good as random,
+/// so a branch on it mispredicts about every other reference, which cost more than the swap.
 fn partition(refs: &mut [PrimRef], left: impl Fn(Vec4) -> bool) -> (usize, Box4, Box4) {
     let (mut lc, mut rc) = (Box4::EMPTY, Box4::EMPTY);
-    let (mut i, mut j) = (0, refs.len());
-    loop {
-        while i < j {
-            let c = refs[i].c2();
-            if !left(c) {
-                break;
-            }
-            lc.grow(c);
-            i += 1;
-        }
-        while i < j {
-            let c = refs[j - 1].c2();
-            if left(c) {
-                break;
-            }
-            rc.grow(c);
-            j -= 1;
-        }
-        if i >= j {
-            return (i, lc, rc);
-        }
-        // refs[i] goes right and refs[j - 1] left.
-        refs.swap(i, j - 1);
-        lc.grow(refs[i].c2());
-        rc.grow(refs[j - 1].c2());
-        i += 1;
-        j -= 1;
+    let mut l = 0;
+    for i in 0..refs.len() {
+        let r = refs[i];
+        let c = r.c2();
+        let go_left = left(c);
+        // Invariant: refs[..l] go left, refs[l..i] go right.
+        refs[i] = refs[l];
+        refs[l] = r;
+        l += go_left as usize;
+        // The side's bounds grow by `c`, the other's by themselves (a no-op).
+        let m = glam::BVec4A::splat(go_left);
+        lc.lo = Vec4::select(m, c, lc.lo).min(lc.lo);
+        lc.hi = Vec4::select(m, c, lc.hi).max(lc.hi);
+        rc.lo = Vec4::select(m, rc.lo, c).min(rc.lo);
+        rc.hi = Vec4::select(m, rc.hi, c).max(rc.hi);
     }
+    (l, lc, rc)
 }
 
 /// Full sweep SAH over all three axes for a node of at most `SWEEP_MAX` primitives (reference
@@ -460,7 +472,7 @@ fn partition(refs: &mut [PrimRef], left: impl Fn(Vec4) -> bool) -> (usize, Box4,
 fn sweep_small(refs: &mut [PrimRef], set: &SetBounds) -> Step<SetBounds> {
     let n = refs.len();
     debug_assert!((2..=SWEEP_MAX).contains(&n));
-    let parent_area = set.geom.area().max(f32::MIN_POSITIVE);
+    let inv = inv_area(&set.geom);
     let (mut lo, mut hi, mut c2) = (
         [Vec4::ZERO; SWEEP_MAX],
         [Vec4::ZERO; SWEEP_MAX],
@@ -496,7 +508,7 @@ fn sweep_small(refs: &mut [PrimRef], set: &SetBounds) -> Step<SetBounds> {
         for i in 1..n {
             let j = order[i - 1] as usize;
             acc.extend(lo[j], hi[j]);
-            let cost = split_cost(parent_area, acc.area(), i, right_area[i], n - i);
+            let cost = split_cost(inv, acc.area(), i, right_area[i], n - i);
             if cost < best_cost {
                 (best_cost, best_axis, best) = (cost, k, i);
             }
