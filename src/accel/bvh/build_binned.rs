@@ -28,7 +28,7 @@ const BINS: usize = 16;
 const MAX_BINS: usize = 32;
 const WIDE_BINNING: usize = 1024;
 /// Nodes of at most this many primitives are split by a full sweep instead of binning.
-const SWEEP_MAX: usize = 8;
+const SWEEP_MAX: usize = 16;
 /// Leaves hold at most this many primitives: larger sets are always split (by index when their
 /// centroids coincide).
 pub(crate) const MAX_LEAF: usize = 8;
@@ -179,11 +179,11 @@ struct BinMap {
 
 impl BinMap {
     fn new(cent: &Box4, bins: usize) -> Self {
-        let ext = cent.hi - cent.lo;
+        let (ext, clo) = ((cent.hi - cent.lo).to_array(), cent.lo.to_array());
         let (mut lo, mut scale) = ([0.0; 4], [0.0; 4]);
         for k in 0..3 {
             if ext[k] > 0.0 && ext[k].is_finite() {
-                lo[k] = cent.lo[k];
+                lo[k] = clo[k];
                 scale[k] = bins as f32 * (1.0 - 1e-6) / ext[k];
             }
         }
@@ -297,14 +297,14 @@ pub fn build(prim_bounds: &[Aabb]) -> Result<Built> {
         .map(|(i, b)| PrimRef::new(b, i as u32))
         .collect_into_vec(&mut refs);
     let set = SetBounds::of(&refs);
-    let nodes = build_tree(&Binned, &mut refs, set)?;
+    let nodes = build_tree(&Binned, &mut refs, set.into())?;
     let mut prims = try_vec(refs.len())?;
     prims.extend(refs.iter().map(PrimRef::prim));
     Ok(Built { nodes, prims })
 }
 
 /// Leaf or split for a node that has a best split of cost `cost`.
-fn leaf_or(n: usize, cost: f32, split: impl FnOnce() -> Step<SetBounds>) -> Step<SetBounds> {
+fn leaf_or(n: usize, cost: f32, split: impl FnOnce() -> Step<NodeState>) -> Step<NodeState> {
     if n <= MAX_LEAF && SAH.leaf(1.0, n) <= cost {
         Step::Leaf
     } else {
@@ -327,8 +327,9 @@ fn inv_area(b: &Box4) -> f32 {
 /// Chooses how to treat a node: leaf, SAH split (swept for small nodes, binned otherwise), or
 /// median split by index when the centroids cannot be separated (or the depth limit is
 /// reached). Partitions `refs` for splits.
-fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Step<SetBounds> {
+fn decide(refs: &mut [PrimRef], s: NodeState, depth: usize) -> Step<NodeState> {
     let n = refs.len();
+    let set = s.set;
     if n <= 1 {
         return Step::Leaf;
     }
@@ -343,7 +344,7 @@ fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Step<SetBounds>
         return fallback(refs);
     }
     if n <= SWEEP_MAX {
-        return sweep_small(refs, &set);
+        return sweep_small(refs, &s);
     }
     if n >= WIDE_BINNING {
         binned::<MAX_BINS>(refs, set, fallback)
@@ -357,8 +358,8 @@ fn decide(refs: &mut [PrimRef], set: SetBounds, depth: usize) -> Step<SetBounds>
 fn binned<const N: usize>(
     refs: &mut [PrimRef],
     set: SetBounds,
-    fallback: impl FnOnce(&mut [PrimRef]) -> Step<SetBounds>,
-) -> Step<SetBounds> {
+    fallback: impl FnOnce(&mut [PrimRef]) -> Step<NodeState>,
+) -> Step<NodeState> {
     let n = refs.len();
     let map = BinMap::new(&set.cent, N);
     if map.scale.truncate() == Vec3::ZERO {
@@ -380,8 +381,8 @@ fn binned<const N: usize>(
 
     let inv = inv_area(&set.geom);
     let (mut best_cost, mut best_axis, mut best) = (f32::INFINITY, 0, 0);
-    for k in 0..3 {
-        if map.scale[k] == 0.0 {
+    for (k, &scale) in map.scale.to_array()[..3].iter().enumerate() {
+        if scale == 0.0 {
             continue;
         }
         let (count, bounds) = (&bins.count[k], &bins.bounds[k]);
@@ -431,11 +432,13 @@ fn binned<const N: usize>(
             left: SetBounds {
                 geom: lgeom,
                 cent: lcent,
-            },
+            }
+            .into(),
             right: SetBounds {
                 geom: rgeom,
                 cent: rcent,
-            },
+            }
+            .into(),
         }
     })
 }
@@ -465,14 +468,52 @@ fn partition(refs: &mut [PrimRef], left: impl Fn(Vec4) -> bool) -> (usize, Box4,
     (l, lc, rc)
 }
 
+/// A small node's references in centroid order on each axis (positions in its slice).
+type Orders = [[u8; SWEEP_MAX]; 3];
+
+/// What a node knows: its bounds and, below a swept node, its orders, derived from the
+/// parent's so that only the first node of a small subtree sorts.
+#[derive(Clone, Copy)]
+struct NodeState {
+    set: SetBounds,
+    orders: Option<Orders>,
+}
+
+impl From<SetBounds> for NodeState {
+    fn from(set: SetBounds) -> Self {
+        NodeState { set, orders: None }
+    }
+}
+
+/// Each axis's centroid order of `c2[..n]` (ties by position, so the order is unique).
+fn sort_orders(c2: &[Vec4; SWEEP_MAX], n: usize) -> Orders {
+    let mut orders = [[0u8; SWEEP_MAX]; 3];
+    for (k, order) in orders.iter_mut().enumerate() {
+        // Key: the coordinate's total-order bits above the position: a sort of plain integers.
+        let mut keys = [u64::MAX; SWEEP_MAX];
+        for i in 0..n {
+            // (`to_array`: indexing a `Vec4` by a variable is a jump table.)
+            let bits = c2[i].to_array()[k].to_bits();
+            let ordered = bits ^ (((bits as i32 >> 31) as u32) >> 1) ^ (1 << 31);
+            keys[i] = (ordered as u64) << 8 | i as u64;
+        }
+        keys[..n].sort_unstable();
+        for i in 0..n {
+            order[i] = keys[i] as u8;
+        }
+    }
+    orders
+}
+
 /// Full sweep SAH over all three axes for a node of at most `SWEEP_MAX` primitives (reference
-/// section 6.1, Algorithm 1): orders the references by centroid on each axis and evaluates
-/// every split position with the real bounds of both sides. Sorts small integer keys, not the
-/// 32-byte references, which are permuted once for the chosen split.
-fn sweep_small(refs: &mut [PrimRef], set: &SetBounds) -> Step<SetBounds> {
+/// section 6.1, Algorithm 1): takes the references in centroid order on each axis and
+/// evaluates every split position with the real bounds of both sides. The references are
+/// permuted once for the chosen split, and the children's orders filtered from the node's (as
+/// the sweep builder's stable partition does).
+fn sweep_small(refs: &mut [PrimRef], s: &NodeState) -> Step<NodeState> {
     let n = refs.len();
     debug_assert!((2..=SWEEP_MAX).contains(&n));
-    let inv = inv_area(&set.geom);
+    let inv = inv_area(&s.set.geom);
     let (mut lo, mut hi, mut c2) = (
         [Vec4::ZERO; SWEEP_MAX],
         [Vec4::ZERO; SWEEP_MAX],
@@ -482,22 +523,10 @@ fn sweep_small(refs: &mut [PrimRef], set: &SetBounds) -> Step<SetBounds> {
         (lo[i], hi[i]) = (r.lo(), r.hi);
         c2[i] = lo[i] + hi[i];
     }
+    let orders = s.orders.unwrap_or_else(|| sort_orders(&c2, n));
     let (mut best_cost, mut best_axis, mut best) = (f32::INFINITY, 0, 0);
-    let mut orders = [[0u8; SWEEP_MAX]; 3];
     let mut right_area = [0f32; SWEEP_MAX];
-    for (k, order) in orders.iter_mut().enumerate() {
-        // Key: the coordinate's total-order bits above the position, so ties keep their order
-        // and the sort is over plain integers.
-        let mut keys = [u64::MAX; SWEEP_MAX];
-        for i in 0..n {
-            let bits = c2[i][k].to_bits();
-            let ordered = bits ^ (((bits as i32 >> 31) as u32) >> 1) ^ (1 << 31);
-            keys[i] = (ordered as u64) << 8 | i as u64;
-        }
-        keys[..n].sort_unstable();
-        for i in 0..n {
-            order[i] = keys[i] as u8;
-        }
+    for (k, order) in orders.iter().enumerate() {
         let mut acc = Box4::EMPTY;
         for i in (1..n).rev() {
             let j = order[i] as usize;
@@ -514,33 +543,60 @@ fn sweep_small(refs: &mut [PrimRef], set: &SetBounds) -> Step<SetBounds> {
             }
         }
     }
+    if best == 0 {
+        // No finite cost (unbounded boxes): halve along the first axis' order.
+        best = n / 2;
+    }
     leaf_or(n, best_cost, || {
         let mut tmp = [refs[0]; SWEEP_MAX];
         tmp[..n].copy_from_slice(refs);
         let (mut left, mut right) = (SetBounds::EMPTY, SetBounds::EMPTY);
+        // New position of each reference.
+        let mut pos = [0u8; SWEEP_MAX];
         for (i, &j) in orders[best_axis][..n].iter().enumerate() {
             refs[i] = tmp[j as usize];
+            pos[j as usize] = i as u8;
             if i < best { &mut left } else { &mut right }.add(&refs[i]);
+        }
+        let (mut lord, mut rord) = ([[0u8; SWEEP_MAX]; 3], [[0u8; SWEEP_MAX]; 3]);
+        for k in 0..3 {
+            let (mut l, mut r) = (0, 0);
+            // Branch-free: written to both sides, kept by one.
+            for &j in &orders[k][..n] {
+                let p = pos[j as usize];
+                let go_left = (p as usize) < best;
+                lord[k][l] = p;
+                rord[k][r] = p.wrapping_sub(best as u8);
+                l += go_left as usize;
+                r += !go_left as usize;
+            }
         }
         Step::Split {
             axis: best_axis,
             mid: best,
-            left,
-            right,
+            left: NodeState {
+                set: left,
+                orders: Some(lord),
+            },
+            right: NodeState {
+                set: right,
+                orders: Some(rord),
+            },
         }
     })
 }
 
 /// Object-median split along `axis` (O(n) selection), used when the SAH cannot separate.
-fn median_split(refs: &mut [PrimRef], axis: usize) -> Step<SetBounds> {
+fn median_split(refs: &mut [PrimRef], axis: usize) -> Step<NodeState> {
     let mid = refs.len() / 2;
-    refs.select_nth_unstable_by(mid, |a, b| a.c2()[axis].total_cmp(&b.c2()[axis]));
+    let key = |r: &PrimRef| r.c2().to_array()[axis];
+    refs.select_nth_unstable_by(mid, |a, b| key(a).total_cmp(&key(b)));
     let (l, r) = refs.split_at(mid);
     Step::Split {
         axis,
         mid,
-        left: SetBounds::of(l),
-        right: SetBounds::of(r),
+        left: SetBounds::of(l).into(),
+        right: SetBounds::of(r).into(),
     }
 }
 
@@ -548,13 +604,13 @@ fn median_split(refs: &mut [PrimRef], axis: usize) -> Step<SetBounds> {
 struct Binned;
 
 impl Splitter<PrimRef> for Binned {
-    type State = SetBounds;
+    type State = NodeState;
 
-    fn bounds(&self, s: &SetBounds) -> Aabb {
-        s.geom.aabb()
+    fn bounds(&self, s: &NodeState) -> Aabb {
+        s.set.geom.aabb()
     }
 
-    fn step(&self, refs: &mut [PrimRef], s: SetBounds, depth: usize) -> Step<SetBounds> {
+    fn step(&self, refs: &mut [PrimRef], s: NodeState, depth: usize) -> Step<NodeState> {
         decide(refs, s, depth)
     }
 }
