@@ -141,8 +141,13 @@ impl Bvh {
 impl Accel for Bvh {
     fn build(mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Self> {
         ctx.pool.install(|| {
+            use rayon::prelude::*;
             let mut bounds: Vec<Aabb> = try_vec(mesh.len())?;
-            bounds.extend((0..mesh.len() as u32).map(|p| mesh.triangle_bounds(p)));
+            (0..mesh.len() as u32)
+                .into_par_iter()
+                .with_min_len(4096)
+                .map(|p| mesh.triangle_bounds(p))
+                .collect_into_vec(&mut bounds);
             Self::for_mesh(build_with(ctx.build, &bounds)?, mesh)
         })
     }
