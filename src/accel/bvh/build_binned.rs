@@ -235,6 +235,7 @@ struct Bins<const N: usize> {
 }
 
 impl<const N: usize> Bins<N> {
+    const POWER_OF_TWO: () = assert!(N.is_power_of_two());
     const EMPTY: Self = Bins {
         count: [[0; N]; 3],
         bounds: [[Box4::EMPTY; N]; 3],
@@ -244,10 +245,13 @@ impl<const N: usize> Bins<N> {
     /// primitive).
     #[inline]
     fn add_all(&mut self, refs: &[PrimRef], map: &BinMap) {
+        let () = Self::POWER_OF_TWO;
         for r in refs {
             let (lo, hi) = (r.lo(), r.hi);
             let b = map.bins(lo + hi);
             for (k, &i) in b.iter().enumerate() {
+                // `i < N` already; the mask (N is a power of two) spares the bounds checks.
+                let i = i & (N - 1);
                 self.count[k][i] += 1;
                 self.bounds[k][i].extend(lo, hi);
             }
@@ -486,14 +490,15 @@ impl From<SetBounds> for NodeState {
 }
 
 /// Each axis's centroid order of `c2[..n]` (ties by position, so the order is unique).
-fn sort_orders(c2: &[Vec4; SWEEP_MAX], n: usize) -> Orders {
+fn sort_orders(refs: &[PrimRef]) -> Orders {
+    let n = refs.len();
     let mut orders = [[0u8; SWEEP_MAX]; 3];
     for (k, order) in orders.iter_mut().enumerate() {
         // Key: the coordinate's total-order bits above the position: a sort of plain integers.
         let mut keys = [u64::MAX; SWEEP_MAX];
         for i in 0..n {
             // (`to_array`: indexing a `Vec4` by a variable is a jump table.)
-            let bits = c2[i].to_array()[k].to_bits();
+            let bits = refs[i].c2().to_array()[k].to_bits();
             let ordered = bits ^ (((bits as i32 >> 31) as u32) >> 1) ^ (1 << 31);
             keys[i] = (ordered as u64) << 8 | i as u64;
         }
@@ -514,29 +519,20 @@ fn sweep_small(refs: &mut [PrimRef], s: &NodeState) -> Step<NodeState> {
     let n = refs.len();
     debug_assert!((2..=SWEEP_MAX).contains(&n));
     let inv = inv_area(&s.set.geom);
-    let (mut lo, mut hi, mut c2) = (
-        [Vec4::ZERO; SWEEP_MAX],
-        [Vec4::ZERO; SWEEP_MAX],
-        [Vec4::ZERO; SWEEP_MAX],
-    );
-    for (i, r) in refs.iter().enumerate() {
-        (lo[i], hi[i]) = (r.lo(), r.hi);
-        c2[i] = lo[i] + hi[i];
-    }
-    let orders = s.orders.unwrap_or_else(|| sort_orders(&c2, n));
+    let orders = s.orders.unwrap_or_else(|| sort_orders(refs));
     let (mut best_cost, mut best_axis, mut best) = (f32::INFINITY, 0, 0);
     let mut right_area = [0f32; SWEEP_MAX];
     for (k, order) in orders.iter().enumerate() {
         let mut acc = Box4::EMPTY;
         for i in (1..n).rev() {
-            let j = order[i] as usize;
-            acc.extend(lo[j], hi[j]);
+            let r = &refs[order[i] as usize];
+            acc.extend(r.lo(), r.hi);
             right_area[i] = acc.area();
         }
         let mut acc = Box4::EMPTY;
         for i in 1..n {
-            let j = order[i - 1] as usize;
-            acc.extend(lo[j], hi[j]);
+            let r = &refs[order[i - 1] as usize];
+            acc.extend(r.lo(), r.hi);
             let cost = split_cost(inv, acc.area(), i, right_area[i], n - i);
             if cost < best_cost {
                 (best_cost, best_axis, best) = (cost, k, i);
