@@ -6,7 +6,7 @@ mod packet;
 mod sah;
 
 pub use packet::{PacketQuery, PooledPacket, PACKET_MAX};
-pub use sah::{SahCosts, SAH};
+pub use sah::{SahCosts, SAH, SAH_INSTANCES};
 
 use crate::error::Result;
 use crate::geometry::TriangleMesh;

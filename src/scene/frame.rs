@@ -9,7 +9,7 @@ use glam::{Affine3A, Mat3A, Vec3};
 
 use super::object::ObjectGeom;
 use crate::accel::bvh::{traverse, Built, Bvh};
-use crate::accel::{ObjHit, PacketQuery, PooledPacket, NO_PRIM, PACKET_MAX};
+use crate::accel::{ObjHit, PacketQuery, PooledPacket, NO_PRIM, PACKET_MAX, SAH_INSTANCES};
 use crate::error::{try_vec, Error, Result};
 use crate::math::{Aabb, Ray, RayPre};
 use crate::types::{Hit, InstanceId, ObjectId};
@@ -86,7 +86,7 @@ impl Frame {
         Ok(Self {
             number,
             instances,
-            top: Bvh::from_built(crate::accel::bvh::build(&bounds)?),
+            top: Bvh::from_built(crate::accel::bvh::build(&bounds, &SAH_INSTANCES)?),
         })
     }
 

@@ -16,7 +16,7 @@ use rayon::prelude::*;
 
 use super::node::Node;
 use super::topdown::{build_tree, Splitter, Step};
-use crate::accel::SAH;
+use crate::accel::SahCosts;
 use crate::error::{try_vec, Result};
 use crate::math::{Aabb, Vec3};
 
@@ -286,9 +286,9 @@ impl Built {
     }
 }
 
-/// Builds a BVH over primitives with the given bounds; fails only with `OutOfMemory`. Runs on
-/// the current rayon pool (the caller installs the context's pool).
-pub fn build(prim_bounds: &[Aabb]) -> Result<Built> {
+/// Builds a BVH over primitives with the given bounds under the cost model `costs`; fails only
+/// with `OutOfMemory`. Runs on the current rayon pool (the caller installs the context's pool).
+pub fn build(prim_bounds: &[Aabb], costs: &SahCosts) -> Result<Built> {
     // Checked before any parallel iterator: outside a pool, rayon would start its global one.
     if prim_bounds.is_empty() {
         return Ok(Built::empty());
@@ -301,15 +301,20 @@ pub fn build(prim_bounds: &[Aabb]) -> Result<Built> {
         .map(|(i, b)| PrimRef::new(b, i as u32))
         .collect_into_vec(&mut refs);
     let set = SetBounds::of(&refs);
-    let nodes = build_tree(&Binned, &mut refs, set.into())?;
+    let nodes = build_tree(&Binned { costs: *costs }, &mut refs, set.into())?;
     let mut prims = try_vec(refs.len())?;
     prims.extend(refs.iter().map(PrimRef::prim));
     Ok(Built { nodes, prims })
 }
 
 /// Leaf or split for a node that has a best split of cost `cost`.
-fn leaf_or(n: usize, cost: f32, split: impl FnOnce() -> Step<NodeState>) -> Step<NodeState> {
-    if n <= MAX_LEAF && SAH.leaf(1.0, n) <= cost {
+fn leaf_or(
+    c: &SahCosts,
+    n: usize,
+    cost: f32,
+    split: impl FnOnce() -> Step<NodeState>,
+) -> Step<NodeState> {
+    if n <= MAX_LEAF && c.leaf(1.0, n) <= cost {
         Step::Leaf
     } else {
         split()
@@ -319,8 +324,8 @@ fn leaf_or(n: usize, cost: f32, split: impl FnOnce() -> Step<NodeState>) -> Step
 /// SAH cost of a split; `inv_area` is the inverse of the parent's area (a multiplication is
 /// much cheaper than a division in these loops).
 #[inline(always)]
-fn split_cost(inv_area: f32, la: f32, ln: usize, ra: f32, rn: usize) -> f32 {
-    SAH.inner(1.0) + SAH.leaf(la * inv_area, ln) + SAH.leaf(ra * inv_area, rn)
+fn split_cost(c: &SahCosts, inv_area: f32, la: f32, ln: usize, ra: f32, rn: usize) -> f32 {
+    c.inner(1.0) + c.leaf(la * inv_area, ln) + c.leaf(ra * inv_area, rn)
 }
 
 /// Inverse of a node's area, finite for flat and point-like nodes.
@@ -331,7 +336,7 @@ fn inv_area(b: &Box4) -> f32 {
 /// Chooses how to treat a node: leaf, SAH split (swept for small nodes, binned otherwise), or
 /// median split by index when the centroids cannot be separated (or the depth limit is
 /// reached). Partitions `refs` for splits.
-fn decide(refs: &mut [PrimRef], s: NodeState, depth: usize) -> Step<NodeState> {
+fn decide(c: &SahCosts, refs: &mut [PrimRef], s: NodeState, depth: usize) -> Step<NodeState> {
     let n = refs.len();
     let set = s.set;
     if n <= 1 {
@@ -348,18 +353,19 @@ fn decide(refs: &mut [PrimRef], s: NodeState, depth: usize) -> Step<NodeState> {
         return fallback(refs);
     }
     if n <= SWEEP_MAX {
-        return sweep_small(refs, &s);
+        return sweep_small(c, refs, &s);
     }
     if n >= WIDE_BINNING {
-        binned::<MAX_BINS>(refs, set, fallback)
+        binned::<MAX_BINS>(c, refs, set, fallback)
     } else {
-        binned::<BINS>(refs, set, fallback)
+        binned::<BINS>(c, refs, set, fallback)
     }
 }
 
 /// The binned SAH split of a node with `N` bins per axis (or `fallback` when no bin boundary
 /// separates the primitives).
 fn binned<const N: usize>(
+    c: &SahCosts,
     refs: &mut [PrimRef],
     set: SetBounds,
     fallback: impl FnOnce(&mut [PrimRef]) -> Step<NodeState>,
@@ -408,6 +414,7 @@ fn binned<const N: usize>(
                 continue;
             }
             let cost = split_cost(
+                c,
                 inv,
                 acc.area(),
                 cnt as usize,
@@ -423,7 +430,7 @@ fn binned<const N: usize>(
         // All centroids fell into one bin on every axis (extremely clustered).
         return fallback(refs);
     }
-    leaf_or(n, best_cost, || {
+    leaf_or(c, n, best_cost, || {
         let side = |r: std::ops::Range<usize>| {
             r.fold(Box4::EMPTY, |a, i| a.union(bins.bounds[best_axis][i]))
         };
@@ -515,7 +522,7 @@ fn sort_orders(refs: &[PrimRef]) -> Orders {
 /// evaluates every split position with the real bounds of both sides. The references are
 /// permuted once for the chosen split, and the children's orders filtered from the node's (as
 /// the sweep builder's stable partition does).
-fn sweep_small(refs: &mut [PrimRef], s: &NodeState) -> Step<NodeState> {
+fn sweep_small(c: &SahCosts, refs: &mut [PrimRef], s: &NodeState) -> Step<NodeState> {
     let n = refs.len();
     debug_assert!((2..=SWEEP_MAX).contains(&n));
     let inv = inv_area(&s.set.geom);
@@ -533,7 +540,7 @@ fn sweep_small(refs: &mut [PrimRef], s: &NodeState) -> Step<NodeState> {
         for i in 1..n {
             let r = &refs[order[i - 1] as usize];
             acc.extend(r.lo(), r.hi);
-            let cost = split_cost(inv, acc.area(), i, right_area[i], n - i);
+            let cost = split_cost(c, inv, acc.area(), i, right_area[i], n - i);
             if cost < best_cost {
                 (best_cost, best_axis, best) = (cost, k, i);
             }
@@ -543,7 +550,7 @@ fn sweep_small(refs: &mut [PrimRef], s: &NodeState) -> Step<NodeState> {
         // No finite cost (unbounded boxes): halve along the first axis' order.
         best = n / 2;
     }
-    leaf_or(n, best_cost, || {
+    leaf_or(c, n, best_cost, || {
         let mut tmp = [refs[0]; SWEEP_MAX];
         tmp[..n].copy_from_slice(refs);
         let (mut left, mut right) = (SetBounds::EMPTY, SetBounds::EMPTY);
@@ -597,7 +604,9 @@ fn median_split(refs: &mut [PrimRef], axis: usize) -> Step<NodeState> {
 }
 
 /// The binned SAH splitter; a node's state is the bounds of its primitives and centroids.
-struct Binned;
+struct Binned {
+    costs: SahCosts,
+}
 
 impl Splitter<PrimRef> for Binned {
     type State = NodeState;
@@ -607,13 +616,14 @@ impl Splitter<PrimRef> for Binned {
     }
 
     fn step(&self, refs: &mut [PrimRef], s: NodeState, depth: usize) -> Step<NodeState> {
-        decide(refs, s, depth)
+        decide(&self.costs, refs, s, depth)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::accel::SAH;
     use crate::accel::bvh::tests::Rng;
 
     fn random_boxes(n: usize, seed: u64) -> Vec<Aabb> {
@@ -647,8 +657,8 @@ mod tests {
         for n in 2..=SWEEP_MAX {
             let b = random_boxes(n, n as u64);
             let (binned, sweep) = (
-                sah(&build(&b).unwrap()),
-                sah(&super::super::build_sweep::build(&b).unwrap()),
+                sah(&build(&b, &SAH).unwrap()),
+                sah(&super::super::build_sweep::build(&b, &SAH).unwrap()),
             );
             assert!(
                 (binned - sweep).abs() <= 1e-5 * sweep,
@@ -685,7 +695,7 @@ mod tests {
             b[i] = Aabb::new(Vec3::splat(f32::NEG_INFINITY), Vec3::splat(f32::INFINITY));
         }
         b[1].max.x = f32::INFINITY;
-        let built = build(&b).unwrap();
+        let built = build(&b, &SAH).unwrap();
         let mut seen = built.prims.clone();
         seen.sort_unstable();
         assert!(seen.iter().copied().eq(0..300));

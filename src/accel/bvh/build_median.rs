@@ -12,8 +12,9 @@ use super::topdown::{build_tree, partition, Splitter, Step};
 use crate::error::{try_vec, Result};
 use crate::math::{Aabb, Vec3};
 
-/// Small leaves: without a cost function, splitting further is the better default.
-const LEAF_SIZE: usize = 4;
+/// Leaves of up to one triangle block (`SAH.block`): without a cost function to weigh
+/// them, leaves that fill the eight-lane blocks are the better default.
+const LEAF_SIZE: usize = crate::accel::SAH.block;
 /// Past this depth (or after this many empty halvings) split by index, bounding the depth.
 const MAX_DEPTH: usize = 64;
 const MAX_HALVINGS: usize = 32;

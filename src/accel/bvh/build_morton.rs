@@ -12,7 +12,9 @@ use super::topdown::{build_tree, Splitter, Step};
 use crate::error::{try_vec, Result};
 use crate::math::Aabb;
 
-const LEAF_SIZE: usize = 4;
+/// Leaves of up to one triangle block (`SAH.block`): without a cost function to weigh
+/// them, leaves that fill the eight-lane blocks are the better default.
+const LEAF_SIZE: usize = crate::accel::SAH.block;
 
 /// Spreads the low 10 bits of `x` to every third bit.
 fn spread(mut x: u32) -> u32 {

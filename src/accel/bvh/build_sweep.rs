@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use super::build_binned::{Built, MAX_LEAF};
 use super::node::Node;
-use crate::accel::SAH;
+use crate::accel::SahCosts;
 use crate::error::{try_push, try_vec, Result};
 use crate::math::Aabb;
 
@@ -16,6 +16,7 @@ const MAX_SAH_DEPTH: usize = 64;
 
 struct Sweep<'a> {
     bounds: &'a [Aabb],
+    costs: SahCosts,
     /// Primitive indices sorted by centroid along each axis; a node owns the same range
     /// `lo..hi` of all three.
     order: [Vec<u32>; 3],
@@ -27,7 +28,7 @@ struct Sweep<'a> {
     nodes: Vec<Node>,
 }
 
-pub fn build(prim_bounds: &[Aabb]) -> Result<Built> {
+pub fn build(prim_bounds: &[Aabb], costs: &SahCosts) -> Result<Built> {
     let n = prim_bounds.len();
     if n == 0 {
         return Ok(Built::empty());
@@ -54,6 +55,7 @@ pub fn build(prim_bounds: &[Aabb]) -> Result<Built> {
     nodes.push(Node::leaf(Aabb::EMPTY, 0, 0));
     let mut s = Sweep {
         bounds: prim_bounds,
+        costs: *costs,
         order: [sorted(0)?, sorted(1)?, sorted(2)?],
         left: filled(n, false)?,
         right_area: filled(n + 1, 0.0)?,
@@ -92,9 +94,10 @@ impl Sweep<'_> {
                 let mut acc = Aabb::EMPTY;
                 for i in 1..n {
                     acc = acc.union(self.bounds[ord[i - 1] as usize]);
-                    let cost = SAH.inner(1.0)
-                        + SAH.leaf(acc.area() / parent_area, i)
-                        + SAH.leaf(self.right_area[i] / parent_area, n - i);
+                    let c = &self.costs;
+                    let cost = c.inner(1.0)
+                        + c.leaf(acc.area() / parent_area, i)
+                        + c.leaf(self.right_area[i] / parent_area, n - i);
                     if cost < best.0 {
                         best = (cost, axis, i);
                     }
@@ -103,7 +106,7 @@ impl Sweep<'_> {
         } else {
             best.1 = node_bounds.largest_axis();
         }
-        if n <= MAX_LEAF && SAH.leaf(1.0, n) <= best.0 {
+        if n <= MAX_LEAF && self.costs.leaf(1.0, n) <= best.0 {
             self.nodes[at] = Node::leaf(node_bounds, lo as u32, n as u32);
             return Ok(());
         }

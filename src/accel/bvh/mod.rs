@@ -27,8 +27,8 @@ use wide::WideBvh;
 /// on the current rayon pool.
 pub fn build_with(kind: BuildKind, prim_bounds: &[Aabb]) -> Result<Built> {
     match kind {
-        BuildKind::Default | BuildKind::BinnedSah => build_binned::build(prim_bounds),
-        BuildKind::SweepSah => build_sweep::build(prim_bounds),
+        BuildKind::Default | BuildKind::BinnedSah => build_binned::build(prim_bounds, &SAH),
+        BuildKind::SweepSah => build_sweep::build(prim_bounds, &SAH),
         BuildKind::SpatialMedian => build_median::build(prim_bounds),
         BuildKind::Morton => build_morton::build(prim_bounds),
     }
