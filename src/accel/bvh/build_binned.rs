@@ -623,8 +623,8 @@ impl Splitter<PrimRef> for Binned {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::accel::SAH;
     use crate::accel::bvh::tests::Rng;
+    use crate::accel::SAH;
 
     fn random_boxes(n: usize, seed: u64) -> Vec<Aabb> {
         let mut rng = Rng(seed);

@@ -33,9 +33,11 @@ pub struct PacketStats {
     /// Packets traced with this traversal, and packets that went ray by ray instead.
     pub packets: u64,
     pub fallback_packets: u64,
+    /// Of `packets`, those whose rays share one origin (the cheaper leaf test).
+    pub common_origin: u64,
 }
 
-static STATS: [AtomicU64; 5] = [const { AtomicU64::new(0) }; 5];
+static STATS: [AtomicU64; 6] = [const { AtomicU64::new(0) }; 6];
 
 impl PacketStats {
     fn flush(&self) {
@@ -45,6 +47,7 @@ impl PacketStats {
             self.last_resort,
             self.packets,
             self.fallback_packets,
+            self.common_origin,
         ];
         for (s, x) in STATS.iter().zip(v) {
             if x != 0 {
@@ -63,6 +66,7 @@ pub fn take_packet_stats() -> PacketStats {
         last_resort: t(2),
         packets: t(3),
         fallback_packets: t(4),
+        common_origin: t(5),
     }
 }
 
@@ -110,6 +114,9 @@ mod x86 {
         parallel: u8,
         /// Per group and axis, the lanes parallel on that axis.
         par: [[u8; 3]; GROUPS],
+        /// Every ray has the same origin (bit for bit): leaves translate their vertices once
+        /// for the whole packet (`Translated`).
+        common: bool,
         k: [usize; 3],
         /// Interval bounds of runs of groups, a sparse table: `ia[l][g]` bounds groups
         /// `g..g + 2^l`, so any range of groups is the union of two entries.
@@ -241,8 +248,13 @@ mod x86 {
             key[..n].copy_from_slice(&tmp_key[..n]);
         }
         let k = k.map(|a| a as usize);
+        let o0 = q.rays[idx[0] as usize].org.to_array().map(f32::to_bits);
+        let common = idx[..n]
+            .iter()
+            .all(|&i| q.rays[i as usize].org.to_array().map(f32::to_bits) == o0);
         let (sq, r) = (&mut s.sq, &mut s.rays);
         r.k = k;
+        r.common = common;
         r.groups = n.div_ceil(8);
         r.parallel = 0;
         for g in 0..r.groups {
@@ -469,18 +481,36 @@ mod x86 {
         _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(lo, hi)) as u32
     }
 
+    /// A block's vertices minus the packet's common origin, in the permuted axes:
+    /// `[vertex][axis]`, eight triangles per entry.
+    type Translated = [[L8; 3]; 3];
+
+    /// Translates a block once for a packet with a common origin: the same subtraction each
+    /// lane of `leaf8` would do, so the results are bit for bit the same.
+    #[inline(always)]
+    unsafe fn translate(r: &Rays, b: &TriBlock, tv: &mut Translated) {
+        for (vi, t) in tv.iter_mut().enumerate() {
+            for (a, &ka) in r.k.iter().enumerate() {
+                let o = _mm256_set1_ps(r.korg[0][a].0[0]);
+                let v = _mm256_sub_ps(_mm256_load_ps(b.v[vi][ka].as_ptr()), o);
+                _mm256_store_ps(t[a].0.as_mut_ptr(), v);
+            }
+        }
+    }
+
     /// Hits of the block's triangles for the rays `mask` of group `g`, as the watertight
     /// test finds them (see `traverse_wide::woop8`, the same operations per lane). Closest
     /// hits are written into `q`; for `ANY`, the mask of rays that hit something is returned
     /// and their results are left to the caller.
     #[inline(always)]
-    unsafe fn leaf8<const ANY: bool>(
+    unsafe fn leaf8<const ANY: bool, const CO: bool>(
         q: &mut PacketQuery,
         r: &Rays,
         g: usize,
         mask: u32,
         b: &TriBlock,
         count: usize,
+        tv: &Translated,
     ) -> u32 {
         let [kx, ky, kz] = r.k;
         let (ox, oy, oz) = (ld(&r.korg[g][0]), ld(&r.korg[g][1]), ld(&r.korg[g][2]));
@@ -503,9 +533,19 @@ mod x86 {
             }
             macro_rules! vert {
                 ($vi:expr) => {{
-                    let x = _mm256_sub_ps(_mm256_set1_ps(b.v[$vi][kx][l]), ox);
-                    let y = _mm256_sub_ps(_mm256_set1_ps(b.v[$vi][ky][l]), oy);
-                    let z = _mm256_sub_ps(_mm256_set1_ps(b.v[$vi][kz][l]), oz);
+                    let (x, y, z) = if CO {
+                        (
+                            _mm256_set1_ps(tv[$vi][0].0[l]),
+                            _mm256_set1_ps(tv[$vi][1].0[l]),
+                            _mm256_set1_ps(tv[$vi][2].0[l]),
+                        )
+                    } else {
+                        (
+                            _mm256_sub_ps(_mm256_set1_ps(b.v[$vi][kx][l]), ox),
+                            _mm256_sub_ps(_mm256_set1_ps(b.v[$vi][ky][l]), oy),
+                            _mm256_sub_ps(_mm256_set1_ps(b.v[$vi][kz][l]), oz),
+                        )
+                    };
                     (
                         _mm256_sub_ps(x, _mm256_mul_ps(sx, z)),
                         _mm256_sub_ps(y, _mm256_mul_ps(sy, z)),
@@ -738,7 +778,7 @@ mod x86 {
     /// The traversal; `ANY` for occlusion. Returns false when the packet is not suitable
     /// (see [`load`]); the caller then traces ray by ray.
     #[inline(always)]
-    unsafe fn traverse<const ANY: bool, const PAR: bool>(
+    unsafe fn traverse<const ANY: bool, const PAR: bool, const CO: bool>(
         w: &WideBvh,
         q: &mut PacketQuery,
         r: &Rays,
@@ -756,6 +796,7 @@ mod x86 {
         });
         let mut sp = 1;
         let mut tbuf = [0f32; WIDTH];
+        let mut tv: Translated = [[L8([0.0; 8]); 3]; 3];
         while sp > 0 {
             sp -= 1;
             // SAFETY: entries below `sp` were written.
@@ -766,6 +807,7 @@ mod x86 {
                 let (bi, count) = leaf_range(e.node);
                 let block = &w.blocks[bi];
                 let mut hit_any = false;
+                let mut translated = false;
                 for g in f / 8..=last / 8 {
                     let mut m = active(q, r, g);
                     if g == f / 8 {
@@ -784,7 +826,11 @@ mod x86 {
                             continue;
                         }
                     }
-                    let h = leaf8::<ANY>(q, r, g, m, block, count);
+                    if CO && !translated {
+                        translate(r, block, &mut tv);
+                        translated = true;
+                    }
+                    let h = leaf8::<ANY, CO>(q, r, g, m, block, count, &tv);
                     if ANY && h != 0 {
                         hit_any = true;
                         let mut hm = h;
@@ -883,13 +929,15 @@ mod x86 {
         if ok && s.sq.len > 0 {
             let mut stats = PacketStats {
                 packets: 1,
+                common_origin: s.rays.common as u64,
                 ..Default::default()
             };
             let Scratch { sq, rays, order } = &mut **s;
-            if rays.parallel != 0 {
-                traverse::<ANY, true>(w, sq, rays, 0, &mut stats);
-            } else {
-                traverse::<ANY, false>(w, sq, rays, 0, &mut stats);
+            match (rays.parallel != 0, rays.common) {
+                (true, true) => traverse::<ANY, true, true>(w, sq, rays, 0, &mut stats),
+                (true, false) => traverse::<ANY, true, false>(w, sq, rays, 0, &mut stats),
+                (false, true) => traverse::<ANY, false, true>(w, sq, rays, 0, &mut stats),
+                (false, false) => traverse::<ANY, false, false>(w, sq, rays, 0, &mut stats),
             }
             for (j, &i) in order[..sq.len].iter().enumerate() {
                 q.record(i as usize, sq.t[j], sq.u[j], sq.v[j], sq.prim[j]);
@@ -1141,6 +1189,8 @@ mod tests {
             s.early_hit > 0 && s.last_resort > 0 && s.packets > 0,
             "{s:?}"
         );
+        // Both leaf paths ran: the cases hold packets with one origin and jittered ones.
+        assert!(s.common_origin > 0 && s.common_origin < s.packets, "{s:?}");
     }
 
     #[test]
