@@ -50,6 +50,18 @@ impl FrameInstance {
         }
     }
 
+    /// The ray precomputed in object space (`pre` is its world-space precomputation, which
+    /// identity instances reuse).
+    #[inline]
+    fn object_ray(&self, ray: &Ray, pre: &RayPre) -> RayPre {
+        if self.identity {
+            *pre
+        } else {
+            let o = ray.transformed(&self.to_object);
+            RayPre::new(o.org, o.dir)
+        }
+    }
+
     /// World box of the instance, padded by a few ulps of its coordinates: the transformed
     /// corners are rounded, and a box tighter than the object-space test would cull rays that
     /// graze the instance at its corners.
@@ -162,12 +174,7 @@ impl Frame {
         let mut tfar = ray.tfar;
         let mut visit = |ii: usize, tfar: &mut f32| {
             let fi = &self.instances[ii];
-            let opre = if fi.identity {
-                pre
-            } else {
-                let o = ray.transformed(&fi.to_object);
-                RayPre::new(o.org, o.dir)
-            };
+            let opre = fi.object_ray(ray, &pre);
             // Equal distances go to the lowest instance, in packets too, so that results
             // do not depend on traversal order: a lower instance may match `tfar`.
             let limit = match best {
@@ -215,12 +222,7 @@ impl Frame {
         let pre = RayPre::new(ray.org, ray.dir);
         let blocks = |ii: usize| {
             let fi = &self.instances[ii];
-            let opre = if fi.identity {
-                pre
-            } else {
-                let o = ray.transformed(&fi.to_object);
-                RayPre::new(o.org, o.dir)
-            };
+            let opre = fi.object_ray(ray, &pre);
             fi.geom
                 .accel
                 .occluded(&fi.geom.mesh, &opre, ray.tnear, ray.tfar)
