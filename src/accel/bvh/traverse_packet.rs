@@ -850,7 +850,7 @@ mod x86 {
             let n = &w.nodes[e.node as usize];
             let ray = &q.rays[f];
             let mut early = if q.active(f) {
-                Avx2::hits(
+                Avx2::hits::<PAR>(
                     n,
                     &box_ray(ray),
                     q.tnear[f].max(-f32::MAX),

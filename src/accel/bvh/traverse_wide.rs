@@ -82,7 +82,15 @@ pub(crate) struct BoxRay {
 /// `(tnear, tfar)`. Both must be finite (callers clamp them to `+-f32::MAX`): empty slots sit
 /// at +infinity and must compare as missed whatever the ray's direction.
 pub(crate) trait BoxTest {
-    fn hits(n: &WideNode, r: &BoxRay, tnear: f32, tfar: f32, t: &mut [f32; WIDTH]) -> u32;
+    /// `PAR`: some axis of the ray may be parallel (`BoxRay::parallel`); without it, the
+    /// test skips the per-axis check (most rays, and one branch per axis and node).
+    fn hits<const PAR: bool>(
+        n: &WideNode,
+        r: &BoxRay,
+        tnear: f32,
+        tfar: f32,
+        t: &mut [f32; WIDTH],
+    ) -> u32;
 
     /// Closest hit among the first `count` triangles of a leaf block, as the scalar test of
     /// each lane in order would find it.
@@ -130,7 +138,13 @@ struct Scalar;
 impl BoxTest for Scalar {
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // lane i of several SoA arrays
-    fn hits(n: &WideNode, r: &BoxRay, tnear: f32, tfar: f32, t: &mut [f32; WIDTH]) -> u32 {
+    fn hits<const PAR: bool>(
+        n: &WideNode,
+        r: &BoxRay,
+        tnear: f32,
+        tfar: f32,
+        t: &mut [f32; WIDTH],
+    ) -> u32 {
         let mut mask = 0;
         for i in 0..WIDTH {
             let mut lo = tnear;
@@ -138,7 +152,7 @@ impl BoxTest for Scalar {
             let mut exit = f32::INFINITY;
             let mut outside = false;
             for k in 0..3 {
-                if r.parallel & (1 << k) != 0 {
+                if PAR && r.parallel & (1 << k) != 0 {
                     outside |= r.org[k] < n.min[k][i] || r.org[k] > n.max[k][i];
                     continue;
                 }
@@ -169,7 +183,13 @@ mod x86 {
     pub struct Sse2;
     impl BoxTest for Sse2 {
         #[inline(always)]
-        fn hits(n: &WideNode, r: &BoxRay, tnear: f32, tfar: f32, t: &mut [f32; WIDTH]) -> u32 {
+        fn hits<const PAR: bool>(
+            n: &WideNode,
+            r: &BoxRay,
+            tnear: f32,
+            tfar: f32,
+            t: &mut [f32; WIDTH],
+        ) -> u32 {
             // SAFETY: SSE2 is part of x86_64; loads stay inside the node's arrays.
             unsafe {
                 let mut mask = 0;
@@ -184,7 +204,7 @@ mod x86 {
                             _mm_loadu_ps(n.min[k].as_ptr().add(o)),
                             _mm_loadu_ps(n.max[k].as_ptr().add(o)),
                         );
-                        if r.parallel & (1 << k) != 0 {
+                        if PAR && r.parallel & (1 << k) != 0 {
                             outside = _mm_or_ps(
                                 outside,
                                 _mm_or_ps(_mm_cmplt_ps(ok, mn), _mm_cmpgt_ps(ok, mx)),
@@ -214,7 +234,13 @@ mod x86 {
     pub struct Avx2;
     impl BoxTest for Avx2 {
         #[inline(always)]
-        fn hits(n: &WideNode, r: &BoxRay, tnear: f32, tfar: f32, t: &mut [f32; WIDTH]) -> u32 {
+        fn hits<const PAR: bool>(
+            n: &WideNode,
+            r: &BoxRay,
+            tnear: f32,
+            tfar: f32,
+            t: &mut [f32; WIDTH],
+        ) -> u32 {
             // SAFETY: only reached through `*_avx2` entry points, which require AVX2; the node
             // is 32-byte aligned and each array holds exactly eight floats.
             unsafe {
@@ -224,7 +250,7 @@ mod x86 {
                 let base = n as *const WideNode as *const u8;
                 for k in 0..3 {
                     let ok = _mm256_set1_ps(r.org[k]);
-                    if r.parallel & (1 << k) != 0 {
+                    if PAR && r.parallel & (1 << k) != 0 {
                         let (mn, mx) = (
                             _mm256_load_ps(n.min[k].as_ptr()),
                             _mm256_load_ps(n.max[k].as_ptr()),
@@ -419,12 +445,20 @@ mod x86 {
 
     #[target_feature(enable = "avx2")]
     pub unsafe fn closest_avx2(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
-        closest_with::<Avx2>(w, r, tnear, hit)
+        if r.parallel != 0 {
+            closest_with::<Avx2, true>(w, r, tnear, hit)
+        } else {
+            closest_with::<Avx2, false>(w, r, tnear, hit)
+        }
     }
 
     #[target_feature(enable = "avx2")]
     pub unsafe fn any_avx2(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
-        any_with::<Avx2>(w, r, tnear, tfar)
+        if r.parallel != 0 {
+            any_with::<Avx2, true>(w, r, tnear, tfar)
+        } else {
+            any_with::<Avx2, false>(w, r, tnear, tfar)
+        }
     }
 }
 
@@ -454,8 +488,8 @@ pub fn closest(isa: Isa, w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) 
         // SAFETY: `Isa::Avx2` is only chosen when the CPU supports AVX2.
         Isa::Avx2 => unsafe { x86::closest_avx2(w, r, tnear, hit) },
         #[cfg(target_arch = "x86_64")]
-        Isa::Sse2 => closest_with::<x86::Sse2>(w, r, tnear, hit),
-        _ => closest_with::<Scalar>(w, r, tnear, hit),
+        Isa::Sse2 => closest_with::<x86::Sse2, true>(w, r, tnear, hit),
+        _ => closest_with::<Scalar, true>(w, r, tnear, hit),
     }
 }
 
@@ -466,8 +500,8 @@ pub fn any(isa: Isa, w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
         // SAFETY: as above.
         Isa::Avx2 => unsafe { x86::any_avx2(w, r, tnear, tfar) },
         #[cfg(target_arch = "x86_64")]
-        Isa::Sse2 => any_with::<x86::Sse2>(w, r, tnear, tfar),
-        _ => any_with::<Scalar>(w, r, tnear, tfar),
+        Isa::Sse2 => any_with::<x86::Sse2, true>(w, r, tnear, tfar),
+        _ => any_with::<Scalar, true>(w, r, tnear, tfar),
     }
 }
 
@@ -534,7 +568,12 @@ fn descend<const FAR: bool>(
 }
 
 #[inline(always)]
-fn closest_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+fn closest_with<B: BoxTest, const PAR: bool>(
+    w: &WideBvh,
+    r: &RayPre,
+    tnear: f32,
+    hit: &mut ObjHit,
+) -> bool {
     if w.root == EMPTY {
         return false;
     }
@@ -552,7 +591,7 @@ fn closest_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHi
             found |= B::leaf_closest(w.block(block), count, r, tnear, hit);
         } else {
             let n = w.node(node as usize);
-            let mask = B::hits(n, &br, tnear.max(-f32::MAX), hit.t.min(f32::MAX), &mut t);
+            let mask = B::hits::<PAR>(n, &br, tnear.max(-f32::MAX), hit.t.min(f32::MAX), &mut t);
             if mask != 0 {
                 node = descend::<false>(n, mask, &t, &mut stack, &mut sp);
                 continue;
@@ -575,7 +614,7 @@ fn closest_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHi
 }
 
 #[inline(always)]
-fn any_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+fn any_with<B: BoxTest, const PAR: bool>(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
     if w.root == EMPTY {
         return false;
     }
@@ -597,7 +636,7 @@ fn any_with<B: BoxTest>(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool 
             // triangle lies before `tnear`), so the farthest child goes first. Callgrind,
             // instructions per shadow ray of a 512x512 view, lane order / nearest first /
             // farthest first: bunny 1,722 / 2,066 / 1,679, armadillo 1,796 / - / 1,656.
-            let m = B::hits(n, &br, tnear.max(-f32::MAX), tfar.min(f32::MAX), &mut t);
+            let m = B::hits::<PAR>(n, &br, tnear.max(-f32::MAX), tfar.min(f32::MAX), &mut t);
             if m != 0 {
                 node = descend::<true>(n, m, &t, &mut stack, &mut sp);
                 continue;
