@@ -53,12 +53,23 @@ impl WideNode {
     fn bounds(&self) -> Aabb {
         (0..WIDTH)
             .take_while(|&l| self.child[l] != EMPTY)
-            .fold(Aabb::EMPTY, |b, l| {
-                b.union(Aabb::new(
-                    Vec3::new(self.min[0][l], self.min[1][l], self.min[2][l]),
-                    Vec3::new(self.max[0][l], self.max[1][l], self.max[2][l]),
-                ))
-            })
+            .fold(Aabb::EMPTY, |b, l| b.union(self.lane_box(l)))
+    }
+
+    /// The box in `lane`.
+    fn lane_box(&self, lane: usize) -> Aabb {
+        let (min, max) = (&self.min, &self.max);
+        Aabb::new(
+            Vec3::new(min[0][lane], min[1][lane], min[2][lane]),
+            Vec3::new(max[0][lane], max[1][lane], max[2][lane]),
+        )
+    }
+
+    fn set_box(&mut self, lane: usize, b: Aabb) {
+        for k in 0..3 {
+            self.min[k][lane] = b.min[k];
+            self.max[k][lane] = b.max[k];
+        }
     }
 
     const EMPTY_NODE: WideNode = WideNode {
@@ -68,10 +79,7 @@ impl WideNode {
     };
 
     fn set(&mut self, lane: usize, b: Aabb, r: u32) {
-        for k in 0..3 {
-            self.min[k][lane] = b.min[k];
-            self.max[k][lane] = b.max[k];
-        }
+        self.set_box(lane, b);
         self.child[lane] = r;
     }
 }
@@ -324,11 +332,7 @@ impl WideBvh {
         }
         let at = self.lane_of[i];
         if at != EMPTY {
-            let (node, lane) = (&self.nodes[at as usize / WIDTH], at as usize % WIDTH);
-            return Aabb::new(
-                Vec3::new(node.min[0][lane], node.min[1][lane], node.min[2][lane]),
-                Vec3::new(node.max[0][lane], node.max[1][lane], node.max[2][lane]),
-            );
+            return self.nodes[at as usize / WIDTH].lane_box(at as usize % WIDTH);
         }
         let n = &bin[i];
         if n.is_leaf() {
@@ -406,11 +410,7 @@ impl WideBvh {
                 }
                 self.nodes[c as usize].bounds()
             };
-            let node = &mut self.nodes[j];
-            for a in 0..3 {
-                node.min[a][lane] = b.min[a];
-                node.max[a][lane] = b.max[a];
-            }
+            self.nodes[j].set_box(lane, b);
             changed = true;
         }
         changed
@@ -484,10 +484,7 @@ fn fit_node(w: &Shared, j: usize, par_depth: usize) -> Aabb {
     let node = unsafe { &mut *w.nodes.add(j) };
     let mut all = Aabb::EMPTY;
     for (lane, b) in boxes[..n].iter().enumerate() {
-        for a in 0..3 {
-            node.min[a][lane] = b.min[a];
-            node.max[a][lane] = b.max[a];
-        }
+        node.set_box(lane, *b);
         all = all.union(*b);
     }
     all
