@@ -207,7 +207,8 @@ impl Accel for Bvh {
     fn intersect_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2` is only chosen when the CPU supports AVX2.
-        if self.isa == Isa::Avx2 && unsafe { traverse_packet::closest_avx2(&self.wide, q, first) } {
+        if self.isa == Isa::Avx2 {
+            unsafe { traverse_packet::closest_avx2(&self.wide, q, first) };
             return;
         }
         traverse_packet::count_fallback();
@@ -224,7 +225,8 @@ impl Accel for Bvh {
     fn occluded_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
-        if self.isa == Isa::Avx2 && unsafe { traverse_packet::any_avx2(&self.wide, q, first) } {
+        if self.isa == Isa::Avx2 {
+            unsafe { traverse_packet::any_avx2(&self.wide, q, first) };
             return;
         }
         traverse_packet::count_fallback();

@@ -15,8 +15,9 @@
 //! reference credits to Wald et al. 2007b, which beats the last-active-ray range on coherent
 //! tiles). The triangle test is the watertight one of `geometry::triangle`, with the same
 //! operations in the same order per ray as the single-ray kernels, so packets and single rays
-//! give bit-identical hits. It needs one axis permutation for all rays: packets whose rays
-//! disagree (incoherent ones, for which packets do not pay anyway) go ray by ray.
+//! give bit-identical hits. It needs one axis permutation for all rays, so each permutation in
+//! the packet is traced as a packet of its own, and one held by fewer than 8 rays goes ray by
+//! ray.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -30,7 +31,9 @@ pub struct PacketStats {
     pub frustum_exit: u64,
     /// Decided by testing the remaining rays (whether or not one hit).
     pub last_resort: u64,
-    /// Packets traced with this traversal, and packets that went ray by ray instead.
+    /// Traversals of packets (a packet holding rays of two axis permutations counts twice),
+    /// and packets of which some rays went ray by ray instead (an axis permutation held by
+    /// too few of them, or no AVX2).
     pub packets: u64,
     pub fallback_packets: u64,
     /// Of `packets`, those whose rays share one origin (the cheaper leaf test).
@@ -87,12 +90,16 @@ mod x86 {
     use std::arch::x86_64::*;
 
     use super::PacketStats;
-    use crate::accel::bvh::traverse_wide::{box_ray, Avx2, BoxTest, WIDEN};
+    use crate::accel::bvh::traverse_wide::{self, box_ray, Avx2, BoxTest, WIDEN};
     use crate::accel::bvh::wide::{is_leaf, leaf_range, TriBlock, WideBvh, EMPTY, WIDTH};
-    use crate::accel::{PacketQuery, PACKET_MAX};
+    use crate::accel::{ObjHit, PacketQuery, PACKET_MAX};
     use crate::geometry::intersect_triangle;
+    use crate::math::RayPre;
 
     const GROUPS: usize = PACKET_MAX / 8;
+    /// Fewer rays than this sharing an axis permutation go ray by ray: a traversal's
+    /// bookkeeping per packet would cost them more than it saves.
+    const MIN_PACKET: usize = 8;
     /// As the single-ray traversal: seven entries per wide level, at most 100 levels.
     const STACK: usize = 7 * 100 + 1;
 
@@ -118,9 +125,13 @@ mod x86 {
         /// for the whole packet (`Translated`).
         common: bool,
         k: [usize; 3],
+        /// The common origin in the permuted axes (when `common`).
+        corg: [f32; 3],
         /// Interval bounds of runs of groups, a sparse table: `ia[l][g]` bounds groups
         /// `g..g + 2^l`, so any range of groups is the union of two entries.
         ia: [[Ia; GROUPS]; LEVELS],
+        /// The groups in play: `g0..groups`.
+        g0: usize,
         groups: usize,
     }
 
@@ -162,133 +173,44 @@ mod x86 {
         lane: u32,
     }
 
-    /// Per-thread buffers of the traversal (about 36 KB): allocated once per thread, so a
-    /// packet costs no allocation and no clearing.
-    struct Scratch {
-        /// The packet's active rays, compacted and sorted (see [`prepare`]).
-        sq: PacketQuery,
-        rays: Rays,
-        /// `sq`'s ray `j` is ray `order[j]` of the caller's packet.
-        order: [u16; PACKET_MAX],
-    }
-
     thread_local! {
-        static SCRATCH: std::cell::RefCell<Option<Box<Scratch>>> =
+        /// The SoA copy of the rays (about 25 KB), one per thread: a packet costs no
+        /// allocation and no clearing.
+        static SCRATCH: std::cell::RefCell<Option<Box<Rays>>> =
             const { std::cell::RefCell::new(None) };
     }
 
-    /// Gathers the active rays of `first..q.len` into `s.sq` in Morton order of their
-    /// directions projected along the common dominant axis (the shear constants `s.x`, `s.y`)
-    /// and fills `s.rays`; false when the rays do not share one axis permutation. Sorted,
-    /// neighbouring rays hit neighbouring boxes, so the first..last range of rays that can
-    /// reach a node stays short (with rays in rows, even a small box spans whole rows).
+    /// Fills `r` from the active rays of `first..q.len` whose axis permutation is `k`; the
+    /// others are masked out. Groups of eight are `q`'s own lanes (`8 g..8 g + 8`), so the
+    /// traversal reads and writes `q` in place, and inactive rays stay in their lanes,
+    /// masked (`lanes`). No compaction and no sort: callers' packets are tiles or rays
+    /// already sorted (`RTA_TRACE_COHERENT`), and on 16x16 tiles a Morton sort saved 1.5%
+    /// of the traversal's instructions at seven times that cost. Returns the number of rays
+    /// taken, and whether some active ray has another permutation.
     #[inline(always)]
-    unsafe fn prepare(q: &PacketQuery, first: usize, s: &mut Scratch) -> bool {
-        let mut idx = [0u16; PACKET_MAX];
-        let mut n = 0;
-        let mut k = None;
-        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
-        for i in first..q.len {
-            if q.active(i) {
-                let r = &q.rays[i];
-                if *k.get_or_insert(r.k) != r.k {
-                    return false;
-                }
-                // Finite values: plain comparisons, not the NaN-aware `f32::min`.
-                let sh = [r.s.x, r.s.y];
-                for a in 0..2 {
-                    if sh[a] < lo[a] {
-                        lo[a] = sh[a];
-                    }
-                    if sh[a] > hi[a] {
-                        hi[a] = sh[a];
-                    }
-                }
-                idx[n] = i as u16;
-                n += 1;
-            }
-        }
-        s.sq.len = n;
-        let Some(k) = k else { return true };
-        // 8 bits per axis: a 256-ray packet needs no finer cells. Two counting-sort passes.
-        let scale = [0, 1].map(|a| {
-            let e = hi[a] - lo[a];
-            if e > 0.0 && e.is_finite() {
-                255.0 / e
-            } else {
-                0.0
-            }
-        });
-        let mut key = [0u16; PACKET_MAX];
-        for (kk, &i) in key.iter_mut().zip(&idx[..n]) {
-            let s = q.rays[i as usize].s;
-            let sh = [s.x, s.y];
-            let c = [0, 1].map(|a| (((sh[a] - lo[a]) * scale[a]) as u32).min(255));
-            *kk = (spread(c[0]) | (spread(c[1]) << 1)) as u16;
-        }
-        let mut tmp = [0u16; PACKET_MAX];
-        let mut tmp_key = [0u16; PACKET_MAX];
-        for pass in 0..2 {
-            let shift = 8 * pass;
-            let mut count = [0u16; 257];
-            for &kk in &key[..n] {
-                count[((kk >> shift) & 0xFF) as usize + 1] += 1;
-            }
-            for d in 0..256 {
-                count[d + 1] += count[d];
-            }
-            for j in 0..n {
-                let d = ((key[j] >> shift) & 0xFF) as usize;
-                let at = count[d] as usize;
-                count[d] += 1;
-                tmp[at] = idx[j];
-                tmp_key[at] = key[j];
-            }
-            idx[..n].copy_from_slice(&tmp[..n]);
-            key[..n].copy_from_slice(&tmp_key[..n]);
-        }
-        let k = k.map(|a| a as usize);
-        let o0 = q.rays[idx[0] as usize].org.to_array().map(f32::to_bits);
-        let common = idx[..n]
-            .iter()
-            .all(|&i| q.rays[i as usize].org.to_array().map(f32::to_bits) == o0);
-        let (sq, r) = (&mut s.sq, &mut s.rays);
-        r.k = k;
-        r.common = common;
-        r.groups = n.div_ceil(8);
+    unsafe fn prepare(q: &PacketQuery, first: usize, r: &mut Rays, k: [u8; 3]) -> (usize, bool) {
+        let (g0, groups) = (first / 8, q.len.div_ceil(8));
+        r.g0 = g0;
+        r.groups = groups;
         r.parallel = 0;
-        for g in 0..r.groups {
+        for g in g0..groups {
             r.lanes[g] = 0;
             r.par[g] = [0; 3];
         }
-        // Lanes past `n` repeat the last ray, so the interval bounds below can take whole
-        // groups; they stay inactive (`lanes`).
-        for j in n..8 * r.groups {
-            idx[j] = idx[n - 1];
-        }
-        for (j, &i) in idx[..8 * r.groups].iter().enumerate() {
-            let i = i as usize;
+        let (mut n, mut others) = (0, false);
+        let mut o0 = None;
+        for i in first..q.len {
             let ray = &q.rays[i];
-            let (g, l) = (j / 8, j % 8);
-            let (o, inv, sh) = (ray.org.to_array(), ray.inv_dir.to_array(), ray.s.to_array());
-            for (a, &ka) in k.iter().enumerate() {
-                r.org[g][a].0[l] = o[a];
-                r.korg[g][a].0[l] = o[ka];
-                r.inv[g][a].0[l] = inv[a];
-                r.shear[g][a].0[l] = sh[a];
+            if !q.active(i) {
+                continue;
             }
-            sq.tnear[j] = q.tnear[i];
-            sq.t[j] = q.t[i];
-        }
-        for (j, &i) in idx[..n].iter().enumerate() {
-            let i = i as usize;
-            s.order[j] = i as u16;
-            let ray = &q.rays[i];
-            sq.rays[j] = *ray;
-            sq.u[j] = q.u[i];
-            sq.v[j] = q.v[i];
-            sq.prim[j] = q.prim[i];
-            let (g, l) = (j / 8, j % 8);
+            if ray.k != k {
+                others = true;
+                continue;
+            }
+            o0.get_or_insert_with(|| ray.org.to_array().map(f32::to_bits));
+            n += 1;
+            let (g, l) = (i / 8, i % 8);
             r.lanes[g] |= 1 << l;
             if ray.parallel != 0 {
                 r.parallel |= ray.parallel;
@@ -299,58 +221,91 @@ mod x86 {
                 }
             }
         }
-        // Interval bounds per group, then of runs of 2, 4, .. groups.
-        for g in 0..r.groups {
+        let Some(o0) = o0 else {
+            return (0, others);
+        };
+        let k = k.map(|a| a as usize);
+        r.k = k;
+        // Gathers from the array of `RayPre`s, in units of f32: every lane below 256 holds
+        // initialised numbers (the pool's packets are zeroed once), stale ones masked.
+        const STRIDE: usize = std::mem::size_of::<RayPre>() / 4;
+        const _: () = assert!(std::mem::size_of::<RayPre>().is_multiple_of(4));
+        let base = q.rays.as_ptr() as *const f32;
+        let field = |off: usize, a: usize| (off / 4 + a) as i32;
+        let (f_org, f_inv, f_s) = (
+            std::mem::offset_of!(RayPre, org),
+            std::mem::offset_of!(RayPre, inv_dir),
+            std::mem::offset_of!(RayPre, s),
+        );
+        let lane_idx = _mm256_mullo_epi32(
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+            _mm256_set1_epi32(STRIDE as i32),
+        );
+        let o0v = o0.map(|b| _mm256_set1_epi32(b as i32));
+        let mut common = true;
+        let (inf, ninf) = (
+            _mm256_set1_ps(f32::INFINITY),
+            _mm256_set1_ps(f32::NEG_INFINITY),
+        );
+        for g in g0..groups {
+            let idx = _mm256_add_epi32(lane_idx, _mm256_set1_epi32((8 * g * STRIDE) as i32));
+            let gather = |off: usize, a: usize| {
+                _mm256_i32gather_ps::<4>(
+                    base,
+                    _mm256_add_epi32(idx, _mm256_set1_epi32(field(off, a))),
+                )
+            };
+            let live = bits(r.lanes[g] as u32);
             let mut b = Ia {
                 min: L8([f32::INFINITY; 8]),
                 max: L8([f32::NEG_INFINITY; 8]),
             };
-            let lanes = [
-                &r.org[g][0],
-                &r.org[g][1],
-                &r.org[g][2],
-                &r.inv[g][0],
-                &r.inv[g][1],
-                &r.inv[g][2],
-            ];
-            for (q, x) in lanes.iter().enumerate() {
-                for &v in &x.0 {
-                    // Finite values: plain comparisons.
-                    if v < b.min.0[q] {
-                        b.min.0[q] = v;
-                    }
-                    if v > b.max.0[q] {
-                        b.max.0[q] = v;
-                    }
-                }
+            for (a, o0a) in o0v.iter().enumerate() {
+                let (o, inv, sh) = (gather(f_org, a), gather(f_inv, a), gather(f_s, a));
+                _mm256_store_ps(r.org[g][a].0.as_mut_ptr(), o);
+                _mm256_store_ps(r.inv[g][a].0.as_mut_ptr(), inv);
+                _mm256_store_ps(r.shear[g][a].0.as_mut_ptr(), sh);
+                let same = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_castps_si256(o), *o0a));
+                common &= _mm256_movemask_ps(_mm256_andnot_ps(same, live)) == 0;
+                b.min.0[a] = hmin(_mm256_blendv_ps(inf, o, live));
+                b.max.0[a] = hmax(_mm256_blendv_ps(ninf, o, live));
+                b.min.0[3 + a] = hmin(_mm256_blendv_ps(inf, inv, live));
+                b.max.0[3 + a] = hmax(_mm256_blendv_ps(ninf, inv, live));
             }
-            for j in 8 * g..8 * g + 8 {
-                if sq.tnear[j] < b.min.0[6] {
-                    b.min.0[6] = sq.tnear[j];
-                }
-                if sq.t[j] > b.max.0[6] {
-                    b.max.0[6] = sq.t[j];
-                }
-            }
-            b.min.0[6] = b.min.0[6].max(-f32::MAX);
-            b.max.0[6] = b.max.0[6].min(f32::MAX);
+            let tn = _mm256_loadu_ps(q.tnear.as_ptr().add(8 * g));
+            let t = _mm256_loadu_ps(q.t.as_ptr().add(8 * g));
+            b.min.0[6] = hmin(_mm256_blendv_ps(inf, tn, live)).max(-f32::MAX);
+            b.max.0[6] = hmax(_mm256_blendv_ps(ninf, t, live)).min(f32::MAX);
             r.ia[0][g] = b;
+            for (a, &ka) in k.iter().enumerate() {
+                r.korg[g][a] = r.org[g][ka];
+            }
         }
+        r.common = common;
+        r.corg = k.map(|ka| f32::from_bits(o0[ka]));
+        // Interval bounds of runs of 2, 4, .. groups.
         for l in 1..LEVELS {
             let h = 1 << (l - 1);
-            for g in 0..(r.groups + 1).saturating_sub(2 * h) {
+            for g in g0..(groups + 1).saturating_sub(2 * h) {
                 r.ia[l][g] = Ia::union(&r.ia[l - 1][g], &r.ia[l - 1][g + h]);
             }
         }
-        true
+        (n, others)
     }
 
-    /// The bits of an 8-bit value spread to the even bits of 16.
-    fn spread(x: u32) -> u32 {
-        let mut x = x & 0xFF;
-        x = (x | (x << 4)) & 0x0F0F;
-        x = (x | (x << 2)) & 0x3333;
-        (x | (x << 1)) & 0x5555
+    /// Smallest and largest lane (no NaN among them).
+    #[inline(always)]
+    unsafe fn hmin(v: __m256) -> f32 {
+        let m = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+        let m = _mm_min_ps(m, _mm_movehl_ps(m, m));
+        _mm_cvtss_f32(_mm_min_ss(m, _mm_shuffle_ps::<1>(m, m)))
+    }
+
+    #[inline(always)]
+    unsafe fn hmax(v: __m256) -> f32 {
+        let m = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+        let m = _mm_max_ps(m, _mm_movehl_ps(m, m));
+        _mm_cvtss_f32(_mm_max_ss(m, _mm_shuffle_ps::<1>(m, m)))
     }
 
     #[inline(always)]
@@ -491,7 +446,7 @@ mod x86 {
     unsafe fn translate(r: &Rays, b: &TriBlock, tv: &mut Translated) {
         for (vi, t) in tv.iter_mut().enumerate() {
             for (a, &ka) in r.k.iter().enumerate() {
-                let o = _mm256_set1_ps(r.korg[0][a].0[0]);
+                let o = _mm256_set1_ps(r.corg[a]);
                 let v = _mm256_sub_ps(_mm256_load_ps(b.v[vi][ka].as_ptr()), o);
                 _mm256_store_ps(t[a].0.as_mut_ptr(), v);
             }
@@ -841,7 +796,7 @@ mod x86 {
                         }
                     }
                 }
-                if ANY && hit_any && (0..r.groups).all(|g| active(q, r, g) == 0) {
+                if ANY && hit_any && (r.g0..r.groups).all(|g| active(q, r, g) == 0) {
                     return;
                 }
                 continue;
@@ -916,52 +871,92 @@ mod x86 {
     }
 
     #[target_feature(enable = "avx2")]
-    unsafe fn run<const ANY: bool>(w: &WideBvh, q: &mut PacketQuery, first: usize) -> bool {
+    unsafe fn run<const ANY: bool>(w: &WideBvh, q: &mut PacketQuery, first: usize) {
         if w.root == EMPTY {
-            return true;
+            return;
         }
         let mut slot = SCRATCH.with(|c| c.borrow_mut().take());
-        let s = slot.get_or_insert_with(|| {
+        let r = slot.get_or_insert_with(|| {
             // SAFETY: all fields are numbers, for which zero bits are valid.
             unsafe { Box::new_zeroed().assume_init() }
         });
-        let ok = prepare(q, first, s);
-        if ok && s.sq.len > 0 {
-            let mut stats = PacketStats {
-                packets: 1,
-                common_origin: s.rays.common as u64,
-                ..Default::default()
-            };
-            let Scratch { sq, rays, order } = &mut **s;
-            match (rays.parallel != 0, rays.common) {
-                (true, true) => traverse::<ANY, true, true>(w, sq, rays, 0, &mut stats),
-                (true, false) => traverse::<ANY, true, false>(w, sq, rays, 0, &mut stats),
-                (false, true) => traverse::<ANY, false, true>(w, sq, rays, 0, &mut stats),
-                (false, false) => traverse::<ANY, false, false>(w, sq, rays, 0, &mut stats),
+        // Rays by axis permutation: the triangle test needs one for the whole packet, so
+        // each permutation with enough rays is traced as a packet of its own (a tile on the
+        // boundary between dominant axes takes two passes), and the others go ray by ray.
+        let mut stats = PacketStats::default();
+        let Some(mut i0) = (first..q.len).find(|&i| q.active(i)) else {
+            return;
+        };
+        let mut done = [[0u8; 3]; 6];
+        let mut nd = 0;
+        loop {
+            let k = q.rays[i0].k;
+            let (n, others) = prepare(q, first, r, k);
+            done[nd] = k;
+            nd += 1;
+            if n >= MIN_PACKET {
+                stats.packets += 1;
+                stats.common_origin += r.common as u64;
+                match (r.parallel != 0, r.common) {
+                    (true, true) => traverse::<ANY, true, true>(w, q, r, first, &mut stats),
+                    (true, false) => traverse::<ANY, true, false>(w, q, r, first, &mut stats),
+                    (false, true) => traverse::<ANY, false, true>(w, q, r, first, &mut stats),
+                    (false, false) => traverse::<ANY, false, false>(w, q, r, first, &mut stats),
+                }
+            } else {
+                stats.fallback_packets += 1;
+                for g in r.g0..r.groups {
+                    let mut m = r.lanes[g];
+                    while m != 0 {
+                        let i = 8 * g + m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        single::<ANY>(w, q, i);
+                    }
+                }
             }
-            for (j, &i) in order[..sq.len].iter().enumerate() {
-                q.record(i as usize, sq.t[j], sq.u[j], sq.v[j], sq.prim[j]);
+            if !others {
+                break;
             }
-            stats.flush();
+            // The next permutation not traced yet (rays traced above may have become
+            // inactive, which only shortens the search).
+            match (i0 + 1..q.len).find(|&i| q.active(i) && !done[..nd].contains(&q.rays[i].k)) {
+                Some(i) => i0 = i,
+                None => break,
+            }
         }
+        stats.flush();
         SCRATCH.with(|c| *c.borrow_mut() = slot);
-        ok
     }
 
-    /// Closest hits of rays `first..q.len`; false when the packet must go ray by ray.
+    /// Ray `i` alone, with the single-ray traversal.
+    #[inline(always)]
+    unsafe fn single<const ANY: bool>(w: &WideBvh, q: &mut PacketQuery, i: usize) {
+        let ray = &q.rays[i];
+        if ANY {
+            if traverse_wide::any_avx2(w, ray, q.tnear[i], q.t[i]) {
+                q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
+            }
+        } else {
+            let mut h = ObjHit::miss(q.t[i]);
+            if traverse_wide::closest_avx2(w, ray, q.tnear[i], &mut h) {
+                q.record(i, h.t, h.u, h.v, h.prim);
+            }
+        }
+    }
+
+    /// Closest hits of rays `first..q.len`.
     ///
     /// # Safety
     /// The CPU must support AVX2.
-    pub unsafe fn closest(w: &WideBvh, q: &mut PacketQuery, first: usize) -> bool {
+    pub unsafe fn closest(w: &WideBvh, q: &mut PacketQuery, first: usize) {
         run::<false>(w, q, first)
     }
 
-    /// Occlusion of rays `first..q.len` (occluded rays get `t = -inf`); false when the
-    /// packet must go ray by ray.
+    /// Occlusion of rays `first..q.len` (occluded rays get `t = -inf`).
     ///
     /// # Safety
     /// The CPU must support AVX2.
-    pub unsafe fn any(w: &WideBvh, q: &mut PacketQuery, first: usize) -> bool {
+    pub unsafe fn any(w: &WideBvh, q: &mut PacketQuery, first: usize) {
         run::<true>(w, q, first)
     }
 }
@@ -1100,6 +1095,24 @@ mod tests {
             rays: par,
             first: 0,
         });
+        // Three axis permutations in one packet, interleaved: two with enough rays to be
+        // traced as packets of their own, one with too few (ray by ray).
+        let mut s = 11u64;
+        let mixed_axes = (0..83)
+            .map(|i| {
+                let (a, b) = (5.0 * rng(&mut s) - 2.5, 5.0 * rng(&mut s) - 2.5);
+                match i % 10 {
+                    0..=4 => (Vec3::new(a, b, 9.0), Vec3::new(0.1 * b, 0.1 * a, -1.0)),
+                    5..=8 => (Vec3::new(9.0, a, b), Vec3::new(-1.0, 0.1 * a, 0.1 * b)),
+                    _ => (Vec3::new(a, 9.0, b), Vec3::new(0.1 * a, -1.0, 0.1 * b)),
+                }
+            })
+            .map(|(o, d)| (o, d, 0.0, f32::INFINITY))
+            .collect();
+        out.push(Case {
+            rays: mixed_axes,
+            first: 2,
+        });
         // Rays from inside the torus outwards, sharing the dominant axis.
         let mut s = 5u64;
         let inside = (0..200)
@@ -1143,7 +1156,7 @@ mod tests {
                 let mut q = load(case);
                 let before = load(case);
                 // SAFETY: AVX2 was detected.
-                assert!(unsafe { closest_avx2(&b.wide, &mut q, case.first) });
+                unsafe { closest_avx2(&b.wide, &mut q, case.first) };
                 let (mut hits, mut ties) = (0, 0);
                 for i in 0..q.len {
                     let (t, prim) = (q.t[i].to_bits(), q.prim[i]);
@@ -1189,8 +1202,10 @@ mod tests {
             s.early_hit > 0 && s.last_resort > 0 && s.packets > 0,
             "{s:?}"
         );
-        // Both leaf paths ran: the cases hold packets with one origin and jittered ones.
+        // Both leaf paths ran: the cases hold packets with one origin and jittered ones;
+        // and the packet of three axis permutations had some rays traced ray by ray.
         assert!(s.common_origin > 0 && s.common_origin < s.packets, "{s:?}");
+        assert!(s.fallback_packets > 0, "{s:?}");
     }
 
     #[test]
@@ -1205,7 +1220,7 @@ mod tests {
             let mut q = load(&case);
             let before = load(&case);
             // SAFETY: AVX2 was detected.
-            assert!(unsafe { any_avx2(&b.wide, &mut q, case.first) });
+            unsafe { any_avx2(&b.wide, &mut q, case.first) };
             for i in case.first..q.len {
                 if !before.active(i) {
                     continue;
@@ -1223,34 +1238,5 @@ mod tests {
             }
         }
         assert!(occluded > 100 && free > 100, "{occluded} {free}");
-    }
-
-    #[test]
-    fn packets_with_mixed_axes_go_ray_by_ray() {
-        if Isa::detect() != Isa::Avx2 {
-            return;
-        }
-        let mesh = scene();
-        let b = bvh(&mesh, BuildKind::BinnedSah);
-        let case = Case {
-            rays: vec![
-                (
-                    Vec3::new(0.0, 0.0, 9.0),
-                    Vec3::new(0.0, 0.0, -1.0),
-                    0.0,
-                    f32::INFINITY,
-                ),
-                (
-                    Vec3::new(9.0, 0.0, 0.0),
-                    Vec3::new(-1.0, 0.0, 0.0),
-                    0.0,
-                    f32::INFINITY,
-                ),
-            ],
-            first: 0,
-        };
-        let mut q = load(&case);
-        // SAFETY: AVX2 was detected.
-        assert!(!unsafe { closest_avx2(&b.wide, &mut q, 0) });
     }
 }

@@ -170,7 +170,7 @@ impl BoxTest for Scalar {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub(crate) use x86::Avx2;
+pub(crate) use x86::{any_avx2, closest_avx2, Avx2};
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {

@@ -1,0 +1,125 @@
+//! Traces one mesh's primary (or shadow) rays repeatedly on one thread and prints the rate,
+//! for profiling the traversal kernels (e.g. under `valgrind --tool=callgrind`, where the
+//! instruction counts per ray repeat exactly).
+//! `cargo run --release --example trace_profile -- MESH [single|shadow|packet|shadow-packet] [SIZE] [PACKET] [REPS]`
+//! The camera is the one of `bench/embree_vs_rtanim.c`; packets are square tiles of PACKET rays.
+
+use std::time::Instant;
+
+use rtanim::math::Vec3;
+use rtanim::{AccelKind, Hit, Motion, Ray, Scene};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let path = args
+        .get(1)
+        .expect("usage: trace_profile MESH [MODE] [SIZE] [PACKET] [REPS]");
+    let mode = args.get(2).map(String::as_str).unwrap_or("single");
+    let w: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(512);
+    let packet: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(256);
+    let reps: usize = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(1);
+    let data = rtanim::io::load_mesh(path).expect("mesh");
+    let mut scene = Scene::new(1).expect("scene");
+    let id = scene
+        .begin_object(AccelKind::Bvh, Motion::Static)
+        .expect("object");
+    scene
+        .push_triangles(&data.vertices, &data.triangles)
+        .expect("triangles");
+    scene.end_object().expect("end_object");
+    scene.instantiate(id).expect("instance");
+    let frame = scene.end_frame().expect("frame");
+
+    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for v in &data.vertices {
+        lo = lo.min(Vec3::from(*v));
+        hi = hi.max(Vec3::from(*v));
+    }
+    let center = (lo + hi) * 0.5;
+    let radius = 0.5 * (hi - lo).length();
+    let fwd = Vec3::new(-0.3, -0.8, -1.0).normalize();
+    let half = 20f32.to_radians();
+    let eye = center - fwd * (radius / half.sin() * 0.72);
+    let right = fwd.cross(Vec3::Y).normalize();
+    let up = right.cross(fwd);
+    let th = half.tan();
+    // Square tiles of `packet` rays, row by row inside a tile.
+    let side = (packet as f64).sqrt() as usize;
+    let mut rays = Vec::with_capacity(w * w);
+    for ty in (0..w).step_by(side) {
+        for tx in (0..w).step_by(side) {
+            for y in ty..(ty + side).min(w) {
+                for x in tx..(tx + side).min(w) {
+                    let sx = (2.0 * (x as f32 + 0.5) / w as f32 - 1.0) * th;
+                    let sy = (1.0 - 2.0 * (y as f32 + 0.5) / w as f32) * th;
+                    let d = (fwd + right * sx + up * sy).normalize();
+                    rays.push(Ray::new(eye, d));
+                }
+            }
+        }
+    }
+    if mode.starts_with("shadow") {
+        // Shadow rays from the primary hits towards a light above the mesh.
+        let light = center + Vec3::new(0.3, 3.0, 0.5) * radius;
+        rays = rays
+            .iter()
+            .filter_map(|r| {
+                let h = frame.intersect(r);
+                h.is_hit().then(|| {
+                    let p = r.org + r.dir * h.t;
+                    let to = light - p;
+                    let mut s = Ray::new(p, to.normalize());
+                    s.tnear = 1e-4 * radius;
+                    s.tfar = to.length();
+                    s
+                })
+            })
+            .collect();
+    }
+    let mut hits = vec![Hit::MISS; packet];
+    let mut occ = vec![false; packet];
+    let mut times = Vec::new();
+    let mut count = 0usize;
+    for _ in 0..reps {
+        count = 0;
+        let t0 = Instant::now();
+        match mode {
+            "single" => {
+                for r in &rays {
+                    count += frame.intersect(r).is_hit() as usize;
+                }
+            }
+            "shadow" => {
+                for r in &rays {
+                    count += frame.occluded(r) as usize;
+                }
+            }
+            "packet" => {
+                for p in rays.chunks(packet) {
+                    frame
+                        .intersect_packet(p, &mut hits[..p.len()])
+                        .expect("packet");
+                    count += hits[..p.len()].iter().filter(|h| h.is_hit()).count();
+                }
+            }
+            "shadow-packet" => {
+                for p in rays.chunks(packet) {
+                    frame
+                        .occluded_packet(p, &mut occ[..p.len()])
+                        .expect("packet");
+                    count += occ[..p.len()].iter().filter(|&&o| o).count();
+                }
+            }
+            m => panic!("unknown mode {m}"),
+        }
+        times.push(t0.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    let t = times[times.len() / 2];
+    println!(
+        "{mode}: {} rays, {count} hits, median {:.2} ms, {:.2} Mrays/s",
+        rays.len(),
+        t * 1e3,
+        rays.len() as f64 / t / 1e6
+    );
+}
