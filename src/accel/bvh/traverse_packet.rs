@@ -526,6 +526,12 @@ mod x86 {
             slow |= edge_zero;
             let neg = cmp3!(_CMP_LT_OQ);
             let pos = cmp3!(_CMP_GT_OQ);
+            // Most triangles of a leaf lie outside a coherent group's footprint: skip the
+            // division and the distance for them (`ok` below would be empty).
+            let inside = _mm256_andnot_ps(_mm256_and_ps(neg, pos), live);
+            if _mm256_movemask_ps(inside) as u32 & !edge_zero == 0 {
+                continue;
+            }
             let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
             let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
             let det_ok = _mm256_and_ps(

@@ -406,6 +406,16 @@ mod x86 {
         }
         let neg = cmp3!(_CMP_LT_OQ);
         let pos = cmp3!(_CMP_GT_OQ);
+        let mut l = Lanes {
+            mask: 0,
+            t: [0.0; WIDTH],
+            u: [0.0; WIDTH],
+            v: [0.0; WIDTH],
+        };
+        // Usually no triangle of the block holds the ray: skip the division and distances.
+        if _mm256_movemask_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), live)) == 0 {
+            return Some(l);
+        }
         let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
         let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
         let det_ok = _mm256_and_ps(
@@ -431,12 +441,7 @@ mod x86 {
             _mm256_and_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), det_ok), in_range),
             live,
         );
-        let mut l = Lanes {
-            mask: _mm256_movemask_ps(ok) as u32,
-            t: [0.0; WIDTH],
-            u: [0.0; WIDTH],
-            v: [0.0; WIDTH],
-        };
+        l.mask = _mm256_movemask_ps(ok) as u32;
         _mm256_storeu_ps(l.t.as_mut_ptr(), t);
         _mm256_storeu_ps(l.u.as_mut_ptr(), _mm256_mul_ps(v, inv));
         _mm256_storeu_ps(l.v.as_mut_ptr(), _mm256_mul_ps(w, inv));
