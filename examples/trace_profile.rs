@@ -1,13 +1,15 @@
 //! Traces one mesh's primary (or shadow) rays repeatedly on one thread and prints the rate,
 //! for profiling the traversal kernels (e.g. under `valgrind --tool=callgrind`, where the
 //! instruction counts per ray repeat exactly).
-//! `cargo run --release --example trace_profile -- MESH [single|shadow|packet|shadow-packet] [SIZE] [PACKET] [REPS]`
+//! `cargo run --release --example trace_profile -- MESH [MODE] [SIZE] [PACKET] [REPS]`, MODE one
+//! of `single`, `shadow`, `packet`, `shadow-packet` (arrays of rays), `packet-soa`,
+//! `shadow-packet-soa` (`PacketRays`, the C API's layout).
 //! The camera is the one of `bench/embree_vs_rtanim.c`; packets are square tiles of PACKET rays.
 
 use std::time::Instant;
 
 use rtanim::math::Vec3;
-use rtanim::{AccelKind, Hit, Motion, Ray, Scene};
+use rtanim::{AccelKind, Hit, Motion, PacketHits, PacketRays, Ray, Scene};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -78,6 +80,21 @@ fn main() {
     }
     let mut hits = vec![Hit::MISS; packet];
     let mut occ = vec![false; packet];
+    let mut soa: Vec<Box<PacketRays>> = rays
+        .chunks(packet)
+        .map(|c| {
+            let mut p = PacketRays::new();
+            p.count = c.len();
+            for (i, r) in c.iter().enumerate() {
+                p.set(i, r);
+            }
+            p
+        })
+        .collect();
+    if !mode.ends_with("soa") {
+        soa.clear();
+    }
+    let mut soa_hits = PacketHits::new();
     let mut times = Vec::new();
     let mut count = 0usize;
     for _ in 0..reps {
@@ -108,6 +125,20 @@ fn main() {
                         .occluded_packet(p, &mut occ[..p.len()])
                         .expect("packet");
                     count += occ[..p.len()].iter().filter(|&&o| o).count();
+                }
+            }
+            "packet-soa" => {
+                for p in &soa {
+                    frame
+                        .intersect_packet_soa(p, &mut soa_hits)
+                        .expect("packet");
+                    count += (0..p.count).filter(|&i| soa_hits.get(i).is_hit()).count();
+                }
+            }
+            "shadow-packet-soa" => {
+                for p in &soa {
+                    frame.occluded_packet_soa(p, &mut occ).expect("packet");
+                    count += occ[..p.count].iter().filter(|&&o| o).count();
                 }
             }
             m => panic!("unknown mode {m}"),

@@ -19,4 +19,7 @@ pub use accel::PACKET_MAX;
 pub use error::{Error, Result, Status};
 pub use math::Ray;
 pub use scene::{Frame, FrameSource, MatrixStack, Scene};
-pub use types::{AccelKind, BuildKind, Hit, InstanceId, Motion, ObjectId, UpdateKind, INVALID_ID};
+pub use types::{
+    AccelKind, BuildKind, Hit, InstanceId, Motion, ObjectId, PacketHits, PacketRays, UpdateKind,
+    INVALID_ID,
+};

@@ -94,3 +94,88 @@ impl Hit {
         self.instance_id != INVALID_ID
     }
 }
+
+/// Up to `PACKET_MAX` rays as structure of arrays, the layout of the C API's `RtaPacket`:
+/// ray `i` is `org[0..3][i]`, `dir[0..3][i]`, `tnear[i]`, `tfar[i]`, for `i < count`. The
+/// packet form that needs no conversion on the way in
+/// ([`crate::Frame::intersect_packet_soa`]).
+#[derive(Clone, Copy)]
+#[repr(C, align(32))]
+pub struct PacketRays {
+    pub org: [[f32; crate::PACKET_MAX]; 3],
+    pub dir: [[f32; crate::PACKET_MAX]; 3],
+    pub tnear: [f32; crate::PACKET_MAX],
+    pub tfar: [f32; crate::PACKET_MAX],
+    pub count: usize,
+}
+
+/// Results for a [`PacketRays`], structure of arrays, as `RtaPacketHit`: entry `i` holds what
+/// a [`Hit`] would (`normal[0..3][i]`); entries from `count` on are left as they were.
+#[derive(Clone, Copy)]
+#[repr(C, align(32))]
+pub struct PacketHits {
+    pub t: [f32; crate::PACKET_MAX],
+    pub u: [f32; crate::PACKET_MAX],
+    pub v: [f32; crate::PACKET_MAX],
+    pub normal: [[f32; crate::PACKET_MAX]; 3],
+    pub prim_id: [u32; crate::PACKET_MAX],
+    pub object_id: [u32; crate::PACKET_MAX],
+    pub instance_id: [u32; crate::PACKET_MAX],
+}
+
+impl PacketRays {
+    /// An empty packet (`count = 0`), boxed: the value is 8 KB.
+    pub fn new() -> Box<Self> {
+        // SAFETY: numbers only, for which all-zero bits are valid.
+        unsafe { Box::<Self>::new_zeroed().assume_init() }
+    }
+
+    /// Sets ray `i`.
+    pub fn set(&mut self, i: usize, r: &crate::Ray) {
+        for a in 0..3 {
+            self.org[a][i] = r.org[a];
+            self.dir[a][i] = r.dir[a];
+        }
+        self.tnear[i] = r.tnear;
+        self.tfar[i] = r.tfar;
+    }
+}
+
+impl PacketHits {
+    /// Results for a packet, boxed (9 KB), all misses.
+    pub fn new() -> Box<Self> {
+        // SAFETY: numbers only, for which all-zero bits are valid.
+        let mut h: Box<Self> = unsafe { Box::new_zeroed().assume_init() };
+        h.t = [f32::INFINITY; crate::PACKET_MAX];
+        h.prim_id = [INVALID_ID; crate::PACKET_MAX];
+        h.object_id = [INVALID_ID; crate::PACKET_MAX];
+        h.instance_id = [INVALID_ID; crate::PACKET_MAX];
+        h
+    }
+
+    /// Result `i` as a [`Hit`].
+    pub fn get(&self, i: usize) -> Hit {
+        Hit {
+            t: self.t[i],
+            u: self.u[i],
+            v: self.v[i],
+            normal: Vec3::new(self.normal[0][i], self.normal[1][i], self.normal[2][i]),
+            prim_id: self.prim_id[i],
+            object_id: self.object_id[i],
+            instance_id: self.instance_id[i],
+        }
+    }
+
+    /// Sets result `i`.
+    pub fn set(&mut self, i: usize, h: &Hit) {
+        self.t[i] = h.t;
+        self.u[i] = h.u;
+        self.v[i] = h.v;
+        for a in 0..3 {
+            self.normal[a][i] = h.normal[a];
+        }
+        self.prim_id[i] = h.prim_id;
+        self.object_id[i] = h.object_id;
+        self.instance_id[i] = h.instance_id;
+    }
+}

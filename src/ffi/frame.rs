@@ -1,6 +1,7 @@
 //! Committing frames and tracing. Tracing calls never take the scene lock: they load the last
 //! committed frame once and trace all their rays against it.
 
+use std::cell::RefCell;
 use std::ptr::{addr_of, addr_of_mut};
 
 use super::context::RtaContext;
@@ -12,7 +13,7 @@ use super::types::{
     RTA_TRACE_COHERENT,
 };
 use crate::error::{Error, Result};
-use crate::{Hit, Ray};
+use crate::{Hit, PacketHits, PacketRays, Ray};
 
 /// Commits the edits made since the last frame: applies vertex updates, builds the top level
 /// and makes the new frame the one tracing calls see. Frames being traced stay valid.
@@ -155,11 +156,31 @@ fn in_chunks<C, T: Clone>(
     Ok(())
 }
 
-/// Reads and validates a packet into rays, without requiring any alignment.
+thread_local! {
+    /// Each thread's packet and results in the safe API's form (17 KB, zeroed once): a
+    /// packet call copies the caller's arrays in and out without touching the rest.
+    static PACKETS: RefCell<Option<Box<(PacketRays, PacketHits)>>> =
+        const { RefCell::new(None) };
+}
+
+/// Runs `f` on this thread's packet buffers.
+fn with_packets<R>(f: impl FnOnce(&mut PacketRays, &mut PacketHits) -> R) -> R {
+    let mut slot = PACKETS.with(|c| c.borrow_mut().take());
+    let b = slot.get_or_insert_with(|| {
+        // SAFETY: numbers only, for which all-zero bits are valid.
+        unsafe { Box::new_zeroed().assume_init() }
+    });
+    let r = f(&mut b.0, &mut b.1);
+    PACKETS.with(|c| *c.borrow_mut() = slot);
+    r
+}
+
+/// Reads and validates a packet into `rays`, without requiring any alignment: each array's
+/// first `count` entries are copied as bytes.
 ///
 /// # Safety
 /// `p` is NULL or points to a readable `RtaPacket`.
-unsafe fn read_packet(p: *const RtaPacket, rays: &mut [Ray; RTA_PACKET_MAX]) -> Result<usize> {
+unsafe fn read_packet(p: *const RtaPacket, rays: &mut PacketRays) -> Result<()> {
     non_null(p, "packet")?;
     // SAFETY: readable per the contract; every read is unaligned.
     let (count, flags) = unsafe {
@@ -175,27 +196,24 @@ unsafe fn read_packet(p: *const RtaPacket, rays: &mut [Ray; RTA_PACKET_MAX]) -> 
             "packet count {count} is not in 1..={RTA_PACKET_MAX}"
         )));
     }
-    let lane = |a: *const [f32; RTA_PACKET_MAX], i: usize| unsafe {
-        (a as *const f32).add(i).read_unaligned()
-    };
-    for (i, r) in rays.iter_mut().enumerate().take(n) {
-        // SAFETY: i < RTA_PACKET_MAX, inside each array.
+    rays.count = n;
+    let copy = |from: *const [f32; RTA_PACKET_MAX], to: &mut [f32; RTA_PACKET_MAX]| {
+        // SAFETY: `from` is inside the readable packet, n <= RTA_PACKET_MAX, and `to` is ours.
         unsafe {
-            r.org = glam::Vec3::new(
-                lane(addr_of!((*p).org_x), i),
-                lane(addr_of!((*p).org_y), i),
-                lane(addr_of!((*p).org_z), i),
-            );
-            r.dir = glam::Vec3::new(
-                lane(addr_of!((*p).dir_x), i),
-                lane(addr_of!((*p).dir_y), i),
-                lane(addr_of!((*p).dir_z), i),
-            );
-            r.tnear = lane(addr_of!((*p).tnear), i);
-            r.tfar = lane(addr_of!((*p).tfar), i);
+            std::ptr::copy_nonoverlapping(from as *const u8, to.as_mut_ptr() as *mut u8, 4 * n)
         }
+    };
+    unsafe {
+        copy(addr_of!((*p).org_x), &mut rays.org[0]);
+        copy(addr_of!((*p).org_y), &mut rays.org[1]);
+        copy(addr_of!((*p).org_z), &mut rays.org[2]);
+        copy(addr_of!((*p).dir_x), &mut rays.dir[0]);
+        copy(addr_of!((*p).dir_y), &mut rays.dir[1]);
+        copy(addr_of!((*p).dir_z), &mut rays.dir[2]);
+        copy(addr_of!((*p).tnear), &mut rays.tnear);
+        copy(addr_of!((*p).tfar), &mut rays.tfar);
     }
-    Ok(n)
+    Ok(())
 }
 
 /// Closest hits of a packet of rays traced together; writes entries `0..count` of `out`.
@@ -209,33 +227,36 @@ pub unsafe extern "C" fn rta_trace_packet(
     out: *mut RtaPacketHit,
 ) -> RtaStatus {
     with_context(ctx, |c| {
-        let mut rays = [Ray::new(glam::Vec3::ZERO, glam::Vec3::X); RTA_PACKET_MAX];
-        let n = unsafe { read_packet(packet, &mut rays)? };
-        non_null(out, "out")?;
-        let mut hits = [Hit::MISS; RTA_PACKET_MAX];
-        c.frames
-            .with(|f| f.intersect_packet(&rays[..n], &mut hits[..n]))?;
-        for (i, h) in hits[..n].iter().enumerate() {
-            // SAFETY: `out` is writable per the contract and i < RTA_PACKET_MAX.
-            unsafe {
-                let put_f = |a: *mut [f32; RTA_PACKET_MAX], v: f32| {
-                    (a as *mut f32).add(i).write_unaligned(v)
-                };
-                let put_u = |a: *mut [u32; RTA_PACKET_MAX], v: u32| {
-                    (a as *mut u32).add(i).write_unaligned(v)
-                };
-                put_f(addr_of_mut!((*out).t), h.t);
-                put_f(addr_of_mut!((*out).u), h.u);
-                put_f(addr_of_mut!((*out).v), h.v);
-                put_f(addr_of_mut!((*out).ng_x), h.normal.x);
-                put_f(addr_of_mut!((*out).ng_y), h.normal.y);
-                put_f(addr_of_mut!((*out).ng_z), h.normal.z);
-                put_u(addr_of_mut!((*out).prim_id), h.prim_id);
-                put_u(addr_of_mut!((*out).object_id), h.object_id);
-                put_u(addr_of_mut!((*out).instance_id), h.instance_id);
+        with_packets(|rays, hits| {
+            unsafe { read_packet(packet, rays)? };
+            non_null(out, "out")?;
+            c.frames.with(|f| f.intersect_packet_soa(rays, hits))?;
+            let n = rays.count;
+            fn put<T>(from: &[T; RTA_PACKET_MAX], to: *mut [T; RTA_PACKET_MAX], n: usize) {
+                // SAFETY: `to` is inside the writable `out` (any alignment: bytes are
+                // copied), n <= RTA_PACKET_MAX.
+                unsafe {
+                    std::ptr::copy_nonoverlapping(
+                        from.as_ptr() as *const u8,
+                        to as *mut u8,
+                        std::mem::size_of::<T>() * n,
+                    )
+                }
             }
-        }
-        Ok(())
+            // SAFETY (the field addresses): `out` is non-null and writable per the contract.
+            unsafe {
+                put(&hits.t, addr_of_mut!((*out).t), n);
+                put(&hits.u, addr_of_mut!((*out).u), n);
+                put(&hits.v, addr_of_mut!((*out).v), n);
+                put(&hits.normal[0], addr_of_mut!((*out).ng_x), n);
+                put(&hits.normal[1], addr_of_mut!((*out).ng_y), n);
+                put(&hits.normal[2], addr_of_mut!((*out).ng_z), n);
+                put(&hits.prim_id, addr_of_mut!((*out).prim_id), n);
+                put(&hits.object_id, addr_of_mut!((*out).object_id), n);
+                put(&hits.instance_id, addr_of_mut!((*out).instance_id), n);
+            }
+            Ok(())
+        })
     })
 }
 
@@ -250,15 +271,17 @@ pub unsafe extern "C" fn rta_occluded_packet(
     occluded: *mut u8,
 ) -> RtaStatus {
     with_context(ctx, |c| {
-        let mut rays = [Ray::new(glam::Vec3::ZERO, glam::Vec3::X); RTA_PACKET_MAX];
-        let n = unsafe { read_packet(packet, &mut rays)? };
-        let out = unsafe { c_slice_mut(occluded, n, "occluded")? };
-        let mut occ = [false; RTA_PACKET_MAX];
-        c.frames
-            .with(|f| f.occluded_packet(&rays[..n], &mut occ[..n]))?;
-        for (o, &b) in out.iter_mut().zip(&occ[..n]) {
-            *o = b as u8;
-        }
-        Ok(())
+        with_packets(|rays, _| {
+            unsafe { read_packet(packet, rays)? };
+            let n = rays.count;
+            let out = unsafe { c_slice_mut(occluded, n, "occluded")? };
+            let mut occ = [false; RTA_PACKET_MAX];
+            c.frames
+                .with(|f| f.occluded_packet_soa(rays, &mut occ[..n]))?;
+            for (o, &b) in out.iter_mut().zip(&occ[..n]) {
+                *o = b as u8;
+            }
+            Ok(())
+        })
     })
 }

@@ -8,3 +8,4 @@ pub use aabb::Aabb;
 pub use affine::{affine_from_rows, affine_to_rows, validate_affine, AffineError};
 pub use glam::{Affine3A, Mat3, Vec3, Vec3A};
 pub use ray::{Ray, RayPre};
+pub(crate) use ray::{PERM, TINY};

@@ -3,6 +3,7 @@ use glam::{Affine3A, Vec3, Vec3A};
 /// A ray with its valid interval: hits are reported only for `tnear < t < tfar`, with `t` in
 /// units of `dir` as given (directions need not be normalized).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)] // eight floats, loaded as one vector by `PacketQuery::load`
 pub struct Ray {
     pub org: Vec3,
     pub dir: Vec3,
@@ -62,9 +63,19 @@ pub struct RayPre {
     pub parallel: u8,
 }
 
+/// The axis permutations `[kx, ky, kz]` of `RayPre::k`, by `2 kz + (dir[kz] < 0)`.
+pub const PERM: [[u8; 3]; 6] = [
+    [1, 2, 0],
+    [2, 1, 0],
+    [2, 0, 1],
+    [0, 2, 1],
+    [0, 1, 2],
+    [1, 0, 2],
+];
+
 /// Direction components below this (zero or subnormal, whose reciprocal would overflow) are
 /// treated as zero by the box tests.
-const TINY: f32 = f32::MIN_POSITIVE;
+pub(crate) const TINY: f32 = f32::MIN_POSITIVE;
 
 /// Reciprocal used for slab tests. A zero component becomes a huge finite value of the same
 /// sign, so no NaN arises; box tests decide such axes by containment (`RayPre::parallel`).
@@ -86,15 +97,6 @@ impl RayPre {
     /// a few instructions per ray.
     #[inline]
     pub fn new(org: Vec3, dir: Vec3) -> Self {
-        /// `[kx, ky, kz]` by `2 kz + (dir[kz] < 0)`.
-        const PERM: [[u8; 3]; 6] = [
-            [1, 2, 0],
-            [2, 1, 0],
-            [2, 0, 1],
-            [0, 2, 1],
-            [0, 1, 2],
-            [1, 0, 2],
-        ];
         let d = Vec3A::from(dir);
         let a = d.abs();
         let kz = if a.x >= a.y && a.x >= a.z {

@@ -12,7 +12,7 @@ use crate::accel::bvh::{traverse, Built, Bvh};
 use crate::accel::{ObjHit, PacketQuery, PooledPacket, NO_PRIM, PACKET_MAX, SAH_INSTANCES};
 use crate::error::{try_vec, Error, Result};
 use crate::math::{Aabb, Ray, RayPre};
-use crate::types::{Hit, InstanceId, ObjectId};
+use crate::types::{Hit, InstanceId, ObjectId, PacketHits, PacketRays};
 
 /// One instance as the frame sees it.
 pub(crate) struct FrameInstance {
@@ -273,27 +273,45 @@ impl Frame {
         coherent(rays, out, false, |r, o| self.occluded_packet(r, o))
     }
 
-    /// Loads rays into a world-space packet; untraceable rays start inactive.
-    fn load_packet(rays: &[Ray]) -> Result<PooledPacket> {
-        if rays.is_empty() || rays.len() > PACKET_MAX {
+    /// A world-space packet for `n` rays, or the error for a count out of `1..=PACKET_MAX`.
+    fn packet_for(n: usize) -> Result<PooledPacket> {
+        if n == 0 || n > PACKET_MAX {
             return Err(Error::invalid_argument(format!(
-                "packet holds {} rays; it must hold 1..={PACKET_MAX}",
-                rays.len()
+                "packet holds {n} rays; it must hold 1..={PACKET_MAX}"
             )));
         }
-        let mut q = PooledPacket::take();
-        q.len = rays.len();
-        for (i, r) in rays.iter().enumerate() {
-            if r.is_traceable() {
-                q.rays[i] = RayPre::new(r.org, r.dir);
-                q.tnear[i] = r.tnear;
-                q.t[i] = r.tfar;
-            } else {
-                q.tnear[i] = 0.0;
-                q.t[i] = f32::NEG_INFINITY;
-            }
+        Ok(PooledPacket::take())
+    }
+
+    /// Closest hits of a loaded packet, handed to `out` ray by ray.
+    fn closest_hits(&self, q: &mut PacketQuery, mut out: impl FnMut(usize, Hit)) {
+        let mut inst_of = [u32::MAX; PACKET_MAX];
+        self.packet_through_instances(q, false, &mut inst_of);
+        for (i, &inst) in inst_of[..q.len].iter().enumerate() {
+            out(
+                i,
+                if inst == u32::MAX {
+                    Hit::MISS
+                } else {
+                    let oh = ObjHit {
+                        t: q.t[i],
+                        u: q.u[i],
+                        v: q.v[i],
+                        prim: q.prim[i],
+                    };
+                    self.make_hit(inst as usize, &oh)
+                },
+            );
         }
-        Ok(q)
+    }
+
+    /// Occlusion of a loaded packet, handed to `out` ray by ray.
+    fn occlusion(&self, q: &mut PacketQuery, mut out: impl FnMut(usize, bool)) {
+        let mut inst_of = [u32::MAX; PACKET_MAX];
+        self.packet_through_instances(q, true, &mut inst_of);
+        for (i, &inst) in inst_of[..q.len].iter().enumerate() {
+            out(i, inst != u32::MAX);
+        }
     }
 
     /// Traces a packet through the top level; at each instance the packet's active rays are
@@ -334,16 +352,19 @@ impl Frame {
             oq.len = q.len;
             for i in rfirst..q.len {
                 if q.active(i) {
-                    let r = &q.rays[i];
-                    oq.rays[i] = if fi.identity {
-                        *r
+                    let (o, d) = q.org_dir(i);
+                    let (o, d) = if fi.identity {
+                        (o, d)
                     } else {
-                        let (o, d) = (
-                            fi.to_object.transform_point3(r.org),
-                            fi.to_object.transform_vector3(r.dir),
-                        );
-                        RayPre::new(o, d)
+                        (
+                            fi.to_object.transform_point3(o),
+                            fi.to_object.transform_vector3(d),
+                        )
                     };
+                    for a in 0..3 {
+                        oq.org[a][i] = o[a];
+                        oq.dir[a][i] = d[a];
+                    }
                     oq.tnear[i] = q.tnear[i];
                     // As in `intersect`: ties go to the lowest instance.
                     oq.t[i] = if inst_of[i] != u32::MAX && ii < inst_of[i] {
@@ -357,6 +378,7 @@ impl Frame {
                 }
                 oq.prim[i] = NO_PRIM;
             }
+            oq.precompute(rfirst);
             trace(fi, &mut oq, rfirst);
             for i in rfirst..q.len {
                 if oq.prim[i] != NO_PRIM {
@@ -379,34 +401,43 @@ impl Frame {
     /// Closest hits of up to `PACKET_MAX` rays traced together as a packet.
     pub fn intersect_packet(&self, rays: &[Ray], hits: &mut [Hit]) -> Result<()> {
         check_lengths(rays.len(), hits.len())?;
-        let mut q = Self::load_packet(rays)?;
-        let mut inst_of = [u32::MAX; PACKET_MAX];
-        self.packet_through_instances(&mut q, false, &mut inst_of);
-        for (i, h) in hits.iter_mut().enumerate() {
-            *h = if inst_of[i] == u32::MAX {
-                Hit::MISS
-            } else {
-                let oh = ObjHit {
-                    t: q.t[i],
-                    u: q.u[i],
-                    v: q.v[i],
-                    prim: q.prim[i],
-                };
-                self.make_hit(inst_of[i] as usize, &oh)
-            };
-        }
+        let mut q = Self::packet_for(rays.len())?;
+        q.load(rays);
+        self.closest_hits(&mut q, |i, h| hits[i] = h);
         Ok(())
     }
 
     /// Occlusion of up to `PACKET_MAX` rays traced together as a packet.
     pub fn occluded_packet(&self, rays: &[Ray], out: &mut [bool]) -> Result<()> {
         check_lengths(rays.len(), out.len())?;
-        let mut q = Self::load_packet(rays)?;
-        let mut inst_of = [u32::MAX; PACKET_MAX];
-        self.packet_through_instances(&mut q, true, &mut inst_of);
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = inst_of[i] != u32::MAX;
+        let mut q = Self::packet_for(rays.len())?;
+        q.load(rays);
+        self.occlusion(&mut q, |i, o| out[i] = o);
+        Ok(())
+    }
+
+    /// [`Frame::intersect_packet`] on a packet in structure-of-arrays form, the form the
+    /// traversal works in: results `0..rays.count` are written.
+    pub fn intersect_packet_soa(&self, rays: &PacketRays, hits: &mut PacketHits) -> Result<()> {
+        let mut q = Self::packet_for(rays.count)?;
+        q.load_soa(rays);
+        self.closest_hits(&mut q, |i, h| hits.set(i, &h));
+        Ok(())
+    }
+
+    /// [`Frame::occluded_packet`] on a packet in structure-of-arrays form; `out` holds at
+    /// least `rays.count` entries.
+    pub fn occluded_packet_soa(&self, rays: &PacketRays, out: &mut [bool]) -> Result<()> {
+        let mut q = Self::packet_for(rays.count)?;
+        if out.len() < rays.count {
+            return Err(Error::invalid_argument(format!(
+                "{} rays but room for {} results",
+                rays.count,
+                out.len()
+            )));
         }
+        q.load_soa(rays);
+        self.occlusion(&mut q, |i, o| out[i] = o);
         Ok(())
     }
 }

@@ -215,7 +215,7 @@ impl Accel for Bvh {
         for i in first..q.len {
             if q.active(i) {
                 let mut h = ObjHit::miss(q.t[i]);
-                if traverse_wide::closest(self.isa, &self.wide, &q.rays[i], q.tnear[i], &mut h) {
+                if traverse_wide::closest(self.isa, &self.wide, &q.ray(i), q.tnear[i], &mut h) {
                     q.record(i, h.t, h.u, h.v, h.prim);
                 }
             }
@@ -232,7 +232,7 @@ impl Accel for Bvh {
         traverse_packet::count_fallback();
         for i in first..q.len {
             if q.active(i)
-                && traverse_wide::any(self.isa, &self.wide, &q.rays[i], q.tnear[i], q.t[i])
+                && traverse_wide::any(self.isa, &self.wide, &q.ray(i), q.tnear[i], q.t[i])
             {
                 q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
             }

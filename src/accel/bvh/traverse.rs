@@ -105,7 +105,7 @@ pub fn packet(
         let (ni, from) = stack[sp];
         let n = &nodes[ni as usize];
         let Some(f) = (from as usize..q.len)
-            .find(|&i| q.active(i) && n.hit(&q.rays[i], q.tnear[i], q.t[i]).is_some())
+            .find(|&i| q.active(i) && n.hit(&q.ray(i), q.tnear[i], q.t[i]).is_some())
         else {
             continue;
         };
@@ -115,7 +115,7 @@ pub fn packet(
                 return;
             }
         } else {
-            let (near, far) = ordered_children(n, &q.rays[f]);
+            let (near, far) = ordered_children(n, &q.ray(f));
             stack[sp] = (far, f as u32);
             stack[sp + 1] = (near, f as u32);
             sp += 2;

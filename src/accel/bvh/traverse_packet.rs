@@ -90,11 +90,11 @@ mod x86 {
     use std::arch::x86_64::*;
 
     use super::PacketStats;
-    use crate::accel::bvh::traverse_wide::{self, box_ray, Avx2, BoxTest, WIDEN};
+    use crate::accel::bvh::traverse_wide::{self, box_ray_of, Avx2, BoxTest, WIDEN};
     use crate::accel::bvh::wide::{is_leaf, leaf_range, TriBlock, WideBvh, EMPTY, WIDTH};
     use crate::accel::{ObjHit, PacketQuery, PACKET_MAX};
     use crate::geometry::intersect_triangle;
-    use crate::math::RayPre;
+    use crate::math::PERM;
 
     const GROUPS: usize = PACKET_MAX / 8;
     /// Fewer rays than this sharing an axis permutation go ray by ray: a traversal's
@@ -107,14 +107,9 @@ mod x86 {
     #[repr(C, align(32))]
     struct L8([f32; 8]);
 
-    /// The packet's rays in groups of eight, structure of arrays. Origins and shears are
-    /// stored in the packet's common axis permutation `k` (x', y', z' = kx, ky, kz).
+    /// What the traversal needs of the packet beyond its arrays (`PacketQuery`, whose lanes
+    /// it reads in groups of eight: group `g` is rays `8 g..8 g + 8`).
     struct Rays {
-        org: [[L8; 3]; GROUPS],
-        /// Origins in the permuted axes, for the triangle test.
-        korg: [[L8; 3]; GROUPS],
-        inv: [[L8; 3]; GROUPS],
-        shear: [[L8; 3]; GROUPS],
         /// Lanes the call may touch (`first..len`), as a bit mask per group.
         lanes: [u8; GROUPS],
         /// Bit k: some ray is axis-parallel on k (`RayPre::parallel`).
@@ -188,7 +183,7 @@ mod x86 {
     /// of the traversal's instructions at seven times that cost. Returns the number of rays
     /// taken, and whether some active ray has another permutation.
     #[inline(always)]
-    unsafe fn prepare(q: &PacketQuery, first: usize, r: &mut Rays, k: [u8; 3]) -> (usize, bool) {
+    unsafe fn prepare(q: &PacketQuery, first: usize, r: &mut Rays, perm: u8) -> (usize, bool) {
         let (g0, groups) = (first / 8, q.len.div_ceil(8));
         r.g0 = g0;
         r.groups = groups;
@@ -198,73 +193,49 @@ mod x86 {
             r.par[g] = [0; 3];
         }
         let (mut n, mut others) = (0, false);
-        let mut o0 = None;
+        let mut i0 = None;
         for i in first..q.len {
-            let ray = &q.rays[i];
             if !q.active(i) {
                 continue;
             }
-            if ray.k != k {
+            if q.perm[i] != perm {
                 others = true;
                 continue;
             }
-            o0.get_or_insert_with(|| ray.org.to_array().map(f32::to_bits));
+            i0.get_or_insert(i);
             n += 1;
             let (g, l) = (i / 8, i % 8);
             r.lanes[g] |= 1 << l;
-            if ray.parallel != 0 {
-                r.parallel |= ray.parallel;
+            let p = q.parallel[i];
+            if p != 0 {
+                r.parallel |= p;
                 for a in 0..3 {
-                    if ray.parallel & (1 << a) != 0 {
+                    if p & (1 << a) != 0 {
                         r.par[g][a] |= 1 << l;
                     }
                 }
             }
         }
-        let Some(o0) = o0 else {
+        let Some(i0) = i0 else {
             return (0, others);
         };
-        let k = k.map(|a| a as usize);
+        let k = PERM[perm as usize].map(|a| a as usize);
         r.k = k;
-        // Gathers from the array of `RayPre`s, in units of f32: every lane below 256 holds
-        // initialised numbers (the pool's packets are zeroed once), stale ones masked.
-        const STRIDE: usize = std::mem::size_of::<RayPre>() / 4;
-        const _: () = assert!(std::mem::size_of::<RayPre>().is_multiple_of(4));
-        let base = q.rays.as_ptr() as *const f32;
-        let field = |off: usize, a: usize| (off / 4 + a) as i32;
-        let (f_org, f_inv, f_s) = (
-            std::mem::offset_of!(RayPre, org),
-            std::mem::offset_of!(RayPre, inv_dir),
-            std::mem::offset_of!(RayPre, s),
-        );
-        let lane_idx = _mm256_mullo_epi32(
-            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
-            _mm256_set1_epi32(STRIDE as i32),
-        );
-        let o0v = o0.map(|b| _mm256_set1_epi32(b as i32));
+        let o0 = [0, 1, 2].map(|a| q.org[a][i0]);
+        let o0v = o0.map(|x| _mm256_set1_epi32(x.to_bits() as i32));
         let mut common = true;
         let (inf, ninf) = (
             _mm256_set1_ps(f32::INFINITY),
             _mm256_set1_ps(f32::NEG_INFINITY),
         );
         for g in g0..groups {
-            let idx = _mm256_add_epi32(lane_idx, _mm256_set1_epi32((8 * g * STRIDE) as i32));
-            let gather = |off: usize, a: usize| {
-                _mm256_i32gather_ps::<4>(
-                    base,
-                    _mm256_add_epi32(idx, _mm256_set1_epi32(field(off, a))),
-                )
-            };
             let live = bits(r.lanes[g] as u32);
             let mut b = Ia {
                 min: L8([f32::INFINITY; 8]),
                 max: L8([f32::NEG_INFINITY; 8]),
             };
             for (a, o0a) in o0v.iter().enumerate() {
-                let (o, inv, sh) = (gather(f_org, a), gather(f_inv, a), gather(f_s, a));
-                _mm256_store_ps(r.org[g][a].0.as_mut_ptr(), o);
-                _mm256_store_ps(r.inv[g][a].0.as_mut_ptr(), inv);
-                _mm256_store_ps(r.shear[g][a].0.as_mut_ptr(), sh);
+                let (o, inv) = (lane8(&q.org[a], g), lane8(&q.inv_dir[a], g));
                 let same = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_castps_si256(o), *o0a));
                 common &= _mm256_movemask_ps(_mm256_andnot_ps(same, live)) == 0;
                 b.min.0[a] = hmin(_mm256_blendv_ps(inf, o, live));
@@ -272,17 +243,13 @@ mod x86 {
                 b.min.0[3 + a] = hmin(_mm256_blendv_ps(inf, inv, live));
                 b.max.0[3 + a] = hmax(_mm256_blendv_ps(ninf, inv, live));
             }
-            let tn = _mm256_loadu_ps(q.tnear.as_ptr().add(8 * g));
-            let t = _mm256_loadu_ps(q.t.as_ptr().add(8 * g));
+            let (tn, t) = (lane8(&q.tnear, g), lane8(&q.t, g));
             b.min.0[6] = hmin(_mm256_blendv_ps(inf, tn, live)).max(-f32::MAX);
             b.max.0[6] = hmax(_mm256_blendv_ps(ninf, t, live)).min(f32::MAX);
             r.ia[0][g] = b;
-            for (a, &ka) in k.iter().enumerate() {
-                r.korg[g][a] = r.org[g][ka];
-            }
         }
         r.common = common;
-        r.corg = k.map(|ka| f32::from_bits(o0[ka]));
+        r.corg = k.map(|ka| o0[ka]);
         // Interval bounds of runs of 2, 4, .. groups.
         for l in 1..LEVELS {
             let h = 1 << (l - 1);
@@ -291,6 +258,12 @@ mod x86 {
             }
         }
         (n, others)
+    }
+
+    /// Group `g` of one of the packet's arrays (aligned: `PacketQuery` is).
+    #[inline(always)]
+    unsafe fn lane8(x: &[f32; PACKET_MAX], g: usize) -> __m256 {
+        _mm256_load_ps(x.as_ptr().add(8 * g))
     }
 
     /// Smallest and largest lane (no NaN among them).
@@ -354,8 +327,8 @@ mod x86 {
         let mut exit = _mm256_set1_ps(f32::INFINITY);
         let mut outside = _mm256_setzero_ps();
         for a in 0..3 {
-            let o = ld(&r.org[g][a]);
-            let i = ld(&r.inv[g][a]);
+            let o = lane8(&q.org[a], g);
+            let i = lane8(&q.inv_dir[a], g);
             let (mn, mx) = (_mm256_set1_ps(bmin[a]), _mm256_set1_ps(bmax[a]));
             let x0 = _mm256_mul_ps(_mm256_sub_ps(mn, o), i);
             let x1 = _mm256_mul_ps(_mm256_sub_ps(mx, o), i);
@@ -468,8 +441,16 @@ mod x86 {
         tv: &Translated,
     ) -> u32 {
         let [kx, ky, kz] = r.k;
-        let (ox, oy, oz) = (ld(&r.korg[g][0]), ld(&r.korg[g][1]), ld(&r.korg[g][2]));
-        let (sx, sy, sz) = (ld(&r.shear[g][0]), ld(&r.shear[g][1]), ld(&r.shear[g][2]));
+        let (ox, oy, oz) = (
+            lane8(&q.org[kx], g),
+            lane8(&q.org[ky], g),
+            lane8(&q.org[kz], g),
+        );
+        let (sx, sy, sz) = (
+            lane8(&q.shear[0], g),
+            lane8(&q.shear[1], g),
+            lane8(&q.shear[2], g),
+        );
         let tn = _mm256_loadu_ps(q.tnear.as_ptr().add(8 * g));
         let mut t = _mm256_loadu_ps(q.t.as_ptr().add(8 * g));
         let (mut u_out, mut v_out) = (
@@ -624,7 +605,7 @@ mod x86 {
                 let [t, u, v] = [before.t[lane], before.u[lane], before.v[lane]];
                 q.record(i, t, u, v, before.prim[lane]);
             }
-            let ray = q.rays[i];
+            let ray = q.ray(i);
             for l in (0..count).filter(|&l| b.degenerate & (1 << l) == 0) {
                 let [a, bb, c] = b.triangle(l);
                 if let Some(h) = intersect_triangle(&ray, a, bb, c, q.tnear[i], q.t[i]) {
@@ -809,11 +790,16 @@ mod x86 {
             }
             // Inner node: decide each child for the packet (Algorithm 2 per child).
             let n = &w.nodes[e.node as usize];
-            let ray = &q.rays[f];
             let mut early = if q.active(f) {
+                let (o, i) = (&q.org, &q.inv_dir);
+                let br = box_ray_of(
+                    [o[0][f], o[1][f], o[2][f]],
+                    [i[0][f], i[1][f], i[2][f]],
+                    q.parallel[f],
+                );
                 Avx2::hits::<PAR>(
                     n,
-                    &box_ray(ray),
+                    &br,
                     q.tnear[f].max(-f32::MAX),
                     q.t[f].min(f32::MAX),
                     &mut tbuf,
@@ -893,13 +879,11 @@ mod x86 {
         let Some(mut i0) = (first..q.len).find(|&i| q.active(i)) else {
             return;
         };
-        let mut done = [[0u8; 3]; 6];
-        let mut nd = 0;
+        let mut done = 0u8; // bit p: permutation p traced
         loop {
-            let k = q.rays[i0].k;
-            let (n, others) = prepare(q, first, r, k);
-            done[nd] = k;
-            nd += 1;
+            let perm = q.perm[i0];
+            let (n, others) = prepare(q, first, r, perm);
+            done |= 1 << perm;
             if n >= MIN_PACKET {
                 stats.packets += 1;
                 stats.common_origin += r.common as u64;
@@ -925,7 +909,7 @@ mod x86 {
             }
             // The next permutation not traced yet (rays traced above may have become
             // inactive, which only shortens the search).
-            match (i0 + 1..q.len).find(|&i| q.active(i) && !done[..nd].contains(&q.rays[i].k)) {
+            match (i0 + 1..q.len).find(|&i| q.active(i) && done & (1 << q.perm[i]) == 0) {
                 Some(i) => i0 = i,
                 None => break,
             }
@@ -937,7 +921,7 @@ mod x86 {
     /// Ray `i` alone, with the single-ray traversal.
     #[inline(always)]
     unsafe fn single<const ANY: bool>(w: &WideBvh, q: &mut PacketQuery, i: usize) {
-        let ray = &q.rays[i];
+        let ray = &q.ray(i);
         if ANY {
             if traverse_wide::any_avx2(w, ray, q.tnear[i], q.t[i]) {
                 q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
@@ -974,7 +958,7 @@ mod tests {
     use crate::accel::bvh::{build_with, Bvh};
     use crate::accel::{ObjHit, PacketQuery};
     use crate::geometry::{shapes, TriangleMesh};
-    use crate::math::{RayPre, Vec3};
+    use crate::math::{Ray, Vec3};
     use crate::types::BuildKind;
 
     fn rng(state: &mut u64) -> f32 {
@@ -1138,11 +1122,12 @@ mod tests {
         let mut q = PacketQuery::new();
         q.len = case.rays.len();
         for (i, &(o, d, tn, tf)) in case.rays.iter().enumerate() {
-            q.rays[i] = RayPre::new(o, d);
-            q.tnear[i] = tn;
-            q.t[i] = tf;
+            let mut r = Ray::new(o, d);
+            (r.tnear, r.tfar) = (tn, tf);
+            q.set(i, &r);
             q.prim[i] = crate::accel::NO_PRIM;
         }
+        q.precompute(0);
         q
     }
 
@@ -1171,7 +1156,7 @@ mod tests {
                         continue;
                     }
                     let mut h = ObjHit::miss(before.t[i]);
-                    traverse_wide::closest(Isa::Avx2, &b.wide, &q.rays[i], q.tnear[i], &mut h);
+                    traverse_wide::closest(Isa::Avx2, &b.wide, &q.ray(i), q.tnear[i], &mut h);
                     let got = (t, q.u[i].to_bits(), q.v[i].to_bits(), prim);
                     let want = (h.t.to_bits(), h.u.to_bits(), h.v.to_bits(), h.prim);
                     if h.prim != crate::accel::NO_PRIM {
@@ -1182,7 +1167,7 @@ mod tests {
                             // first active ray. The packet's triangle must be hit at that t.
                             let tri = mesh.triangle(prim);
                             let again = crate::geometry::intersect_triangle(
-                                &q.rays[i],
+                                &q.ray(i),
                                 tri[0],
                                 tri[1],
                                 tri[2],
@@ -1232,7 +1217,7 @@ mod tests {
                     continue;
                 }
                 let want =
-                    traverse_wide::any(Isa::Avx2, &b.wide, &q.rays[i], q.tnear[i], before.t[i]);
+                    traverse_wide::any(Isa::Avx2, &b.wide, &q.ray(i), q.tnear[i], before.t[i]);
                 let got = q.t[i] == f32::NEG_INFINITY;
                 assert_eq!(got, want, "ray {i}");
                 if got {

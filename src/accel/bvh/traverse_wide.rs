@@ -512,13 +512,18 @@ pub fn any(isa: Isa, w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
 
 #[inline(always)]
 pub(crate) fn box_ray(r: &RayPre) -> BoxRay {
+    box_ray_of(r.org.to_array(), r.inv_dir.to_array(), r.parallel)
+}
+
+/// `box_ray` from a ray's origin, reciprocal direction and parallel axes.
+#[inline(always)]
+pub(crate) fn box_ray_of(org: [f32; 3], inv: [f32; 3], parallel: u8) -> BoxRay {
     const MAX: usize = std::mem::offset_of!(WideNode, max);
-    let inv = r.inv_dir.to_array();
     let plane = |k: usize, far: bool| k * 4 * WIDTH + if (inv[k] < 0.0) != far { MAX } else { 0 };
     BoxRay {
-        org: r.org.to_array(),
+        org,
         inv,
-        parallel: r.parallel,
+        parallel,
         near: [0, 1, 2].map(|k| plane(k, false)),
         far: [0, 1, 2].map(|k| plane(k, true)),
     }
