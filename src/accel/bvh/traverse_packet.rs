@@ -100,6 +100,8 @@ mod x86 {
     /// Fewer rays than this sharing an axis permutation go ray by ray: a traversal's
     /// bookkeeping per packet would cost them more than it saves.
     const MIN_PACKET: usize = 8;
+    /// Packets whose directions spread wider than this ([`Prepared::spread`]) go ray by ray.
+    const MAX_SPREAD: f32 = 0.5;
     /// As the single-ray traversal: seven entries per wide level, at most 100 levels.
     const STACK: usize = 7 * 100 + 1;
 
@@ -180,44 +182,55 @@ mod x86 {
     /// traversal reads and writes `q` in place, and inactive rays stay in their lanes,
     /// masked (`lanes`). No compaction and no sort: callers' packets are tiles or rays
     /// already sorted (`RTA_TRACE_COHERENT`), and on 16x16 tiles a Morton sort saved 1.5%
-    /// of the traversal's instructions at seven times that cost. Returns the number of rays
-    /// taken, and whether some active ray has another permutation.
+    /// of the traversal's instructions at seven times that cost.
     #[inline(always)]
-    unsafe fn prepare(q: &PacketQuery, first: usize, r: &mut Rays, perm: u8) -> (usize, bool) {
+    unsafe fn prepare(q: &PacketQuery, first: usize, r: &mut Rays, perm: u8) -> Prepared {
         let (g0, groups) = (first / 8, q.len.div_ceil(8));
         r.g0 = g0;
         r.groups = groups;
         r.parallel = 0;
         for g in g0..groups {
-            r.lanes[g] = 0;
             r.par[g] = [0; 3];
         }
-        let (mut n, mut others) = (0, false);
+        // Eight lanes at a time: active, in `first..len`, and of permutation `perm`.
+        let (mut n, mut others) = (0, 0);
         let mut i0 = None;
-        for i in first..q.len {
-            if !q.active(i) {
-                continue;
+        let want = _mm_set1_epi8(perm as i8);
+        for g in g0..groups {
+            let t = lane8(&q.t, g);
+            let tn = lane8(&q.tnear, g);
+            let mut act = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(t, tn)) as u32;
+            if g == g0 {
+                act &= !0u32 << (first % 8);
             }
-            if q.perm[i] != perm {
-                others = true;
-                continue;
+            if g + 1 == groups {
+                act &= !(!0u32 << (q.len - 8 * g));
             }
-            i0.get_or_insert(i);
-            n += 1;
-            let (g, l) = (i / 8, i % 8);
-            r.lanes[g] |= 1 << l;
-            let p = q.parallel[i];
-            if p != 0 {
-                r.parallel |= p;
+            let bytes =
+                |x: &[u8; PACKET_MAX]| _mm_loadl_epi64(x.as_ptr().add(8 * g) as *const __m128i);
+            let same = _mm_movemask_epi8(_mm_cmpeq_epi8(bytes(&q.perm), want)) as u32 & 0xFF;
+            let lanes = act & same;
+            others += (act & !same).count_ones() as usize;
+            n += lanes.count_ones() as usize;
+            r.lanes[g] = lanes as u8;
+            if lanes != 0 {
+                i0.get_or_insert(8 * g + lanes.trailing_zeros() as usize);
+                let p = bytes(&q.parallel);
                 for a in 0..3 {
-                    if p & (1 << a) != 0 {
-                        r.par[g][a] |= 1 << l;
-                    }
+                    let bit = _mm_set1_epi8(1 << a);
+                    let m = _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_and_si128(p, bit), bit)) as u32
+                        & lanes;
+                    r.par[g][a] = m as u8;
+                    r.parallel |= ((m != 0) as u8) << a;
                 }
             }
         }
         let Some(i0) = i0 else {
-            return (0, others);
+            return Prepared {
+                n,
+                others,
+                spread: 0.0,
+            };
         };
         let k = PERM[perm as usize].map(|a| a as usize);
         r.k = k;
@@ -228,8 +241,14 @@ mod x86 {
             _mm256_set1_ps(f32::INFINITY),
             _mm256_set1_ps(f32::NEG_INFINITY),
         );
+        let (mut smin, mut smax) = ([inf; 2], [ninf; 2]);
         for g in g0..groups {
             let live = bits(r.lanes[g] as u32);
+            for a in 0..2 {
+                let sh = lane8(&q.shear[a], g);
+                smin[a] = _mm256_min_ps(smin[a], _mm256_blendv_ps(inf, sh, live));
+                smax[a] = _mm256_max_ps(smax[a], _mm256_blendv_ps(ninf, sh, live));
+            }
             let mut b = Ia {
                 min: L8([f32::INFINITY; 8]),
                 max: L8([f32::NEG_INFINITY; 8]),
@@ -250,6 +269,9 @@ mod x86 {
         }
         r.common = common;
         r.corg = k.map(|ka| o0[ka]);
+        let spread = (0..2)
+            .map(|a| hmax(smax[a]) - hmin(smin[a]))
+            .fold(0.0, f32::max);
         // Interval bounds of runs of 2, 4, .. groups.
         for l in 1..LEVELS {
             let h = 1 << (l - 1);
@@ -257,7 +279,18 @@ mod x86 {
                 r.ia[l][g] = Ia::union(&r.ia[l - 1][g], &r.ia[l - 1][g + h]);
             }
         }
-        (n, others)
+        Prepared { n, others, spread }
+    }
+
+    /// What [`prepare`] found.
+    struct Prepared {
+        /// Rays taken, and active rays with another axis permutation.
+        n: usize,
+        others: usize,
+        /// The largest range of the rays' direction slopes `dir[kx] / dir[kz]`,
+        /// `dir[ky] / dir[kz]` (each in [-1, 1]): 2 for rays over a hemisphere, about 0.01
+        /// for a 16x16 tile of a 1024-pixel-wide 40-degree camera.
+        spread: f32,
     }
 
     /// Group `g` of one of the packet's arrays (aligned: `PacketQuery` is).
@@ -882,9 +915,13 @@ mod x86 {
         let mut done = 0u8; // bit p: permutation p traced
         loop {
             let perm = q.perm[i0];
-            let (n, others) = prepare(q, first, r, perm);
+            let Prepared { n, others, spread } = prepare(q, first, r, perm);
             done |= 1 << perm;
-            if n >= MIN_PACKET {
+            // Incoherent rays (directions spread wide) and a minority permutation (under a
+            // quarter of the rays: a tile's corner across an axis boundary, or incoherent rays
+            // spread over all six) would be traced with sparse lanes, at more cost per ray
+            // than the single-ray traversal.
+            if n >= MIN_PACKET && 3 * n >= others && spread <= MAX_SPREAD {
                 stats.packets += 1;
                 stats.common_origin += r.common as u64;
                 match (r.parallel != 0, r.common) {
@@ -904,7 +941,7 @@ mod x86 {
                     }
                 }
             }
-            if !others {
+            if others == 0 {
                 break;
             }
             // The next permutation not traced yet (rays traced above may have become
