@@ -170,6 +170,23 @@ impl Frame {
             return Hit::MISS;
         }
         let pre = RayPre::new(ray.org, ray.dir);
+        if let [fi] = &self.instances[..] {
+            // The object's root box culls as the top level's would (whose box is the same,
+            // padded), so a lone instance skips the top level.
+            let mut h = ObjHit::miss(ray.tfar);
+            let opre;
+            let r = if fi.identity {
+                &pre
+            } else {
+                opre = fi.object_ray(ray, &pre);
+                &opre
+            };
+            return if fi.geom.accel.intersect(&fi.geom.mesh, r, ray.tnear, &mut h) {
+                self.make_hit(0, &h)
+            } else {
+                Hit::MISS
+            };
+        }
         let mut best: Option<(usize, ObjHit)> = None;
         let mut tfar = ray.tfar;
         let mut visit = |ii: usize, tfar: &mut f32| {
@@ -191,23 +208,17 @@ impl Frame {
                 best = Some((ii, h));
             }
         };
-        if self.instances.len() == 1 {
-            // The object's root box culls as the top level's would (whose box is the same,
-            // padded), so a lone instance skips the top level.
-            visit(0, &mut tfar);
-        } else {
-            traverse::closest(
-                &self.top.nodes,
-                &pre,
-                ray.tnear,
-                &mut tfar,
-                |first, count, tfar| {
-                    for &ii in &self.top.prims[first as usize..(first + count) as usize] {
-                        visit(ii as usize, tfar);
-                    }
-                },
-            );
-        }
+        traverse::closest(
+            &self.top.nodes,
+            &pre,
+            ray.tnear,
+            &mut tfar,
+            |first, count, tfar| {
+                for &ii in &self.top.prims[first as usize..(first + count) as usize] {
+                    visit(ii as usize, tfar);
+                }
+            },
+        );
         match best {
             Some((inst, h)) => self.make_hit(inst, &h),
             None => Hit::MISS,
