@@ -127,12 +127,24 @@ mod x86 {
         /// Interval bounds of runs of groups, a sparse table: `ia[l][g]` bounds groups
         /// `g..g + 2^l`, so any range of groups is the union of two entries.
         ia: [[Ia; GROUPS]; LEVELS],
+        /// The same bounds per group, transposed: block `b` holds groups `8 b..8 b + 8` in
+        /// lanes, so one test tells which of eight groups may hit a box (`groups_may_hit`).
+        gia: [GroupIa; GROUPS / 8],
         /// The groups in play: `g0..groups`.
         g0: usize,
         groups: usize,
     }
 
     const LEVELS: usize = GROUPS.trailing_zeros() as usize + 1;
+
+    /// Interval bounds of eight groups, one per lane: `min[q]`, `max[q]` with `q` as in `Ia`.
+    /// Groups without rays hold the empty interval, and `valid` clears them.
+    #[derive(Clone, Copy)]
+    struct GroupIa {
+        min: [L8; 7],
+        max: [L8; 7],
+        valid: u8,
+    }
 
     /// Interval bounds over some rays: lanes 0-2 origin, 3-5 reciprocal direction, 6 tnear
     /// (`min`) and tfar (`max`).
@@ -266,6 +278,24 @@ mod x86 {
             b.min.0[6] = hmin(_mm256_blendv_ps(inf, tn, live)).max(-f32::MAX);
             b.max.0[6] = hmax(_mm256_blendv_ps(ninf, t, live)).min(f32::MAX);
             r.ia[0][g] = b;
+        }
+        for blk in g0 / 8..groups.div_ceil(8) {
+            let gi = &mut r.gia[blk];
+            gi.valid = 0;
+            for q in 0..7 {
+                gi.min[q] = L8([f32::INFINITY; 8]);
+                gi.max[q] = L8([f32::NEG_INFINITY; 8]);
+            }
+            for g in (8 * blk).max(g0)..(8 * blk + 8).min(groups) {
+                if r.lanes[g] == 0 {
+                    continue;
+                }
+                gi.valid |= 1 << (g % 8);
+                for q in 0..7 {
+                    gi.min[q].0[g % 8] = r.ia[0][g].min.0[q];
+                    gi.max[q].0[g % 8] = r.ia[0][g].max.0[q];
+                }
+            }
         }
         r.common = common;
         r.corg = k.map(|ka| o0[ka]);
@@ -440,6 +470,45 @@ mod x86 {
         );
         // Ordered: a NaN (none can arise for non-empty children) would never cull.
         _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(lo, hi)) as u32
+    }
+
+    /// The groups of block `blk` (bit `g % 8` for group `g`) whose interval bounds may reach
+    /// the box: `frustum_misses` with the roles turned, eight groups against one box, and as
+    /// conservative (a group whose bounds miss has no ray that hits, bit for bit).
+    #[inline(always)]
+    unsafe fn groups_may_hit(r: &Rays, blk: usize, bmin: [f32; 3], bmax: [f32; 3]) -> u32 {
+        let gi = &r.gia[blk];
+        let mut lo = ld(&gi.min[6]);
+        let mut exit = _mm256_set1_ps(f32::INFINITY);
+        for a in 0..3 {
+            if r.parallel & (1 << a) != 0 {
+                continue;
+            }
+            let (omin, omax) = (ld(&gi.min[a]), ld(&gi.max[a]));
+            let (imin, imax) = (ld(&gi.min[3 + a]), ld(&gi.max[3 + a]));
+            let mut lb = _mm256_set1_ps(f32::INFINITY);
+            let mut ub = _mm256_set1_ps(f32::NEG_INFINITY);
+            for b in [_mm256_set1_ps(bmin[a]), _mm256_set1_ps(bmax[a])] {
+                for d in [_mm256_sub_ps(b, omax), _mm256_sub_ps(b, omin)] {
+                    for i in [imin, imax] {
+                        let p = _mm256_mul_ps(d, i);
+                        lb = _mm256_min_ps(lb, p);
+                        ub = _mm256_max_ps(ub, p);
+                    }
+                }
+            }
+            lo = _mm256_max_ps(lo, lb);
+            exit = _mm256_min_ps(exit, ub);
+        }
+        let hi = _mm256_min_ps(
+            ld(&gi.max[6]),
+            _mm256_max_ps(
+                _mm256_mul_ps(exit, _mm256_set1_ps(WIDEN)),
+                _mm256_mul_ps(exit, _mm256_set1_ps(2.0 - WIDEN)),
+            ),
+        );
+        // Culled only when ordered lo > hi, as in `frustum_misses`; empty groups by `valid`.
+        !(_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(lo, hi)) as u32) & gi.valid as u32
     }
 
     /// A block's vertices minus the packet's common origin, in the permuted axes:
@@ -674,7 +743,20 @@ mod x86 {
         *k += 1;
     }
 
-    /// The first ray of `from..=to` that hits the box, with its entry distance.
+    /// Groups `g0..=g1` (bit `g`) whose interval bounds may reach the box.
+    #[inline(always)]
+    unsafe fn candidates(r: &Rays, g0: usize, g1: usize, bmin: [f32; 3], bmax: [f32; 3]) -> u32 {
+        let mut c = 0u32;
+        for blk in g0 / 8..=g1 / 8 {
+            c |= groups_may_hit(r, blk, bmin, bmax) << (8 * blk);
+        }
+        let span = !0u32 << g0;
+        span & (!0u32 >> (31 - g1)) & c
+    }
+
+    /// The first ray of `from..=to` that hits the box, with its entry distance. Only groups
+    /// whose bounds may reach the box are tested: a third of the children that come here are
+    /// hit by no ray (bunny, 16x16 tiles), and then every group of the range would be.
     #[inline(always)]
     unsafe fn find_first<const PAR: bool>(
         q: &PacketQuery,
@@ -684,13 +766,17 @@ mod x86 {
         bmin: [f32; 3],
         bmax: [f32; 3],
     ) -> Option<(usize, f32)> {
-        let mut g = from / 8;
-        let mut start = !0u32 << (from % 8);
-        while g <= to / 8 {
-            if g == to / 8 {
-                start &= !(!1u32 << (to % 8));
+        let mut c = candidates(r, from / 8, to / 8, bmin, bmax);
+        while c != 0 {
+            let g = c.trailing_zeros() as usize;
+            c &= c - 1;
+            let mut act = active(q, r, g);
+            if g == from / 8 {
+                act &= !0u32 << (from % 8);
             }
-            let act = active(q, r, g) & start;
+            if g == to / 8 {
+                act &= !(!1u32 << (to % 8));
+            }
             if act != 0 {
                 let (m, lo) = box8::<PAR>(q, r, g, bmin, bmax);
                 let m = m & act;
@@ -701,8 +787,6 @@ mod x86 {
                     return Some((8 * g + l, t[l]));
                 }
             }
-            start = !0;
-            g += 1;
         }
         None
     }
@@ -783,7 +867,11 @@ mod x86 {
                 let block = &w.blocks[bi];
                 let mut hit_any = false;
                 let mut translated = false;
-                for g in f / 8..=last / 8 {
+                // Groups in range as bits (cheaper to walk than the range here).
+                let mut c = (!0u32 << (f / 8)) & (!0u32 >> (31 - last / 8));
+                while c != 0 {
+                    let g = c.trailing_zeros() as usize;
+                    c &= c - 1;
                     let mut m = active(q, r, g);
                     if g == f / 8 {
                         m &= !0u32 << (f % 8);
