@@ -3,7 +3,8 @@
 //! instruction counts per ray repeat exactly).
 //! `cargo run --release --example trace_profile -- MESH [MODE] [SIZE] [PACKET] [REPS]`, MODE one
 //! of `single`, `shadow`, `packet`, `shadow-packet` (arrays of rays), `packet-soa`,
-//! `shadow-packet-soa` (`PacketRays`, the C API's layout).
+//! `shadow-packet-soa` (`PacketRays`, the C API's layout); `diffuse-MODE` traces random rays
+//! about the normals of the primary hits instead.
 //! The camera is the one of `bench/embree_vs_rtanim.c`; packets are square tiles of PACKET rays.
 
 use std::time::Instant;
@@ -16,7 +17,7 @@ fn main() {
     let path = args
         .get(1)
         .expect("usage: trace_profile MESH [MODE] [SIZE] [PACKET] [REPS]");
-    let mode = args.get(2).map(String::as_str).unwrap_or("single");
+    let mut mode = args.get(2).map(String::as_str).unwrap_or("single");
     let w: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(512);
     let packet: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(256);
     let reps: usize = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(1);
@@ -59,6 +60,40 @@ fn main() {
                 }
             }
         }
+    }
+    if let Some(m) = mode.strip_prefix("diffuse-") {
+        // Rays from the primary hits in random directions about the normal (incoherent).
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        };
+        rays = rays
+            .iter()
+            .filter_map(|r| {
+                let h = frame.intersect(r);
+                h.is_hit().then(|| {
+                    let n = if h.normal.dot(r.dir) > 0.0 {
+                        -h.normal
+                    } else {
+                        h.normal
+                    };
+                    let d = loop {
+                        let v = Vec3::new(rnd(), rnd(), rnd());
+                        if v.length_squared() <= 1.0 && v.length_squared() > 1e-4 {
+                            break v.normalize();
+                        }
+                    };
+                    let d = if d.dot(n) < 0.0 { -d } else { d };
+                    let mut s = Ray::new(r.org + r.dir * h.t, d);
+                    s.tnear = 1e-4 * radius;
+                    s
+                })
+            })
+            .collect();
+        mode = m;
     }
     if mode.starts_with("shadow") {
         // Shadow rays from the primary hits towards a light above the mesh.

@@ -100,7 +100,7 @@ mod x86 {
     /// Fewer rays than this sharing an axis permutation go ray by ray: a traversal's
     /// bookkeeping per packet would cost them more than it saves.
     const MIN_PACKET: usize = 8;
-    /// Packets whose directions spread wider than this ([`Prepared::spread`]) go ray by ray.
+    /// Packets whose directions spread wider than this (see [`prepare`]) go ray by ray.
     const MAX_SPREAD: f32 = 0.5;
     /// As the single-ray traversal: seven entries per wide level, at most 100 levels.
     const STACK: usize = 7 * 100 + 1;
@@ -237,22 +237,13 @@ mod x86 {
                 }
             }
         }
-        let Some(i0) = i0 else {
-            return Prepared {
-                n,
-                others,
-                spread: 0.0,
-            };
-        };
-        let k = PERM[perm as usize].map(|a| a as usize);
-        r.k = k;
-        let o0 = [0, 1, 2].map(|a| q.org[a][i0]);
-        let o0v = o0.map(|x| _mm256_set1_epi32(x.to_bits() as i32));
-        let mut common = true;
         let (inf, ninf) = (
             _mm256_set1_ps(f32::INFINITY),
             _mm256_set1_ps(f32::NEG_INFINITY),
         );
+        // The largest range of the direction slopes `dir[kx] / dir[kz]`, `dir[ky] / dir[kz]`
+        // (each in [-1, 1]): 2 for rays over a hemisphere, about 0.01 for a 16x16 tile of a
+        // 1024-pixel-wide 40-degree camera.
         let (mut smin, mut smax) = ([inf; 2], [ninf; 2]);
         for g in g0..groups {
             let live = bits(r.lanes[g] as u32);
@@ -261,6 +252,28 @@ mod x86 {
                 smin[a] = _mm256_min_ps(smin[a], _mm256_blendv_ps(inf, sh, live));
                 smax[a] = _mm256_max_ps(smax[a], _mm256_blendv_ps(ninf, sh, live));
             }
+        }
+        let spread = (0..2)
+            .map(|a| hmax(smax[a]) - hmin(smin[a]))
+            .fold(0.0, f32::max);
+        // Incoherent rays (directions spread wide) and a minority permutation (under a
+        // quarter of the rays: a tile's corner across an axis boundary, or incoherent rays
+        // spread over all six) would be traced with sparse lanes, at more cost per ray than
+        // the single-ray traversal.
+        let Some(i0) = i0.filter(|_| n >= MIN_PACKET && 3 * n >= others && spread <= MAX_SPREAD)
+        else {
+            return Prepared {
+                others,
+                packet: false,
+            };
+        };
+        let k = PERM[perm as usize].map(|a| a as usize);
+        r.k = k;
+        let o0 = [0, 1, 2].map(|a| q.org[a][i0]);
+        let o0v = o0.map(|x| _mm256_set1_epi32(x.to_bits() as i32));
+        let mut common = true;
+        for g in g0..groups {
+            let live = bits(r.lanes[g] as u32);
             let mut b = Ia {
                 min: L8([f32::INFINITY; 8]),
                 max: L8([f32::NEG_INFINITY; 8]),
@@ -299,9 +312,6 @@ mod x86 {
         }
         r.common = common;
         r.corg = k.map(|ka| o0[ka]);
-        let spread = (0..2)
-            .map(|a| hmax(smax[a]) - hmin(smin[a]))
-            .fold(0.0, f32::max);
         // Interval bounds of runs of 2, 4, .. groups.
         for l in 1..LEVELS {
             let h = 1 << (l - 1);
@@ -309,18 +319,19 @@ mod x86 {
                 r.ia[l][g] = Ia::union(&r.ia[l - 1][g], &r.ia[l - 1][g + h]);
             }
         }
-        Prepared { n, others, spread }
+        Prepared {
+            others,
+            packet: true,
+        }
     }
 
     /// What [`prepare`] found.
     struct Prepared {
-        /// Rays taken, and active rays with another axis permutation.
-        n: usize,
+        /// Active rays with another permutation.
         others: usize,
-        /// The largest range of the rays' direction slopes `dir[kx] / dir[kz]`,
-        /// `dir[ky] / dir[kz]` (each in [-1, 1]): 2 for rays over a hemisphere, about 0.01
-        /// for a 16x16 tile of a 1024-pixel-wide 40-degree camera.
-        spread: f32,
+        /// They are worth a packet traversal (else they go ray by ray, and `Rays` holds only
+        /// their lanes).
+        packet: bool,
     }
 
     /// Group `g` of one of the packet's arrays (aligned: `PacketQuery` is).
@@ -1003,13 +1014,9 @@ mod x86 {
         let mut done = 0u8; // bit p: permutation p traced
         loop {
             let perm = q.perm[i0];
-            let Prepared { n, others, spread } = prepare(q, first, r, perm);
+            let Prepared { others, packet } = prepare(q, first, r, perm);
             done |= 1 << perm;
-            // Incoherent rays (directions spread wide) and a minority permutation (under a
-            // quarter of the rays: a tile's corner across an axis boundary, or incoherent rays
-            // spread over all six) would be traced with sparse lanes, at more cost per ray
-            // than the single-ray traversal.
-            if n >= MIN_PACKET && 3 * n >= others && spread <= MAX_SPREAD {
+            if packet {
                 stats.packets += 1;
                 stats.common_origin += r.common as u64;
                 match (r.parallel != 0, r.common) {
