@@ -64,7 +64,7 @@ pub struct RayPre {
 }
 
 /// The axis permutations `[kx, ky, kz]` of `RayPre::k`, by `2 kz + (dir[kz] < 0)`.
-pub const PERM: [[u8; 3]; 6] = [
+pub(crate) const PERM: [[u8; 3]; 6] = [
     [1, 2, 0],
     [2, 1, 0],
     [2, 0, 1],
