@@ -401,23 +401,7 @@ mod tests {
     /// negative zero, subnormal, tiny, huge and tied components.
     #[test]
     fn precomputation_matches_ray_pre() {
-        let vals = [
-            0.0,
-            -0.0,
-            1e-40,
-            -1e-40,
-            f32::MIN_POSITIVE,
-            -f32::MIN_POSITIVE,
-            1e-20,
-            0.5,
-            -0.5,
-            1.0,
-            -1.0,
-            3.0,
-            -7.25,
-            1e30,
-            -1e30,
-        ];
+        let vals = crate::math::COMPONENTS;
         let mut rays = Vec::new();
         for &x in &vals {
             for &y in &vals {

@@ -121,6 +121,27 @@ impl RayPre {
     }
 }
 
+/// Direction components that test precomputations: zero, negative zero, subnormal, tiny,
+/// huge and tied values.
+#[cfg(test)]
+pub(crate) const COMPONENTS: [f32; 15] = [
+    0.0,
+    -0.0,
+    1e-40,
+    -1e-40,
+    f32::MIN_POSITIVE,
+    -f32::MIN_POSITIVE,
+    1e-20,
+    0.5,
+    -0.5,
+    1.0,
+    -1.0,
+    3.0,
+    -7.25,
+    1e30,
+    -1e30,
+];
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -129,23 +150,7 @@ mod tests {
     /// negative zero, subnormal, tiny, huge and tied components.
     #[test]
     fn precomputation_matches_the_scalar_definition() {
-        let vals = [
-            0.0,
-            -0.0,
-            1e-40,
-            -1e-40,
-            f32::MIN_POSITIVE,
-            -f32::MIN_POSITIVE,
-            1e-20,
-            0.5,
-            -0.5,
-            1.0,
-            -1.0,
-            3.0,
-            -7.25,
-            1e30,
-            -1e30,
-        ];
+        let vals = COMPONENTS;
         let mut n = 0;
         for &x in &vals {
             for &y in &vals {

@@ -438,30 +438,33 @@ mod x86 {
         (_mm256_movemask_ps(hit) as u32, lo)
     }
 
-    /// The frustum test of Algorithm 2 by interval arithmetic, for all eight children of a
-    /// node at once: the mask of children no ray of the packet can hit. Every bound is a
+    /// The interval test shared by `frustum_misses` and `groups_may_hit`, eight lanes at a
+    /// time: lane `j` holds interval bounds of some rays (`tmin`, `tmax`, and per axis `a`,
+    /// `axis(a)` gives `[min, max]` of origin and reciprocal direction and the box's);
+    /// the result has bit `j` set when no such ray can hit the box. Every bound is a
     /// correctly rounded product of interval ends, so by monotonicity of rounding it bounds
     /// what the per-ray test computes: the test is conservative bit for bit. Axes with a
     /// parallel ray are left out (they are decided by containment).
     #[inline(always)]
-    unsafe fn frustum_misses(r: &Rays, ia: &Ia, n: &crate::accel::bvh::wide::WideNode) -> u32 {
-        let mut lo = _mm256_set1_ps(ia.min.0[6]);
+    unsafe fn interval_misses(
+        r: &Rays,
+        tmin: __m256,
+        tmax: __m256,
+        axis: impl Fn(usize) -> [[__m256; 2]; 3],
+    ) -> u32 {
+        let mut lo = tmin;
         let mut exit = _mm256_set1_ps(f32::INFINITY);
         for a in 0..3 {
             if r.parallel & (1 << a) != 0 {
                 continue;
             }
-            let (omin, omax) = (_mm256_set1_ps(ia.min.0[a]), _mm256_set1_ps(ia.max.0[a]));
-            let (imin, imax) = (
-                _mm256_set1_ps(ia.min.0[3 + a]),
-                _mm256_set1_ps(ia.max.0[3 + a]),
-            );
+            // Loaded per axis: all three at once would not fit in the registers.
+            let [o, inv, b] = axis(a);
             let mut lb = _mm256_set1_ps(f32::INFINITY);
             let mut ub = _mm256_set1_ps(f32::NEG_INFINITY);
-            for b in [n.min[a].as_ptr(), n.max[a].as_ptr()] {
-                let b = _mm256_load_ps(b);
-                for d in [_mm256_sub_ps(b, omax), _mm256_sub_ps(b, omin)] {
-                    for i in [imin, imax] {
+            for bb in b {
+                for d in [_mm256_sub_ps(bb, o[1]), _mm256_sub_ps(bb, o[0])] {
+                    for i in inv {
                         let p = _mm256_mul_ps(d, i);
                         lb = _mm256_min_ps(lb, p);
                         ub = _mm256_max_ps(ub, p);
@@ -473,53 +476,47 @@ mod x86 {
             exit = _mm256_min_ps(exit, ub);
         }
         let hi = _mm256_min_ps(
-            _mm256_set1_ps(ia.max.0[6]),
+            tmax,
             _mm256_max_ps(
                 _mm256_mul_ps(exit, _mm256_set1_ps(WIDEN)),
                 _mm256_mul_ps(exit, _mm256_set1_ps(2.0 - WIDEN)),
             ),
         );
-        // Ordered: a NaN (none can arise for non-empty children) would never cull.
+        // Ordered: a NaN (none can arise for non-empty boxes and groups) would never cull.
         _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(lo, hi)) as u32
     }
 
+    /// The frustum test of Algorithm 2 by interval arithmetic, for all eight children of a
+    /// node at once: the mask of children no ray of the packet can hit.
+    #[inline(always)]
+    unsafe fn frustum_misses(r: &Rays, ia: &Ia, n: &crate::accel::bvh::wide::WideNode) -> u32 {
+        let s = |x: f32| _mm256_set1_ps(x);
+        interval_misses(r, s(ia.min.0[6]), s(ia.max.0[6]), |a| {
+            [
+                [s(ia.min.0[a]), s(ia.max.0[a])],
+                [s(ia.min.0[3 + a]), s(ia.max.0[3 + a])],
+                [
+                    _mm256_load_ps(n.min[a].as_ptr()),
+                    _mm256_load_ps(n.max[a].as_ptr()),
+                ],
+            ]
+        })
+    }
+
     /// The groups of block `blk` (bit `g % 8` for group `g`) whose interval bounds may reach
-    /// the box: `frustum_misses` with the roles turned, eight groups against one box, and as
-    /// conservative (a group whose bounds miss has no ray that hits, bit for bit).
+    /// the box: `frustum_misses` with the roles turned, eight groups against one box.
     #[inline(always)]
     unsafe fn groups_may_hit(r: &Rays, blk: usize, bmin: [f32; 3], bmax: [f32; 3]) -> u32 {
         let gi = &r.gia[blk];
-        let mut lo = ld(&gi.min[6]);
-        let mut exit = _mm256_set1_ps(f32::INFINITY);
-        for a in 0..3 {
-            if r.parallel & (1 << a) != 0 {
-                continue;
-            }
-            let (omin, omax) = (ld(&gi.min[a]), ld(&gi.max[a]));
-            let (imin, imax) = (ld(&gi.min[3 + a]), ld(&gi.max[3 + a]));
-            let mut lb = _mm256_set1_ps(f32::INFINITY);
-            let mut ub = _mm256_set1_ps(f32::NEG_INFINITY);
-            for b in [_mm256_set1_ps(bmin[a]), _mm256_set1_ps(bmax[a])] {
-                for d in [_mm256_sub_ps(b, omax), _mm256_sub_ps(b, omin)] {
-                    for i in [imin, imax] {
-                        let p = _mm256_mul_ps(d, i);
-                        lb = _mm256_min_ps(lb, p);
-                        ub = _mm256_max_ps(ub, p);
-                    }
-                }
-            }
-            lo = _mm256_max_ps(lo, lb);
-            exit = _mm256_min_ps(exit, ub);
-        }
-        let hi = _mm256_min_ps(
-            ld(&gi.max[6]),
-            _mm256_max_ps(
-                _mm256_mul_ps(exit, _mm256_set1_ps(WIDEN)),
-                _mm256_mul_ps(exit, _mm256_set1_ps(2.0 - WIDEN)),
-            ),
-        );
-        // Culled only when ordered lo > hi, as in `frustum_misses`; empty groups by `valid`.
-        !(_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(lo, hi)) as u32) & gi.valid as u32
+        let pair = |q: usize| [ld(&gi.min[q]), ld(&gi.max[q])];
+        let missed = interval_misses(r, ld(&gi.min[6]), ld(&gi.max[6]), |a| {
+            [
+                pair(a),
+                pair(3 + a),
+                [_mm256_set1_ps(bmin[a]), _mm256_set1_ps(bmax[a])],
+            ]
+        });
+        !missed & gi.valid as u32
     }
 
     /// A block's vertices minus the packet's common origin, in the permuted axes:
