@@ -69,6 +69,8 @@ impl Node {
     pub fn hit(&self, r: &RayPre, tnear: f32, tfar: f32) -> Option<f32> {
         // Finite bounds for the comparisons (empty slots and infinite intervals).
         let (tnear, tfar) = (tnear.max(-f32::MAX), tfar.min(f32::MAX));
+        // The far limit widened as the wide trees' tests do (`traverse_wide::WIDEN_T`).
+        let far = crate::accel::bvh::traverse_wide::widen_t(tfar).min(f32::MAX);
         const WIDEN: f32 =
             1.0 + 2.0 * (3.0 * f32::EPSILON * 0.5) / (1.0 - 3.0 * f32::EPSILON * 0.5);
         if r.parallel == 0 {
@@ -78,7 +80,7 @@ impl Node {
             let exit = t0.max(t1).min_element();
             // Widen away from zero: a negative exit (box behind the origin, tnear < 0) must
             // grow too, or flat boxes behind the origin are culled.
-            let tmax = (exit * WIDEN).max(exit * (2.0 - WIDEN)).min(tfar);
+            let tmax = (exit * WIDEN).max(exit * (2.0 - WIDEN)).min(far);
             return (tmin <= tmax).then_some(tmin);
         }
         // Axis-parallel ray: parallel axes by containment (see `RayPre::parallel`).
@@ -95,7 +97,7 @@ impl Node {
             lo = lo.max(a.min(b));
             exit = exit.min(a.max(b));
         }
-        let hi = (exit * WIDEN).max(exit * (2.0 - WIDEN)).min(tfar);
+        let hi = (exit * WIDEN).max(exit * (2.0 - WIDEN)).min(far);
         (lo <= hi).then_some(lo)
     }
 }

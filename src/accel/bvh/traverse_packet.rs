@@ -16,8 +16,8 @@
 //! tiles). The triangle test is the watertight one of `geometry::triangle`, with the same
 //! operations in the same order per ray as the single-ray kernels, so packets and single rays
 //! give bit-identical hits. It needs one axis permutation for all rays, so each permutation in
-//! the packet is traced as a packet of its own, and one held by fewer than 8 rays goes ray by
-//! ray.
+//! the packet is traced as a packet of its own. Rays of a permutation held by fewer than 8
+//! rays or a quarter of the packet, and incoherent packets, go ray by ray (see `x86::prepare`).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -90,7 +90,9 @@ mod x86 {
     use std::arch::x86_64::*;
 
     use super::PacketStats;
-    use crate::accel::bvh::traverse_wide::{self, box_ray_of, Avx2, BoxTest, WIDEN};
+    use crate::accel::bvh::traverse_wide::{
+        self, box_ray_of, widen_t, Avx2, BoxTest, WIDEN, WIDEN_T,
+    };
     use crate::accel::bvh::wide::{is_leaf, leaf_range, TriBlock, WideBvh, EMPTY, WIDTH};
     use crate::accel::{ObjHit, PacketQuery, PACKET_MAX};
     use crate::geometry::intersect_triangle;
@@ -183,14 +185,14 @@ mod x86 {
     }
 
     thread_local! {
-        /// The SoA copy of the rays (about 25 KB), one per thread: a packet costs no
-        /// allocation and no clearing.
+        /// The traversal's state beyond the packet (masks and interval tables, about 15 KB),
+        /// one per thread: a packet costs no allocation and no clearing.
         static SCRATCH: std::cell::RefCell<Option<Box<Rays>>> =
             const { std::cell::RefCell::new(None) };
     }
 
-    /// Fills `r` from the active rays of `first..q.len` whose axis permutation is `k`; the
-    /// others are masked out. Groups of eight are `q`'s own lanes (`8 g..8 g + 8`), so the
+    /// Fills `r` from the active rays of `first..q.len` whose axis permutation is `perm` (an
+    /// index in `PERM`); the others are masked out. Groups of eight are `q`'s own lanes (`8 g..8 g + 8`), so the
     /// traversal reads and writes `q` in place, and inactive rays stay in their lanes,
     /// masked (`lanes`). No compaction and no sort: callers' packets are tiles or rays
     /// already sorted (`RTA_TRACE_COHERENT`), and on 16x16 tiles a Morton sort saved 1.5%
@@ -289,7 +291,7 @@ mod x86 {
             }
             let (tn, t) = (lane8(&q.tnear, g), lane8(&q.t, g));
             b.min.0[6] = hmin(_mm256_blendv_ps(inf, tn, live)).max(-f32::MAX);
-            b.max.0[6] = hmax(_mm256_blendv_ps(ninf, t, live)).min(f32::MAX);
+            b.max.0[6] = widen_t(hmax(_mm256_blendv_ps(ninf, t, live))).min(f32::MAX);
             r.ia[0][g] = b;
         }
         for blk in g0 / 8..groups.div_ceil(8) {
@@ -389,8 +391,13 @@ mod x86 {
         bmin: [f32; 3],
         bmax: [f32; 3],
     ) -> (u32, __m256) {
+        // The far limit widened as `widen_t` does (see `traverse_wide::WIDEN_T`).
+        let t = _mm256_loadu_ps(q.t.as_ptr().add(8 * g));
         let t = _mm256_min_ps(
-            _mm256_loadu_ps(q.t.as_ptr().add(8 * g)),
+            _mm256_max_ps(
+                _mm256_mul_ps(t, _mm256_set1_ps(WIDEN_T)),
+                _mm256_mul_ps(t, _mm256_set1_ps(2.0 - WIDEN_T)),
+            ),
             _mm256_set1_ps(f32::MAX),
         );
         let tn = _mm256_max_ps(
@@ -930,7 +937,7 @@ mod x86 {
                     n,
                     &br,
                     q.tnear[f].max(-f32::MAX),
-                    q.t[f].min(f32::MAX),
+                    widen_t(q.t[f]).min(f32::MAX),
                     &mut tbuf,
                 )
             } else {

@@ -18,6 +18,20 @@ pub(crate) const WIDEN: f32 =
 /// Deep enough for any tree the builders make (depth <= 97 binary levels) with up to seven
 /// entries pushed per wide level.
 const STACK: usize = 7 * 100 + 1;
+/// The ray's far limit `t` as box tests use it, widened by 2^-19 away from zero
+/// (`widen_t`). A box's entry and a triangle's distance are computed with different
+/// roundings, so a triangle lying on a flat box's face can be at `tt < t` while the box's
+/// entry rounds above `t`: culling that box by the exact `t` lost the nearest of two nearly
+/// coincident triangles whenever the farther was found first (a fuzzer finding; packets and
+/// single rays then disagreed, having visited the leaves in different orders). Triangle
+/// tests keep the exact `t`.
+pub(crate) const WIDEN_T: f32 = 1.0 + 1.0 / 524_288.0;
+
+/// `t` widened away from zero by `WIDEN_T` (infinities stay).
+#[inline(always)]
+pub(crate) fn widen_t(t: f32) -> f32 {
+    (t * WIDEN_T).max(t * (2.0 - WIDEN_T))
+}
 
 /// Instruction set of the box test.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -601,7 +615,8 @@ fn closest_with<B: BoxTest, const PAR: bool>(
             found |= B::leaf_closest(w.block(block), count, r, tnear, hit);
         } else {
             let n = w.node(node as usize);
-            let mask = B::hits::<PAR>(n, &br, tnear.max(-f32::MAX), hit.t.min(f32::MAX), &mut t);
+            let far = widen_t(hit.t).min(f32::MAX);
+            let mask = B::hits::<PAR>(n, &br, tnear.max(-f32::MAX), far, &mut t);
             if mask != 0 {
                 node = descend::<false>(n, mask, &t, &mut stack, &mut sp);
                 continue;
@@ -615,7 +630,7 @@ fn closest_with<B: BoxTest, const PAR: bool>(
             sp -= 1;
             // SAFETY: entries below `sp` were written by `descend`.
             let (next, entry) = unsafe { stack[sp].assume_init() };
-            if entry <= hit.t {
+            if entry <= widen_t(hit.t) {
                 node = next;
                 break;
             }
@@ -629,6 +644,7 @@ fn any_with<B: BoxTest, const PAR: bool>(w: &WideBvh, r: &RayPre, tnear: f32, tf
         return false;
     }
     let br = box_ray(r);
+    let far = widen_t(tfar).min(f32::MAX);
     let mut stack = [MaybeUninit::<(u32, f32)>::uninit(); STACK];
     let mut sp = 0;
     let mut t = [0f32; WIDTH];
@@ -646,7 +662,7 @@ fn any_with<B: BoxTest, const PAR: bool>(w: &WideBvh, r: &RayPre, tnear: f32, tf
             // triangle lies before `tnear`), so the farthest child goes first. Callgrind,
             // instructions per shadow ray of a 512x512 view, lane order / nearest first /
             // farthest first: bunny 1,722 / 2,066 / 1,679, armadillo 1,796 / - / 1,656.
-            let m = B::hits::<PAR>(n, &br, tnear.max(-f32::MAX), tfar.min(f32::MAX), &mut t);
+            let m = B::hits::<PAR>(n, &br, tnear.max(-f32::MAX), far, &mut t);
             if m != 0 {
                 node = descend::<true>(n, m, &t, &mut stack, &mut sp);
                 continue;
