@@ -609,14 +609,19 @@ fn closest_with<B: BoxTest, const PAR: bool>(
     let mut found = false;
     let mut t = [0f32; WIDTH];
     let mut node = w.root;
+    // The box tests' limits: `tnear` is fixed, and the far one changes only at leaves.
+    let near = tnear.max(-f32::MAX);
+    let mut far = widen_t(hit.t).min(f32::MAX);
     loop {
         if is_leaf(node) {
             let (block, count) = leaf_range(node);
-            found |= B::leaf_closest(w.block(block), count, r, tnear, hit);
+            if B::leaf_closest(w.block(block), count, r, tnear, hit) {
+                found = true;
+                far = widen_t(hit.t).min(f32::MAX);
+            }
         } else {
             let n = w.node(node as usize);
-            let far = widen_t(hit.t).min(f32::MAX);
-            let mask = B::hits::<PAR>(n, &br, tnear.max(-f32::MAX), far, &mut t);
+            let mask = B::hits::<PAR>(n, &br, near, far, &mut t);
             if mask != 0 {
                 node = descend::<false>(n, mask, &t, &mut stack, &mut sp);
                 continue;
@@ -630,7 +635,7 @@ fn closest_with<B: BoxTest, const PAR: bool>(
             sp -= 1;
             // SAFETY: entries below `sp` were written by `descend`.
             let (next, entry) = unsafe { stack[sp].assume_init() };
-            if entry <= widen_t(hit.t) {
+            if entry <= far {
                 node = next;
                 break;
             }
@@ -644,7 +649,7 @@ fn any_with<B: BoxTest, const PAR: bool>(w: &WideBvh, r: &RayPre, tnear: f32, tf
         return false;
     }
     let br = box_ray(r);
-    let far = widen_t(tfar).min(f32::MAX);
+    let (near, far) = (tnear.max(-f32::MAX), widen_t(tfar).min(f32::MAX));
     let mut stack = [MaybeUninit::<(u32, f32)>::uninit(); STACK];
     let mut sp = 0;
     let mut t = [0f32; WIDTH];
@@ -662,7 +667,7 @@ fn any_with<B: BoxTest, const PAR: bool>(w: &WideBvh, r: &RayPre, tnear: f32, tf
             // triangle lies before `tnear`), so the farthest child goes first. Callgrind,
             // instructions per shadow ray of a 512x512 view, lane order / nearest first /
             // farthest first: bunny 1,722 / 2,066 / 1,679, armadillo 1,796 / - / 1,656.
-            let m = B::hits::<PAR>(n, &br, tnear.max(-f32::MAX), far, &mut t);
+            let m = B::hits::<PAR>(n, &br, near, far, &mut t);
             if m != 0 {
                 node = descend::<true>(n, m, &t, &mut stack, &mut sp);
                 continue;
