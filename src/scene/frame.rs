@@ -174,6 +174,7 @@ impl Frame {
             // The object's root box culls as the top level's would (whose box is the same,
             // padded), so a lone instance skips the top level.
             let mut h = ObjHit::miss(ray.tfar);
+            // Borrowed rather than `object_ray`'s copy: 1% of a single ray's instructions.
             let opre;
             let r = if fi.identity {
                 &pre
