@@ -908,7 +908,60 @@ impl Mat64 {
     }
 }
 
+/// How far the library's object-space ray may lie from the exact one, as a world-space
+/// distance per unit of the coordinates involved: the ray enters an instance through the
+/// single-precision inverse of its single-precision matrix, so its origin and direction move
+/// by a few ulps times the transform's condition (bounded by `Mat64::surely_good`). Rays
+/// cross the identity unchanged, and the triangle test's exact re-evaluation is in double
+/// precision: a few double-precision ulps of the coordinates there (docs/BAD_INPUT.md).
+#[derive(Clone, Copy, Debug)]
+struct Noise {
+    per_unit: f64,
+    translation: f64,
+}
+
+impl Noise {
+    /// The distance for a ray from `org` meeting a triangle whose vertices lie within
+    /// `reach` of it.
+    fn distance(&self, org: [f64; 3], reach: f64) -> f64 {
+        let o = org.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        self.per_unit * (o + self.translation + reach)
+    }
+}
+
+fn longest_edge(v: &[[f64; 3]; 3]) -> f64 {
+    let l = |a: [f64; 3], b: [f64; 3]| dot(sub(a, b), sub(a, b)).sqrt();
+    l(v[0], v[1]).max(l(v[1], v[2])).max(l(v[2], v[0]))
+}
+
 impl Mat64 {
+    fn noise(&self) -> Noise {
+        let m = &self.m;
+        if *m == Mat64::IDENTITY.m {
+            return Noise {
+                per_unit: 8.0 * (f64::EPSILON / 2.0),
+                translation: 0.0,
+            };
+        }
+        let lin = |i: usize, j: usize| m[4 * i + j];
+        let f = (0..9)
+            .map(|k| lin(k / 3, k % 3).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let det = lin(0, 0) * (lin(1, 1) * lin(2, 2) - lin(1, 2) * lin(2, 1))
+            - lin(0, 1) * (lin(1, 0) * lin(2, 2) - lin(1, 2) * lin(2, 0))
+            + lin(0, 2) * (lin(1, 0) * lin(2, 1) - lin(1, 1) * lin(2, 0));
+        // f^3 / det bounds the condition number's growth (at most 1e3 for a surely good
+        // matrix); 8 ulps per operation chain.
+        let condition = (f * f * f / det.abs()).max(1.0);
+        Noise {
+            per_unit: 8.0 * (f32::EPSILON as f64 / 2.0) * condition,
+            translation: [m[3], m[7], m[11]]
+                .iter()
+                .fold(0.0f64, |a, x| a.max(x.abs())),
+        }
+    }
+
     fn apply(&self, p: [f32; 3]) -> [f64; 3] {
         let m = &self.m;
         let p = p.map(|x| x as f64);
@@ -2088,8 +2141,9 @@ impl Exec {
         if tris == 0 || tris > BUDGET {
             return;
         }
-        // World-space triangles: (instance, prim, vertices, well shaped).
-        let mut world: Vec<(u32, u32, [[f64; 3]; 3], bool)> = Vec::with_capacity(tris);
+        // World-space triangles: (instance, prim, vertices, well shaped, instance noise).
+        type WorldTri = (u32, u32, [[f64; 3]; 3], bool, Noise);
+        let mut world: Vec<WorldTri> = Vec::with_capacity(tris);
         for (&id, c) in &self.model.committed {
             if !c.transform.surely_good()
                 || c.vertices.iter().flatten().any(|x| x.abs() as f64 > LIMIT)
@@ -2097,9 +2151,10 @@ impl Exec {
             {
                 return;
             }
+            let noise = c.transform.noise();
             for (prim, t) in c.indices.iter().enumerate() {
                 let w = t.map(|v| c.transform.apply(c.vertices[v as usize]));
-                world.push((id, prim as u32, w, well_shaped(&w)));
+                world.push((id, prim as u32, w, well_shaped(&w), noise));
             }
         }
         let sample = (BUDGET / tris).clamp(1, rays.len());
@@ -2115,27 +2170,47 @@ impl Exec {
             }
             let dir = [r.dir_x as f64, r.dir_y as f64, r.dir_z as f64];
             let dlen = dot(dir, dir).sqrt();
-            // Uncertainty of t: relative, plus a small distance in scene units.
-            let slack = |t: f64| 1e-4 * t.abs() + 1e-4 / dlen;
+            // Uncertainty of t: relative, plus a distance in scene units: 1e-4, or 16 ulps of
+            // the triangle's farthest vertex from the origin if larger (`reach`). Single
+            // precision knows a plane only that well where it meets the ray: `t` is a sum of
+            // vertex distances weighted by barycentrics, so a hit far from the vertices (a
+            // large triangle met near the origin) cancels that many digits (docs/BAD_INPUT.md).
+            let slack =
+                |t: f64, reach: f64| 1e-4 * t.abs() + (1e-4f64).max(reach * 2f64.powi(-20)) / dlen;
             let (tnear, tfar) = (r.tnear as f64, r.tfar as f64);
             // Clearly inside the interval (infinite ends included), and a distance single
             // precision computes: not beyond the float range (with tnear = -inf a hit may lie
             // far behind the origin), nor below its normal range (a huge direction).
-            let inside = |t: f64| {
-                t - tnear > slack(t) && tfar - t > slack(t) && t.abs() < 1e37 && t.abs() > 1e-30
+            let inside = |t: f64, reach: f64| {
+                let s = slack(t, reach);
+                t - tnear > s && tfar - t > s && t.abs() < 1e37 && t.abs() > 1e-30
             };
-            let mut clear: Option<(f64, u32, u32)> = None;
-            let mut mine: Option<(f64, f64, bool)> = None;
+            let mut clear: Option<(f64, f64, u32, u32)> = None;
+            let mut mine: Option<(f64, f64, bool, f64, f64)> = None;
             let h = &hits[i];
-            for (id, prim, w, shaped) in &world {
+            for (id, prim, w, shaped, noise) in &world {
                 let Some((t, margin)) = moller_trumbore(org, dir, w) else {
                     continue;
                 };
+                let reach = w
+                    .iter()
+                    .flat_map(|v| (0..3).map(move |k| (v[k] - org[k]).abs()))
+                    .fold(0.0, f64::max);
+                // The instance transform's rounding, in world units (`Noise`), widens the
+                // distance's slack and, against the triangle's size, the barycentric margin.
+                let moved = noise.distance(org, reach);
+                let reach = reach + moved * 2f64.powi(20);
+                let edge = longest_edge(w);
+                let margin_slack = 1e-3 + 4.0 * moved / edge;
                 if is_hit(h) && *id == h.instance_id && *prim == h.prim_id {
-                    mine = Some((t, margin, *shaped));
+                    mine = Some((t, margin, *shaped, reach, margin_slack));
                 }
-                if *shaped && margin > 1e-3 && inside(t) && clear.is_none_or(|b| t < b.0) {
-                    clear = Some((t, *id, *prim));
+                if *shaped
+                    && margin > margin_slack
+                    && inside(t, reach)
+                    && clear.is_none_or(|b| t < b.0)
+                {
+                    clear = Some((t, reach, *id, *prim));
                 }
             }
             let bad = |m: String| {
@@ -2145,7 +2220,7 @@ impl Exec {
                 )
             };
             if !is_hit(h) {
-                if let Some((t, id, prim)) = clear {
+                if let Some((t, _, id, prim)) = clear {
                     bad(format!(
                         "missed: it passes well inside triangle {prim} of instance {id} at t = {t}"
                     ));
@@ -2154,15 +2229,15 @@ impl Exec {
             }
             // (None: the ray is parallel to the triangle's plane in double precision, a
             // grazing case left to the well-formedness checks.)
-            if let Some((t, margin, true)) = mine {
-                if margin < -1e-3 || (t - h.t as f64).abs() > slack(t) {
+            if let Some((t, margin, true, reach, margin_slack)) = mine {
+                if margin < -margin_slack || (t - h.t as f64).abs() > slack(t, reach) {
                     bad(format!(
                         "the hit triangle is met at t = {t} with barycentric margin {margin}"
                     ));
                 }
             }
-            if let Some((t, id, prim)) = clear {
-                if (h.t as f64) > t + slack(t) {
+            if let Some((t, reach, id, prim)) = clear {
+                if (h.t as f64) > t + slack(t, reach) {
                     bad(format!(
                         "not the closest: triangle {prim} of instance {id} is hit at t = {t}"
                     ));

@@ -429,11 +429,13 @@ fn trace_all(ctx: *const RtaContext, rays: &[RtaRay], what: &str) -> Traced {
     let hits = trace_with(ctx, rays, 0);
     let occ = occluded_with(ctx, rays, 0);
     let coherent = trace_with(ctx, rays, RTA_TRACE_COHERENT);
-    assert_eq!(
-        occluded_with(ctx, rays, RTA_TRACE_COHERENT),
-        occ,
-        "{what}: rta_occluded with RTA_TRACE_COHERENT"
-    );
+    let coherent_occ = occluded_with(ctx, rays, RTA_TRACE_COHERENT);
+    if let Some(i) = (0..rays.len()).find(|&i| coherent_occ[i] != occ[i]) {
+        panic!(
+            "{what}: rta_occluded with RTA_TRACE_COHERENT: ray {i} {:?}: {} against {} (closest hit {:?})",
+            rays[i], coherent_occ[i], occ[i], hits[i]
+        );
+    }
     let (mut packet_hits, mut packet_occ) = (Vec::new(), Vec::new());
     for chunk in rays.chunks(RTA_PACKET_MAX) {
         let (h, o) = trace_packets(ctx, chunk);
@@ -441,10 +443,14 @@ fn trace_all(ctx: *const RtaContext, rays: &[RtaRay], what: &str) -> Traced {
         packet_occ.extend(o);
     }
     for (i, r) in rays.iter().enumerate() {
-        assert_eq!(
-            hit_bits(&coherent[i]),
-            hit_bits(&hits[i]),
-            "{what}: RTA_TRACE_COHERENT changed ray {i}"
+        // Bit for bit, or a tie: the same distance on another triangle (coincident surfaces,
+        // or huge ones met at f32::MAX, may give either; packets visit leaves in another order).
+        let tie = !is_miss(&hits[i]) && coherent[i].t.to_bits() == hits[i].t.to_bits();
+        assert!(
+            tie || hit_bits(&coherent[i]) == hit_bits(&hits[i]),
+            "{what}: RTA_TRACE_COHERENT changed ray {i}: {:?} against {:?}",
+            coherent[i],
+            hits[i]
         );
         for (call, h, o) in [
             ("rta_trace", &hits[i], occ[i]),

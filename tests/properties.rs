@@ -1947,6 +1947,9 @@ fn mesh_case(g: Gen) -> impl Strategy<Value = MeshCase> {
     let base = prop_oneof![
         3 => soup_mesh(lattice().boxed(), g),
         3 => soup_mesh(frange(-2.0, 2.0).boxed(), g),
+        // Triangles a few ulps of the rays' origins across, at the lattice point (0, 0, 0):
+        // the translation to the origin snaps them to the float grid.
+        1 => soup_mesh(frange(-2e-6, 2e-6).boxed(), g),
         4 => grid_mesh(),
     ];
     (base, 0usize..6, vec(any::<usize>(), 0..6))
@@ -1957,18 +1960,32 @@ fn mesh_case(g: Gen) -> impl Strategy<Value = MeshCase> {
 /// flat grids and lattice soups it may start exactly on a surface), direction toward a random
 /// point (sometimes a lattice point) with some components forced to `+0.0` or `-0.0`,
 /// and an interval that is usually (0, inf) but may start before the origin, start later,
-/// or end early.
+/// or end early. Some directions have two or three components of equal magnitude (ties in
+/// the watertight test's choice of axis); with `negative_tnear`, some intervals lie wholly
+/// behind the origin.
 fn ray_case(g: Gen) -> impl Strategy<Value = (RtaRay, bool)> {
-    let tnear = if g.negative_tnear {
-        prop_oneof![
-            6 => Just(0.0f32),
-            2 => frange(0.0, 1.0),
-            1 => Just(-1.0f32),
-            1 => Just(f32::NEG_INFINITY)
-        ]
-        .boxed()
+    let (tnear, tfar) = if g.negative_tnear {
+        (
+            prop_oneof![
+                6 => Just(0.0f32),
+                2 => frange(0.0, 1.0),
+                1 => Just(-1.0f32),
+                1 => frange(-8.0, -1.0),
+                1 => Just(f32::NEG_INFINITY)
+            ]
+            .boxed(),
+            prop_oneof![
+                6 => Just(f32::INFINITY),
+                2 => frange(0.0, 3.0),
+                1 => frange(-3.0, 0.0)
+            ]
+            .boxed(),
+        )
     } else {
-        prop_oneof![6 => Just(0.0f32), 2 => frange(0.0, 1.0)].boxed()
+        (
+            prop_oneof![6 => Just(0.0f32), 2 => frange(0.0, 1.0)].boxed(),
+            prop_oneof![6 => Just(f32::INFINITY), 2 => frange(0.0, 3.0)].boxed(),
+        )
     };
     (
         prop::array::uniform3(frange(-4.0, 4.0)),
@@ -1977,12 +1994,13 @@ fn ray_case(g: Gen) -> impl Strategy<Value = (RtaRay, bool)> {
         prop_oneof![6 => Just(0u8), 1 => 1u8..8],
         any::<bool>(),
         tnear,
-        prop_oneof![6 => Just(f32::INFINITY), 2 => frange(0.0, 3.0)],
+        tfar,
         any::<bool>(),
         any::<bool>(),
+        prop_oneof![6 => Just(0u8), 1 => 1u8..8],
     )
         .prop_map(
-            |(mut o, mut p, len, zero_mask, negzero, tnear, tfar, snap_o, snap_p)| {
+            |(mut o, mut p, len, zero_mask, negzero, tnear, tfar, snap_o, snap_p, tie_mask)| {
                 let snap = |x: f32| (x * 8.0).round() / 8.0;
                 if snap_o {
                     o = o.map(snap);
@@ -1995,6 +2013,16 @@ fn ray_case(g: Gen) -> impl Strategy<Value = (RtaRay, bool)> {
                     (p[1] - o[1]) * len,
                     (p[2] - o[2]) * len,
                 ];
+                // Tied components: those of `tie_mask` take the magnitude of the largest (the
+                // mask's next bit gives the sign).
+                if tie_mask != 0 {
+                    let m = d.iter().fold(0.0f32, |m, x| m.max(x.abs()));
+                    for (k, dk) in d.iter_mut().enumerate() {
+                        if tie_mask & (1 << k) != 0 {
+                            *dk = if (tie_mask >> k) & 2 != 0 { -m } else { m };
+                        }
+                    }
+                }
                 for (k, dk) in d.iter_mut().enumerate() {
                     if zero_mask & (1 << k) != 0 {
                         *dk = if negzero { -0.0 } else { 0.0 };

@@ -3,7 +3,7 @@ use std::ops::{Deref, DerefMut};
 
 #[cfg(target_arch = "x86_64")]
 use crate::accel::bvh::traverse_wide::Isa;
-use crate::math::{Ray, RayPre, Vec3, PERM};
+use crate::math::{Ray, RayPre, Vec3, MAX_DIRECTION, MIN_DIRECTION, PERM};
 use crate::types::PacketRays;
 
 /// Largest packet, as `RTA_PACKET_MAX` in the C API.
@@ -136,6 +136,24 @@ impl PacketQuery {
             self.set(i, &r);
         }
         self.precompute(0);
+    }
+
+    /// Whether an active ray of `0..len` has a direction that `Ray::range_scale` would
+    /// rescale (tiny or huge); such rays are traced one by one.
+    pub fn has_extreme_directions(&self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if Isa::detect() == Isa::Avx2 {
+            // SAFETY: AVX2 was detected.
+            return unsafe { x86::has_extreme_directions(self) };
+        }
+        (0..self.len).any(|i| self.active(i) && self.extreme_direction(i))
+    }
+
+    /// Whether ray `i`'s direction is tiny or huge (`Ray::range_scale`).
+    #[inline]
+    pub fn extreme_direction(&self, i: usize) -> bool {
+        let m = self.org_dir(i).1.abs().max_element();
+        !(MIN_DIRECTION..=MAX_DIRECTION).contains(&m)
     }
 
     /// Computes `RayPre::new`'s values for the active rays of `first..len` from their origins
@@ -271,6 +289,34 @@ mod x86 {
             q.t.as_mut_ptr().add(at),
             _mm256_blendv_ps(_mm256_set1_ps(f32::NEG_INFINITY), tfar, ok),
         );
+    }
+
+    /// [`PacketQuery::has_extreme_directions`], eight rays at a time.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn has_extreme_directions(q: &PacketQuery) -> bool {
+        let sign = _mm256_set1_ps(-0.0);
+        let (lo, hi) = (
+            _mm256_set1_ps(crate::math::MIN_DIRECTION),
+            _mm256_set1_ps(crate::math::MAX_DIRECTION),
+        );
+        let mut extreme = 0;
+        for g in 0..q.len.div_ceil(8) {
+            let at = 8 * g;
+            let d = [0, 1, 2]
+                .map(|a| _mm256_andnot_ps(sign, _mm256_load_ps(q.dir[a].as_ptr().add(at))));
+            let m = _mm256_max_ps(_mm256_max_ps(d[0], d[1]), d[2]);
+            let in_range = _mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_GE_OQ>(m, lo),
+                _mm256_cmp_ps::<_CMP_LE_OQ>(m, hi),
+            );
+            let active = _mm256_cmp_ps::<_CMP_GT_OQ>(
+                _mm256_load_ps(q.t.as_ptr().add(at)),
+                _mm256_load_ps(q.tnear.as_ptr().add(at)),
+            );
+            extreme |= _mm256_movemask_ps(_mm256_andnot_ps(in_range, active)) as u32
+                & (0xff >> (at + 8).saturating_sub(q.len));
+        }
+        extreme != 0
     }
 
     /// `RayPre::new` for groups of eight rays: the same comparisons choose the dominant axis

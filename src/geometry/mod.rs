@@ -5,4 +5,5 @@ pub mod shapes;
 mod triangle;
 
 pub use mesh::TriangleMesh;
-pub use triangle::{intersect_triangle, TriHit};
+pub use triangle::{edge_error_bound, intersect_exact, intersect_triangle, ShearBound, TriHit};
+pub(crate) use triangle::{EDGE_FLOOR, EDGE_SCALE, EDGE_SECOND_ORDER};

@@ -2,7 +2,17 @@
 //! Intersection", JCGT 2013). The triangle is translated to the ray origin, sheared so the ray
 //! becomes the +z axis, and tested with 2D edge functions. Edge functions of shared edges are
 //! computed from the same values with opposite sign, so a ray cannot slip between two
-//! triangles; exact zeros are re-evaluated in double precision as the paper prescribes.
+//! triangles.
+//!
+//! The paper re-evaluates only exact zeros in double precision, from the single-precision
+//! translated vertices. But the translation itself rounds: a triangle small against its
+//! distance from the origin snaps to a coarse grid, and the ray may then pass through a
+//! vertex (or on the wrong side of an edge) that it misses in exact arithmetic. So every edge
+//! function is compared with a bound on its rounding error ([`edge_error_bound`], a filter in
+//! the manner of Shewchuk's adaptive predicates): when one is within the bound, the whole test
+//! is redone in double precision from the original vertices and ray ([`intersect_exact`]).
+//! Outside the bound the single-precision sign is the exact one, so an edge's sign is the
+//! same whichever path a triangle takes, and shared edges stay watertight.
 
 use crate::math::{RayPre, Vec3};
 
@@ -37,28 +47,28 @@ pub fn intersect_triangle(
     let cx = c[kx] - sx * c[kz];
     let cy = c[ky] - sy * c[kz];
 
-    let mut u = cx * by - cy * bx;
-    let mut v = ax * cy - ay * cx;
-    let mut w = bx * ay - by * ax;
-    if u == 0.0 || v == 0.0 || w == 0.0 {
-        // On an edge in single precision: decide with the exact sign from double precision so
-        // that both triangles sharing the edge agree.
-        u = (cx as f64 * by as f64 - cy as f64 * bx as f64) as f32;
-        v = (ax as f64 * cy as f64 - ay as f64 * cx as f64) as f32;
-        w = (bx as f64 * ay as f64 - by as f64 * ax as f64) as f32;
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    let bound = edge_error_bound(
+        ((ax.abs() + ay.abs()) + (bx.abs() + by.abs())) + (cx.abs() + cy.abs()),
+        (a[kz].abs() + b[kz].abs()) + c[kz].abs(),
+        ShearBound::of(r),
+    );
+    // `!(x > bound)` is also true for NaN.
+    if !(u.abs() > bound && v.abs() > bound && w.abs() > bound) {
+        return intersect_exact(r, v0, v1, v2, tnear, tfar);
     }
     if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
         return None;
     }
     let det = u + v + w;
-    if det == 0.0 || !det.is_finite() {
+    if !det.is_finite() {
         return None;
     }
-    let az = sz * a[kz];
-    let bz = sz * b[kz];
-    let cz = sz * c[kz];
     let inv_det = 1.0 / det;
-    let t = (u * az + v * bz + w * cz) * inv_det;
+    // The shear's scale `sz` last: `u a_z sz` can overflow where `t` does not.
+    let t = (u * a[kz] + v * b[kz] + w * c[kz]) * inv_det * sz;
     if !(t > tnear && t < tfar) {
         return None;
     }
@@ -66,6 +76,124 @@ pub fn intersect_triangle(
         t,
         u: v * inv_det,
         v: w * inv_det,
+    })
+}
+
+/// Unit roundoff of single precision.
+const U32: f32 = f32::EPSILON / 2.0;
+
+/// A bound on the rounding error of the single-precision edge functions of one triangle, from
+/// the sum `s` of the absolute sheared coordinates `|x| + |y|` of its three vertices, the sum
+/// `z` of their absolute translated `z` (unscaled) and the ray's largest shear constant
+/// `sigma = max(|Sx|, |Sy|)` (at most 1). A sheared coordinate is off by at most
+/// `2u |x| + 6u sigma |z|` (`u` the unit roundoff; translation, shear constant, product and
+/// difference round once each), so an edge function is off by at most
+/// `6u s (s + sigma z)`; this takes `2^-19 (s + 4 sigma z)(s + 2^-20 sigma z)`, five times
+/// that and a second-order term, plus a floor below which products lose relative precision
+/// (subnormals). Every SIMD triangle kernel computes it with these operations in this order
+/// (the ray's two constants precomputed as in [`ShearBound`]), so each path takes the same
+/// lanes to the exact test.
+#[inline(always)]
+pub fn edge_error_bound(s: f32, z: f32, k: ShearBound) -> f32 {
+    ((s + z * k.first) * (s + z * k.second)) * EDGE_SCALE + EDGE_FLOOR
+}
+
+/// A ray's constants in [`edge_error_bound`]: `4 sigma` and `2^-20 sigma`.
+#[derive(Clone, Copy, Debug)]
+pub struct ShearBound {
+    pub first: f32,
+    pub second: f32,
+}
+
+impl ShearBound {
+    #[inline(always)]
+    pub fn of(r: &RayPre) -> Self {
+        Self::from_shear(r.s.x, r.s.y)
+    }
+
+    /// From the shear constants `Sx, Sy`; the SIMD kernels do the same lane by lane.
+    #[inline(always)]
+    pub fn from_shear(sx: f32, sy: f32) -> Self {
+        let sigma = sx.abs().max(sy.abs());
+        Self {
+            first: sigma * 4.0,
+            second: sigma * EDGE_SECOND_ORDER,
+        }
+    }
+}
+
+/// [`edge_error_bound`]'s scale `2^-19` and second-order factor `2^-20`, and its floor.
+pub(crate) const EDGE_SCALE: f32 = 32.0 * U32;
+pub(crate) const EDGE_SECOND_ORDER: f32 = 16.0 * U32;
+pub(crate) const EDGE_FLOOR: f32 = 7.888_609e-31;
+
+/// The watertight test in double precision from the original vertices and ray: the
+/// translation is exact there (a difference of two floats), and the shear and edge functions
+/// round about 2^29 times less than in single precision, far below [`edge_error_bound`]. Taken
+/// only when a single-precision edge function is within that bound of zero (rays that pass
+/// within a few ulps of an edge or a vertex). Barycentrics and `t` come from the same values.
+#[cold]
+#[inline(never)]
+pub fn intersect_exact(
+    r: &RayPre,
+    v0: Vec3,
+    v1: Vec3,
+    v2: Vec3,
+    tnear: f32,
+    tfar: f32,
+) -> Option<TriHit> {
+    let [kx, ky, kz] = [r.k[0] as usize, r.k[1] as usize, r.k[2] as usize];
+    let o = r.org.as_dvec3();
+    let d = r.dir.as_dvec3();
+    let (sx, sy, sz) = (d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
+    let shear = |p: Vec3| {
+        let q = p.as_dvec3() - o;
+        (q[kx] - sx * q[kz], q[ky] - sy * q[kz], q[kz])
+    };
+    let (ax, ay, az) = shear(v0);
+    let (bx, by, bz) = shear(v1);
+    let (cx, cy, cz) = shear(v2);
+    // Double precision has its limit too: a translation across more than 29 binary orders
+    // of magnitude rounds (an origin 1e9 away from a triangle 1e-6 across). Each edge
+    // function gets its error bound (Shewchuk's for a 2x2 determinant, `8u` times its
+    // permanent, plus what the translation and shear errors of its two vertices contribute).
+    // A triangle whose determinant (twice its projected area) is within the sum of the three
+    // is smeared beyond recognition from this origin: no hit. Otherwise an edge function
+    // within its bound counts as zero, on the edge: that never opens a hole (a zero edge
+    // admits the ray on both of its sides), and the bounds are symmetric in the edge's
+    // vertices, so both triangles of an edge decide alike.
+    let sigma = sx.abs().max(sy.abs());
+    let edge = |px: f64, py: f64, pz: f64, qx: f64, qy: f64, qz: f64| {
+        let permanent = (qx * py).abs() + (qy * px).abs();
+        let shear = sigma * (qz.abs() * (px.abs() + py.abs()) + pz.abs() * (qx.abs() + qy.abs()));
+        let bound = 8.0 * (f64::EPSILON / 2.0) * (permanent + shear) + f64::MIN_POSITIVE;
+        (qx * py - qy * px, bound)
+    };
+    let (u, bu) = edge(bx, by, bz, cx, cy, cz);
+    let (v, bv) = edge(cx, cy, cz, ax, ay, az);
+    let (w, bw) = edge(ax, ay, az, bx, by, bz);
+    // (Also for a NaN determinant.)
+    let resolved = (u + v + w).abs() > bu + bv + bw;
+    if !resolved {
+        return None;
+    }
+    let sure = |e: f64, bound: f64| if e.abs() > bound { e } else { 0.0 };
+    let (u, v, w) = (sure(u, bu), sure(v, bv), sure(w, bw));
+    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        return None;
+    }
+    let det = u + v + w;
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let t = ((u * az + v * bz + w * cz) / det * sz) as f32;
+    if !(t > tnear && t < tfar) {
+        return None;
+    }
+    Some(TriHit {
+        t,
+        u: (v / det) as f32,
+        v: (w / det) as f32,
     })
 }
 
@@ -120,7 +248,9 @@ mod tests {
         let c = Vec3::new(1.0, -1.0, 0.1);
         let d = Vec3::new(-1.0, 1.0, 0.05);
         let origin = Vec3::new(0.13, -0.07, 5.0);
-        for i in 0..=1000 {
+        // Interior points only: a ray aimed at an end of the edge (a vertex on the boundary of
+        // this two-triangle patch) may pass just outside both, as the exact test decides.
+        for i in 1..1000 {
             let p = a.lerp(b, i as f32 / 1000.0);
             let r = pre(origin, p - origin);
             let h1 = intersect_triangle(&r, a, b, c, 0.0, f32::INFINITY);

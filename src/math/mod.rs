@@ -10,4 +10,4 @@ pub use glam::{Affine3A, Mat3, Vec3, Vec3A};
 #[cfg(test)]
 pub(crate) use ray::COMPONENTS;
 pub use ray::{Ray, RayPre};
-pub(crate) use ray::{PERM, TINY};
+pub(crate) use ray::{MAX_DIRECTION, MIN_DIRECTION, PERM, TINY};

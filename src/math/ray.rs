@@ -31,6 +31,49 @@ impl Ray {
             && !self.tnear.is_nan()
     }
 
+    /// For a direction whose largest component lies outside `[2^-32, 2^32]`: the power of
+    /// two that brings it into `[1, 2)`. Scaling a direction by a power of two changes no
+    /// rounding, only the range, and tracing with it avoids reciprocals and distances that
+    /// overflow or underflow single precision (a direction of 1e-37 meets a triangle one unit
+    /// away at t = 1e37, whose shear terms would overflow). `None` for ordinary directions.
+    #[inline]
+    pub fn range_scale(&self) -> Option<f64> {
+        let m = self.dir.abs().max_element();
+        if (MIN_DIRECTION..=MAX_DIRECTION).contains(&m) {
+            return None;
+        }
+        // 2^-exponent of m, in double precision (f32 cannot hold 2^149); m is finite and
+        // non-zero (a traceable ray), so normal as a double.
+        let e = ((m as f64).to_bits() >> 52) as i64 - 1023;
+        Some(f64::from_bits(((1023 - e) as u64) << 52))
+    }
+
+    /// The ray with its direction scaled by `s` (a power of two, from
+    /// [`Ray::range_scale`]) and its interval by `1 / s`, so that `t * s` is the original
+    /// ray's `t` at the same point. The interval is cut so that every `t'` inside it maps back
+    /// to a single-precision `t' * s` strictly inside the original one (no overflow to
+    /// infinity, no underflow onto `tnear`): closest-hit and occlusion rays then agree on
+    /// which hits count.
+    pub fn scaled(&self, s: f64) -> Ray {
+        // Smallest and largest floats strictly inside (tnear, tfar), as distances of the
+        // scaled ray, rounded inward.
+        let lo = self.tnear.next_up() as f64 / s;
+        let hi = self.tfar.next_down() as f64 / s;
+        let (mut tnear, mut tfar) = (lo as f32, hi as f32);
+        if tnear as f64 > lo {
+            tnear = tnear.next_down();
+        }
+        if (tfar as f64) < hi {
+            tfar = tfar.next_up();
+        }
+        Ray {
+            org: self.org,
+            dir: (self.dir.as_dvec3() * s).as_vec3(),
+            tnear,
+            tfar,
+        }
+    }
+
     /// The same ray in another space; `t` values are unchanged by an affine map, so hits found
     /// in object space are directly comparable with world-space ones.
     #[inline]
@@ -43,6 +86,10 @@ impl Ray {
         }
     }
 }
+
+/// Largest direction components outside this range are rescaled (`Ray::range_scale`).
+pub(crate) const MIN_DIRECTION: f32 = 2.328_306_4e-10; // 2^-32
+pub(crate) const MAX_DIRECTION: f32 = 4_294_967_296.0; // 2^32
 
 /// Per-ray values precomputed once per space the ray is traced in: the reciprocal direction for
 /// slab tests and the shear of the watertight triangle test (Woop, Benthin, Wald 2013, sec. 3).

@@ -51,14 +51,16 @@ impl FrameInstance {
     }
 
     /// The ray precomputed in object space (`pre` is its world-space precomputation, which
-    /// identity instances reuse).
+    /// identity instances reuse). `None` when the transform overflows single precision (a
+    /// huge origin through a huge matrix gives infinities, or NaN from their difference): the
+    /// instance cannot be met by that ray in single precision.
     #[inline]
-    fn object_ray(&self, ray: &Ray, pre: &RayPre) -> RayPre {
+    fn object_ray(&self, ray: &Ray, pre: &RayPre) -> Option<RayPre> {
         if self.identity {
-            *pre
+            Some(*pre)
         } else {
             let o = ray.transformed(&self.to_object);
-            RayPre::new(o.org, o.dir)
+            o.is_traceable().then(|| RayPre::new(o.org, o.dir))
         }
     }
 
@@ -169,6 +171,9 @@ impl Frame {
         if !ray.is_traceable() || self.instances.is_empty() {
             return Hit::MISS;
         }
+        if let Some(s) = ray.range_scale() {
+            return self.intersect_rescaled(ray, s);
+        }
         let pre = RayPre::new(ray.org, ray.dir);
         if let [fi] = &self.instances[..] {
             // The object's root box culls as the top level's would (whose box is the same,
@@ -179,7 +184,10 @@ impl Frame {
             let r = if fi.identity {
                 &pre
             } else {
-                opre = fi.object_ray(ray, &pre);
+                match fi.object_ray(ray, &pre) {
+                    Some(o) => opre = o,
+                    None => return Hit::MISS,
+                }
                 &opre
             };
             return if fi.geom.accel.intersect(&fi.geom.mesh, r, ray.tnear, &mut h) {
@@ -192,7 +200,9 @@ impl Frame {
         let mut tfar = ray.tfar;
         let mut visit = |ii: usize, tfar: &mut f32| {
             let fi = &self.instances[ii];
-            let opre = fi.object_ray(ray, &pre);
+            let Some(opre) = fi.object_ray(ray, &pre) else {
+                return;
+            };
             // Equal distances go to the lowest instance, in packets too, so that results
             // do not depend on traversal order: a lower instance may match `tfar`.
             let limit = match best {
@@ -231,13 +241,17 @@ impl Frame {
         if !ray.is_traceable() || self.instances.is_empty() {
             return false;
         }
+        if let Some(s) = ray.range_scale() {
+            return self.occluded(&ray.scaled(s));
+        }
         let pre = RayPre::new(ray.org, ray.dir);
         let blocks = |ii: usize| {
             let fi = &self.instances[ii];
-            let opre = fi.object_ray(ray, &pre);
-            fi.geom
-                .accel
-                .occluded(&fi.geom.mesh, &opre, ray.tnear, ray.tfar)
+            fi.object_ray(ray, &pre).is_some_and(|opre| {
+                fi.geom
+                    .accel
+                    .occluded(&fi.geom.mesh, &opre, ray.tnear, ray.tfar)
+            })
         };
         if self.instances.len() == 1 {
             return blocks(0); // as in `intersect`
@@ -253,6 +267,22 @@ impl Frame {
                     .any(|&ii| blocks(ii as usize))
             },
         )
+    }
+
+    /// A ray with a tiny or huge direction, traced with its direction scaled by `s` (a power
+    /// of two: the same rounding, in range; `Ray::range_scale`) and its `t` scaled back. A
+    /// distance beyond single precision is no hit.
+    #[cold]
+    #[inline(never)]
+    fn intersect_rescaled(&self, ray: &Ray, s: f64) -> Hit {
+        let mut h = self.intersect(&ray.scaled(s));
+        if h.is_hit() {
+            h.t = (h.t as f64 * s) as f32;
+            if !(h.t > ray.tnear && h.t < ray.tfar) {
+                return Hit::MISS;
+            }
+        }
+        h
     }
 
     /// Closest hits of many rays, one by one.
@@ -297,6 +327,25 @@ impl Frame {
 
     /// Closest hits of a loaded packet, handed to `out` ray by ray.
     fn closest_hits(&self, q: &mut PacketQuery, mut out: impl FnMut(usize, Hit)) {
+        if q.has_extreme_directions() {
+            let aside = Self::set_aside_extreme(q);
+            self.closest_hits_in_range(q, |i, h| {
+                if aside[i].is_none() {
+                    out(i, h)
+                }
+            });
+            for (i, r) in aside.iter().enumerate() {
+                if let Some(r) = r {
+                    out(i, self.intersect(r));
+                }
+            }
+        } else {
+            self.closest_hits_in_range(q, out);
+        }
+    }
+
+    /// [`Frame::closest_hits`] for a packet whose directions are all in range.
+    fn closest_hits_in_range(&self, q: &mut PacketQuery, mut out: impl FnMut(usize, Hit)) {
         let mut inst_of = [u32::MAX; PACKET_MAX];
         self.packet_through_instances(q, false, &mut inst_of);
         for (i, &inst) in inst_of[..q.len].iter().enumerate() {
@@ -319,11 +368,51 @@ impl Frame {
 
     /// Occlusion of a loaded packet, handed to `out` ray by ray.
     fn occlusion(&self, q: &mut PacketQuery, mut out: impl FnMut(usize, bool)) {
+        if q.has_extreme_directions() {
+            let aside = Self::set_aside_extreme(q);
+            self.occlusion_in_range(q, |i, o| {
+                if aside[i].is_none() {
+                    out(i, o)
+                }
+            });
+            for (i, r) in aside.iter().enumerate() {
+                if let Some(r) = r {
+                    out(i, self.occluded(r));
+                }
+            }
+        } else {
+            self.occlusion_in_range(q, out);
+        }
+    }
+
+    /// [`Frame::occlusion`] for a packet whose directions are all in range.
+    fn occlusion_in_range(&self, q: &mut PacketQuery, mut out: impl FnMut(usize, bool)) {
         let mut inst_of = [u32::MAX; PACKET_MAX];
         self.packet_through_instances(q, true, &mut inst_of);
         for (i, &inst) in inst_of[..q.len].iter().enumerate() {
             out(i, inst != u32::MAX);
         }
+    }
+
+    /// Takes the active rays with tiny or huge directions out of the packet (they go one by
+    /// one, rescaled: `Frame::intersect`), returning them by lane.
+    #[cold]
+    #[inline(never)]
+    fn set_aside_extreme(q: &mut PacketQuery) -> [Option<Ray>; PACKET_MAX] {
+        let mut aside = [None; PACKET_MAX];
+        for (i, slot) in aside.iter_mut().enumerate().take(q.len) {
+            if q.active(i) && q.extreme_direction(i) {
+                let (org, dir) = q.org_dir(i);
+                *slot = Some(Ray {
+                    org,
+                    dir,
+                    tnear: q.tnear[i],
+                    tfar: q.t[i],
+                });
+                q.t[i] = f32::NEG_INFINITY;
+            }
+        }
+        aside
     }
 
     /// Traces a packet through the top level; at each instance the packet's active rays are
@@ -378,8 +467,11 @@ impl Frame {
                         oq.dir[a][i] = d[a];
                     }
                     oq.tnear[i] = q.tnear[i];
-                    // As in `intersect`: ties go to the lowest instance.
-                    oq.t[i] = if inst_of[i] != u32::MAX && ii < inst_of[i] {
+                    // As in `intersect`: ties go to the lowest instance; a ray the transform
+                    // overflowed (`object_ray`) stays out of this instance.
+                    oq.t[i] = if !(o.is_finite() && d.is_finite() && d != Vec3::ZERO) {
+                        f32::NEG_INFINITY
+                    } else if inst_of[i] != u32::MAX && ii < inst_of[i] {
                         q.t[i].next_up()
                     } else {
                         q.t[i]

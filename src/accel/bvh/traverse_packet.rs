@@ -91,7 +91,7 @@ mod x86 {
 
     use super::PacketStats;
     use crate::accel::bvh::traverse_wide::{
-        self, box_ray_of, widen_t, Avx2, BoxTest, WIDEN, WIDEN_T,
+        self, box_ray_of, uncertain_avx2, widen_t, Avx2, BoxTest, WIDEN, WIDEN_T,
     };
     use crate::accel::bvh::wide::{is_leaf, leaf_range, TriBlock, WideBvh, EMPTY, WIDTH};
     use crate::accel::{ObjHit, PacketQuery, PACKET_MAX};
@@ -568,6 +568,13 @@ mod x86 {
             lane8(&q.shear[1], g),
             lane8(&q.shear[2], g),
         );
+        // `geometry::ShearBound` lane by lane: 4 max(|Sx|, |Sy|) and 2^-20 of it.
+        let sigma = {
+            let sign = _mm256_set1_ps(-0.0);
+            _mm256_max_ps(_mm256_andnot_ps(sign, sx), _mm256_andnot_ps(sign, sy))
+        };
+        let k_first = _mm256_mul_ps(sigma, _mm256_set1_ps(4.0));
+        let k_second = _mm256_mul_ps(sigma, _mm256_set1_ps(crate::geometry::EDGE_SECOND_ORDER));
         let tn = _mm256_loadu_ps(q.tnear.as_ptr().add(8 * g));
         let mut t = _mm256_loadu_ps(q.t.as_ptr().add(8 * g));
         let (mut u_out, mut v_out) = (
@@ -620,14 +627,21 @@ mod x86 {
                     )
                 };
             }
-            let edge_zero = _mm256_movemask_ps(_mm256_and_ps(cmp3!(_CMP_EQ_OQ), live)) as u32;
-            slow |= edge_zero;
+            let near_edge = uncertain_avx2!(
+                [ax, ay, bx, by, cx, cy],
+                [az, bz, cz],
+                [u, v, w],
+                k_first,
+                k_second
+            );
+            let near_edge_rays = _mm256_movemask_ps(_mm256_and_ps(near_edge, live)) as u32;
+            slow |= near_edge_rays;
             let neg = cmp3!(_CMP_LT_OQ);
             let pos = cmp3!(_CMP_GT_OQ);
             // Most triangles of a leaf lie outside a coherent group's footprint: skip the
             // division and the distance for them (`ok` below would be empty).
             let inside = _mm256_andnot_ps(_mm256_and_ps(neg, pos), live);
-            if _mm256_movemask_ps(inside) as u32 & !edge_zero == 0 {
+            if _mm256_movemask_ps(inside) as u32 & !near_edge_rays == 0 {
                 continue;
             }
             let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
@@ -637,22 +651,23 @@ mod x86 {
                 _mm256_cmp_ps::<_CMP_LT_OQ>(abs, _mm256_set1_ps(f32::INFINITY)),
             );
             let inv = _mm256_div_ps(_mm256_set1_ps(1.0), det);
+            // The shear's scale last: `u az sz` can overflow where `t` does not (tiny directions).
             let tt = _mm256_mul_ps(
-                _mm256_add_ps(
+                _mm256_mul_ps(
                     _mm256_add_ps(
-                        _mm256_mul_ps(u, _mm256_mul_ps(sz, az)),
-                        _mm256_mul_ps(v, _mm256_mul_ps(sz, bz)),
+                        _mm256_add_ps(_mm256_mul_ps(u, az), _mm256_mul_ps(v, bz)),
+                        _mm256_mul_ps(w, cz),
                     ),
-                    _mm256_mul_ps(w, _mm256_mul_ps(sz, cz)),
+                    inv,
                 ),
-                inv,
+                sz,
             );
             let in_range = _mm256_and_ps(
                 _mm256_cmp_ps::<_CMP_GT_OQ>(tt, tn),
                 _mm256_cmp_ps::<_CMP_LT_OQ>(tt, t),
             );
             let ok = _mm256_andnot_ps(
-                bits(edge_zero),
+                bits(near_edge_rays),
                 _mm256_and_ps(
                     _mm256_and_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), det_ok), in_range),
                     live,
@@ -697,9 +712,9 @@ mod x86 {
         any_hit
     }
 
-    /// The rays `slow` of group `g` had an edge function exactly zero on some triangle of
-    /// the block, where the single-ray kernel tests the whole block with the scalar test
-    /// (which decides such cases in double precision): do the same for each of them, from the
+    /// The rays `slow` of group `g` had an edge function within its rounding bound of zero on
+    /// some triangle of the block, where the single-ray kernel tests the whole block with the
+    /// scalar test (which decides such cases in double precision): do the same for each of them, from the
     /// values they had before this block (`before`), so ties and all come out as for a
     /// single ray. Returns the rays that hit.
     #[cold]
@@ -1146,6 +1161,9 @@ mod tests {
     struct Case {
         rays: Vec<(Vec3, Vec3, f32, f32)>,
         first: usize,
+        /// Rays that run along shared edges by design, so that most hits are exact ties
+        /// (both triangles meet the ray at the same `t`, decided in double precision).
+        along_edges: bool,
     }
 
     /// Packets of many shapes: coherent camera tiles (common origin or not), partial and
@@ -1175,10 +1193,12 @@ mod tests {
             out.push(Case {
                 rays: tile(x0, y0, 16, 0.3, false),
                 first: 0,
+                along_edges: false,
             });
             out.push(Case {
                 rays: tile(x0, y0, 8, 0.1, true),
                 first: 0,
+                along_edges: false,
             });
         }
         let mut partial = tile(-0.2, -0.2, 16, 0.4, false);
@@ -1186,6 +1206,7 @@ mod tests {
         out.push(Case {
             rays: partial.clone(),
             first: 5,
+            along_edges: false,
         });
         // Inactive rays (empty interval), cut intervals and a single ray.
         let mut mixed = tile(-0.3, -0.3, 16, 0.5, false);
@@ -1200,10 +1221,12 @@ mod tests {
         out.push(Case {
             rays: mixed,
             first: 3,
+            along_edges: false,
         });
         out.push(Case {
             rays: vec![(eye, Vec3::new(0.0, 0.1, -1.0), 0.0, f32::INFINITY)],
             first: 0,
+            along_edges: false,
         });
         // Axis-parallel rays, some lying in box faces of the loose triangles' grid.
         let mut par = Vec::new();
@@ -1220,6 +1243,7 @@ mod tests {
         out.push(Case {
             rays: par,
             first: 0,
+            along_edges: true,
         });
         // Three axis permutations in one packet, interleaved: two with enough rays to be
         // traced as packets of their own, one with too few (ray by ray).
@@ -1238,6 +1262,7 @@ mod tests {
         out.push(Case {
             rays: mixed_axes,
             first: 2,
+            along_edges: false,
         });
         // Rays from inside the torus outwards, sharing the dominant axis.
         let mut s = 5u64;
@@ -1250,6 +1275,7 @@ mod tests {
         out.push(Case {
             rays: inside,
             first: 0,
+            along_edges: false,
         });
         out
     }
@@ -1318,8 +1344,10 @@ mod tests {
                         assert_eq!(prim, crate::accel::NO_PRIM, "{kind:?} case {ci} ray {i}");
                     }
                 }
+                // Ties are each checked above; outside the cases built for them, they stay rare
+                // (so that the check above is not what most rays pass by).
                 assert!(
-                    ties * 10 <= hits.max(10),
+                    case.along_edges || ties * 10 <= hits.max(10),
                     "{kind:?} case {ci}: {ties} ties of {hits}"
                 );
             }

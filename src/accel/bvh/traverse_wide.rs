@@ -8,7 +8,7 @@ use std::sync::OnceLock;
 
 use super::wide::{is_leaf, leaf_range, TriBlock, WideBvh, WideNode, EMPTY, WIDTH};
 use crate::accel::ObjHit;
-use crate::geometry::intersect_triangle;
+use crate::geometry::{intersect_triangle, ShearBound};
 use crate::math::RayPre;
 
 /// Box exits are widened by `1 + 2 gamma(3)` (Ize 2013) away from zero, as in the binary
@@ -184,7 +184,7 @@ impl BoxTest for Scalar {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub(crate) use x86::{any_avx2, closest_avx2, Avx2};
+pub(crate) use x86::{any_avx2, closest_avx2, uncertain_avx2, Avx2};
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
@@ -415,7 +415,15 @@ mod x86 {
                 )
             };
         }
-        if _mm256_movemask_ps(_mm256_and_ps(cmp3!(_CMP_EQ_OQ), live)) != 0 {
+        let k = ShearBound::of(r);
+        let near_edge = uncertain_avx2!(
+            [ax, ay, bx, by, cx, cy],
+            [az, bz, cz],
+            [u, v, w],
+            _mm256_set1_ps(k.first),
+            _mm256_set1_ps(k.second)
+        );
+        if _mm256_movemask_ps(_mm256_and_ps(near_edge, live)) != 0 {
             return None;
         }
         let neg = cmp3!(_CMP_LT_OQ);
@@ -437,15 +445,16 @@ mod x86 {
             _mm256_cmp_ps::<_CMP_LT_OQ>(abs, _mm256_set1_ps(f32::INFINITY)),
         );
         let inv = _mm256_div_ps(_mm256_set1_ps(1.0), det);
+        // The shear's scale last: `u az sz` can overflow where `t` does not (tiny directions).
         let t = _mm256_mul_ps(
-            _mm256_add_ps(
+            _mm256_mul_ps(
                 _mm256_add_ps(
-                    _mm256_mul_ps(u, _mm256_mul_ps(sz, az)),
-                    _mm256_mul_ps(v, _mm256_mul_ps(sz, bz)),
+                    _mm256_add_ps(_mm256_mul_ps(u, az), _mm256_mul_ps(v, bz)),
+                    _mm256_mul_ps(w, cz),
                 ),
-                _mm256_mul_ps(w, _mm256_mul_ps(sz, cz)),
+                inv,
             ),
-            inv,
+            sz,
         );
         let in_range = _mm256_and_ps(
             _mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(tnear)),
@@ -461,6 +470,46 @@ mod x86 {
         _mm256_storeu_ps(l.v.as_mut_ptr(), _mm256_mul_ps(w, inv));
         Some(l)
     }
+
+    /// Lanes whose edge functions `e` may have the wrong sign in single precision
+    /// (`geometry::edge_error_bound`, the same operations in the same order), from the
+    /// sheared `(x, y)` and translated `z` of the three vertices and the ray's two constants
+    /// (`geometry::ShearBound`, broadcast or per lane); NaN lanes too. A macro, so that the
+    /// intrinsics inline into the AVX2 caller.
+    macro_rules! uncertain_avx2 {
+        ([$ax:expr, $ay:expr, $bx:expr, $by:expr, $cx:expr, $cy:expr], [$az:expr, $bz:expr, $cz:expr], [$u:expr, $v:expr, $w:expr], $first:expr, $second:expr) => {{
+            let sign = _mm256_set1_ps(-0.0);
+            let s = _mm256_add_ps(
+                _mm256_add_ps(
+                    _mm256_add_ps(_mm256_andnot_ps(sign, $ax), _mm256_andnot_ps(sign, $ay)),
+                    _mm256_add_ps(_mm256_andnot_ps(sign, $bx), _mm256_andnot_ps(sign, $by)),
+                ),
+                _mm256_add_ps(_mm256_andnot_ps(sign, $cx), _mm256_andnot_ps(sign, $cy)),
+            );
+            let zs = _mm256_add_ps(
+                _mm256_add_ps(_mm256_andnot_ps(sign, $az), _mm256_andnot_ps(sign, $bz)),
+                _mm256_andnot_ps(sign, $cz),
+            );
+            let bound = _mm256_add_ps(
+                _mm256_mul_ps(
+                    _mm256_mul_ps(
+                        _mm256_add_ps(s, _mm256_mul_ps(zs, $first)),
+                        _mm256_add_ps(s, _mm256_mul_ps(zs, $second)),
+                    ),
+                    _mm256_set1_ps($crate::geometry::EDGE_SCALE),
+                ),
+                _mm256_set1_ps($crate::geometry::EDGE_FLOOR),
+            );
+            let sure_u = _mm256_cmp_ps::<_CMP_GT_OQ>(_mm256_andnot_ps(sign, $u), bound);
+            let sure_v = _mm256_cmp_ps::<_CMP_GT_OQ>(_mm256_andnot_ps(sign, $v), bound);
+            let sure_w = _mm256_cmp_ps::<_CMP_GT_OQ>(_mm256_andnot_ps(sign, $w), bound);
+            _mm256_xor_ps(
+                _mm256_and_ps(_mm256_and_ps(sure_u, sure_v), sure_w),
+                _mm256_castsi256_ps(_mm256_set1_epi32(-1)),
+            )
+        }};
+    }
+    pub(crate) use uncertain_avx2;
 
     #[target_feature(enable = "avx2")]
     pub unsafe fn closest_avx2(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
