@@ -85,11 +85,12 @@ const U32: f32 = f32::EPSILON / 2.0;
 /// A bound on the rounding error of the single-precision edge functions of one triangle, from
 /// the sum `s` of the absolute sheared coordinates `|x| + |y|` of its three vertices, the sum
 /// `z` of their absolute translated `z` (unscaled) and the ray's largest shear constant
-/// `sigma = max(|Sx|, |Sy|)` (at most 1). A sheared coordinate is off by at most
-/// `2u |x| + 6u sigma |z|` (`u` the unit roundoff; translation, shear constant, product and
-/// difference round once each), so an edge function is off by at most
-/// `6u s (s + sigma z)`; this takes `2^-19 (s + 4 sigma z)(s + 2^-20 sigma z)`, five times
-/// that and a second-order term, plus a floor below which products lose relative precision
+/// `sigma = max(|Sx|, |Sy|)` (at most 1). To first order in the unit roundoff `u`, a sheared
+/// coordinate `X` is off by at most `2u |X| + 4u sigma |z|` (translation, shear constant,
+/// product and difference round once each), so the edge function `Cx By - Cy Bx` is off by at
+/// most `6u (|Cx By| + |Cy Bx|) + 4u sigma (|zc| Sb + |zb| Sc) <= u s (1.5 s + 4 sigma z)`.
+/// This takes `4u (s + 4 sigma z)(s + 2^-20 sigma z)`: at least 2.6 times that, a
+/// second-order term, and a floor below which products lose relative precision
 /// (subnormals). Every SIMD triangle kernel computes it with these operations in this order
 /// (the ray's two constants precomputed as in [`ShearBound`]), so each path takes the same
 /// lanes to the exact test.
@@ -122,8 +123,8 @@ impl ShearBound {
     }
 }
 
-/// [`edge_error_bound`]'s scale `2^-19` and second-order factor `2^-20`, and its floor.
-pub(crate) const EDGE_SCALE: f32 = 32.0 * U32;
+/// [`edge_error_bound`]'s scale `4u = 2^-22` and second-order factor `2^-20`, and its floor.
+pub(crate) const EDGE_SCALE: f32 = 4.0 * U32;
 pub(crate) const EDGE_SECOND_ORDER: f32 = 16.0 * U32;
 pub(crate) const EDGE_FLOOR: f32 = 7.888_609e-31;
 

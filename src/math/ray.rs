@@ -39,7 +39,7 @@ impl Ray {
     #[inline]
     pub fn range_scale(&self) -> Option<f64> {
         let m = self.dir.abs().max_element();
-        if (MIN_DIRECTION..=MAX_DIRECTION).contains(&m) {
+        if in_range(m) {
             return None;
         }
         // 2^-exponent of m, in double precision (f32 cannot hold 2^149); m is finite and
@@ -84,6 +84,22 @@ impl Ray {
             tnear: self.tnear,
             tfar: self.tfar,
         }
+    }
+}
+
+/// Whether a direction whose largest component has magnitude `m` is traced as it is
+/// (`Ray::range_scale`).
+#[inline(always)]
+pub(crate) fn in_range(m: f32) -> bool {
+    (MIN_DIRECTION..=MAX_DIRECTION).contains(&m)
+}
+
+impl RayPre {
+    /// Whether [`Ray::range_scale`] leaves this ray's direction as it is: its dominant
+    /// component is the largest in magnitude, so this costs one comparison pair.
+    #[inline(always)]
+    pub fn direction_in_range(&self) -> bool {
+        in_range(self.dir[self.k[2] as usize].abs())
     }
 }
 

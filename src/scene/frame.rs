@@ -171,10 +171,10 @@ impl Frame {
         if !ray.is_traceable() || self.instances.is_empty() {
             return Hit::MISS;
         }
-        if let Some(s) = ray.range_scale() {
-            return self.intersect_rescaled(ray, s);
-        }
         let pre = RayPre::new(ray.org, ray.dir);
+        if !pre.direction_in_range() {
+            return self.intersect_rescaled(ray);
+        }
         if let [fi] = &self.instances[..] {
             // The object's root box culls as the top level's would (whose box is the same,
             // padded), so a lone instance skips the top level.
@@ -241,10 +241,12 @@ impl Frame {
         if !ray.is_traceable() || self.instances.is_empty() {
             return false;
         }
-        if let Some(s) = ray.range_scale() {
+        let pre = RayPre::new(ray.org, ray.dir);
+        if !pre.direction_in_range() {
+            // (`range_scale` is then `Some`: the same test of the same component.)
+            let s = ray.range_scale().unwrap_or(1.0);
             return self.occluded(&ray.scaled(s));
         }
-        let pre = RayPre::new(ray.org, ray.dir);
         let blocks = |ii: usize| {
             let fi = &self.instances[ii];
             fi.object_ray(ray, &pre).is_some_and(|opre| {
@@ -269,12 +271,14 @@ impl Frame {
         )
     }
 
-    /// A ray with a tiny or huge direction, traced with its direction scaled by `s` (a power
-    /// of two: the same rounding, in range; `Ray::range_scale`) and its `t` scaled back. A
+    /// A ray with a tiny or huge direction, traced with its direction scaled by a power of
+    /// two (the same rounding, in range; `Ray::range_scale`) and its `t` scaled back. A
     /// distance beyond single precision is no hit.
     #[cold]
     #[inline(never)]
-    fn intersect_rescaled(&self, ray: &Ray, s: f64) -> Hit {
+    fn intersect_rescaled(&self, ray: &Ray) -> Hit {
+        // (`range_scale` is `Some`: the caller found the direction out of range.)
+        let s = ray.range_scale().unwrap_or(1.0);
         let mut h = self.intersect(&ray.scaled(s));
         if h.is_hit() {
             h.t = (h.t as f64 * s) as f32;

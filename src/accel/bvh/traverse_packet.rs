@@ -95,7 +95,8 @@ mod x86 {
     };
     use crate::accel::bvh::wide::{is_leaf, leaf_range, TriBlock, WideBvh, EMPTY, WIDTH};
     use crate::accel::{ObjHit, PacketQuery, PACKET_MAX};
-    use crate::geometry::intersect_triangle;
+    use crate::geometry::intersect_exact;
+    use crate::math::Vec3;
     use crate::math::PERM;
 
     const GROUPS: usize = PACKET_MAX / 8;
@@ -585,8 +586,6 @@ mod x86 {
         let live = bits(mask);
         let zero = _mm256_setzero_ps();
         let mut any_hit = 0u32;
-        let mut slow = 0u32; // rays needing the scalar test of the whole block
-        let (t0, u0, v0, p0) = (t, u_out, v_out, prim);
         for l in 0..count {
             if b.degenerate & (1 << l) != 0 {
                 continue;
@@ -635,7 +634,24 @@ mod x86 {
                 k_second
             );
             let near_edge_rays = _mm256_movemask_ps(_mm256_and_ps(near_edge, live)) as u32;
-            slow |= near_edge_rays;
+            if near_edge_rays != 0 {
+                // Rays whose edge signs single precision cannot vouch for: the exact test,
+                // at this triangle's turn (so ties come out as in the single-ray kernel).
+                let tri = b.triangle(l);
+                if ANY {
+                    any_hit |= exact_any(q, g, near_edge_rays, tri);
+                } else {
+                    exact_closest(
+                        q,
+                        g,
+                        near_edge_rays,
+                        tri,
+                        b.prim[l],
+                        [&mut t, &mut u_out, &mut v_out],
+                        &mut prim,
+                    );
+                }
+            }
             let neg = cmp3!(_CMP_LT_OQ);
             let pos = cmp3!(_CMP_GT_OQ);
             // Most triangles of a leaf lie outside a coherent group's footprint: skip the
@@ -696,68 +712,58 @@ mod x86 {
             _mm256_storeu_ps(q.v.as_mut_ptr().add(8 * g), v_out);
             _mm256_storeu_si256(q.prim.as_mut_ptr().add(8 * g) as *mut __m256i, prim);
         }
-        if slow != 0 {
-            let mut before = Before {
-                t: [0.0; 8],
-                u: [0.0; 8],
-                v: [0.0; 8],
-                prim: [0; 8],
-            };
-            _mm256_storeu_ps(before.t.as_mut_ptr(), t0);
-            _mm256_storeu_ps(before.u.as_mut_ptr(), u0);
-            _mm256_storeu_ps(before.v.as_mut_ptr(), v0);
-            _mm256_storeu_si256(before.prim.as_mut_ptr() as *mut __m256i, p0);
-            any_hit = (any_hit & !slow) | slow_lanes::<ANY>(q, g, slow, &before, b, count);
-        }
         any_hit
     }
 
-    /// The rays `slow` of group `g` had an edge function within its rounding bound of zero on
-    /// some triangle of the block, where the single-ray kernel tests the whole block with the
-    /// scalar test (which decides such cases in double precision): do the same for each of them, from the
-    /// values they had before this block (`before`), so ties and all come out as for a
-    /// single ray. Returns the rays that hit.
+    /// The exact test (`geometry::intersect_exact`) of triangle `tri` for the rays `rays` of
+    /// group `g`: the rays that hit it within their intervals.
     #[cold]
     #[inline(never)]
-    fn slow_lanes<const ANY: bool>(
-        q: &mut PacketQuery,
-        g: usize,
-        slow: u32,
-        before: &Before,
-        b: &TriBlock,
-        count: usize,
-    ) -> u32 {
+    fn exact_any(q: &PacketQuery, g: usize, rays: u32, tri: [Vec3; 3]) -> u32 {
         let mut hit = 0;
-        let mut m = slow;
-        while m != 0 {
-            let lane = m.trailing_zeros() as usize;
-            m &= m - 1;
+        for lane in (0..8).filter(|l| rays & (1 << l) != 0) {
             let i = 8 * g + lane;
-            if !ANY {
-                let [t, u, v] = [before.t[lane], before.u[lane], before.v[lane]];
-                q.record(i, t, u, v, before.prim[lane]);
-            }
             let ray = q.ray(i);
-            for l in (0..count).filter(|&l| b.degenerate & (1 << l) == 0) {
-                let [a, bb, c] = b.triangle(l);
-                if let Some(h) = intersect_triangle(&ray, a, bb, c, q.tnear[i], q.t[i]) {
-                    hit |= 1 << lane;
-                    if ANY {
-                        break;
-                    }
-                    q.record(i, h.t, h.u, h.v, b.prim[l]);
-                }
+            if intersect_exact(&ray, tri[0], tri[1], tri[2], q.tnear[i], q.t[i]).is_some() {
+                hit |= 1 << lane;
             }
         }
         hit
     }
 
-    /// A group's closest-hit values on entry to a leaf.
-    struct Before {
-        t: [f32; 8],
-        u: [f32; 8],
-        v: [f32; 8],
-        prim: [u32; 8],
+    /// [`exact_any`] for closest hits: a hit nearer than the ray's current one replaces it in
+    /// the group's registers (`t`, `u`, `v`, `prim`).
+    #[cold]
+    #[inline(never)]
+    #[target_feature(enable = "avx2")]
+    unsafe fn exact_closest(
+        q: &PacketQuery,
+        g: usize,
+        rays: u32,
+        tri: [Vec3; 3],
+        id: u32,
+        [t, u, v]: [&mut __m256; 3],
+        prim: &mut __m256i,
+    ) {
+        let mut lanes = [[0f32; 8]; 3];
+        let mut prims = [0u32; 8];
+        _mm256_storeu_ps(lanes[0].as_mut_ptr(), *t);
+        _mm256_storeu_ps(lanes[1].as_mut_ptr(), *u);
+        _mm256_storeu_ps(lanes[2].as_mut_ptr(), *v);
+        _mm256_storeu_si256(prims.as_mut_ptr() as *mut __m256i, *prim);
+        for lane in (0..8).filter(|l| rays & (1 << l) != 0) {
+            let i = 8 * g + lane;
+            let ray = q.ray(i);
+            let tfar = lanes[0][lane];
+            if let Some(h) = intersect_exact(&ray, tri[0], tri[1], tri[2], q.tnear[i], tfar) {
+                [lanes[0][lane], lanes[1][lane], lanes[2][lane]] = [h.t, h.u, h.v];
+                prims[lane] = id;
+            }
+        }
+        *t = _mm256_loadu_ps(lanes[0].as_ptr());
+        *u = _mm256_loadu_ps(lanes[1].as_ptr());
+        *v = _mm256_loadu_ps(lanes[2].as_ptr());
+        *prim = _mm256_loadu_si256(prims.as_ptr() as *const __m256i);
     }
 
     /// Inserts `(entry, distance)` into `order[..k]`, kept farthest first (ties keep lane

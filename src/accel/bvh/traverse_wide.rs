@@ -8,7 +8,7 @@ use std::sync::OnceLock;
 
 use super::wide::{is_leaf, leaf_range, TriBlock, WideBvh, WideNode, EMPTY, WIDTH};
 use crate::accel::ObjHit;
-use crate::geometry::{intersect_triangle, ShearBound};
+use crate::geometry::{intersect_exact, intersect_triangle};
 use crate::math::RayPre;
 
 /// Box exits are widened by `1 + 2 gamma(3)` (Ize 2013) away from zero, as in the binary
@@ -309,9 +309,7 @@ mod x86 {
             hit: &mut ObjHit,
         ) -> bool {
             // SAFETY: as for `hits`.
-            let Some(l) = (unsafe { woop8(b, count, r, tnear, hit.t) }) else {
-                return scalar_leaf_closest(b, count, r, tnear, hit);
-            };
+            let l = unsafe { woop8(b, count, r, tnear, hit.t) };
             if l.mask == 0 {
                 return false;
             }
@@ -337,15 +335,7 @@ mod x86 {
         #[inline(always)]
         fn leaf_any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
             // SAFETY: as for `hits`.
-            match unsafe { woop8(b, count, r, tnear, tfar) } {
-                Some(l) => l.mask != 0,
-                None => (0..count)
-                    .filter(|&l| b.degenerate & (1 << l) == 0)
-                    .any(|lane| {
-                        let [a, bb, c] = b.triangle(lane);
-                        intersect_triangle(r, a, bb, c, tnear, tfar).is_some()
-                    }),
-            }
+            unsafe { woop8(b, count, r, tnear, tfar) }.mask != 0
         }
     }
 
@@ -357,16 +347,10 @@ mod x86 {
     }
 
     /// The watertight test (`geometry::triangle`) on eight triangles at once, with the same
-    /// operations in the same order per lane. Returns `None` when an edge function of a live
-    /// lane is exactly zero: the scalar test then re-evaluates in double precision.
+    /// operations in the same order per lane; lanes whose edge signs single precision cannot
+    /// vouch for (`uncertain_avx2`) take the exact test, as the scalar test would.
     #[inline(always)]
-    unsafe fn woop8(
-        b: &TriBlock,
-        count: usize,
-        r: &RayPre,
-        tnear: f32,
-        tfar: f32,
-    ) -> Option<Lanes> {
+    unsafe fn woop8(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> Lanes {
         let [kx, ky, kz] = [r.k[0] as usize, r.k[1] as usize, r.k[2] as usize];
         let o = r.org.to_array();
         // Lanes below `count` that are not degenerate.
@@ -415,17 +399,19 @@ mod x86 {
                 )
             };
         }
-        let k = ShearBound::of(r);
+        // `geometry::ShearBound`: 4 max(|Sx|, |Sy|) and 2^-20 of it.
+        let sigma = {
+            let sign = _mm256_set1_ps(-0.0);
+            _mm256_max_ps(_mm256_andnot_ps(sign, sx), _mm256_andnot_ps(sign, sy))
+        };
         let near_edge = uncertain_avx2!(
             [ax, ay, bx, by, cx, cy],
             [az, bz, cz],
             [u, v, w],
-            _mm256_set1_ps(k.first),
-            _mm256_set1_ps(k.second)
+            _mm256_mul_ps(sigma, _mm256_set1_ps(4.0)),
+            _mm256_mul_ps(sigma, _mm256_set1_ps(crate::geometry::EDGE_SECOND_ORDER))
         );
-        if _mm256_movemask_ps(_mm256_and_ps(near_edge, live)) != 0 {
-            return None;
-        }
+        let uncertain = _mm256_movemask_ps(_mm256_and_ps(near_edge, live)) as u32;
         let neg = cmp3!(_CMP_LT_OQ);
         let pos = cmp3!(_CMP_GT_OQ);
         let mut l = Lanes {
@@ -435,8 +421,12 @@ mod x86 {
             v: [0.0; WIDTH],
         };
         // Usually no triangle of the block holds the ray: skip the division and distances.
-        if _mm256_movemask_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), live)) == 0 {
-            return Some(l);
+        let inside = _mm256_movemask_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), live)) as u32;
+        if inside & !uncertain == 0 {
+            if uncertain != 0 {
+                exact_lanes(&mut l, uncertain, b, r, tnear, tfar);
+            }
+            return l;
         }
         let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
         let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
@@ -464,11 +454,27 @@ mod x86 {
             _mm256_and_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), det_ok), in_range),
             live,
         );
-        l.mask = _mm256_movemask_ps(ok) as u32;
+        l.mask = _mm256_movemask_ps(ok) as u32 & !uncertain;
         _mm256_storeu_ps(l.t.as_mut_ptr(), t);
         _mm256_storeu_ps(l.u.as_mut_ptr(), _mm256_mul_ps(v, inv));
         _mm256_storeu_ps(l.v.as_mut_ptr(), _mm256_mul_ps(w, inv));
-        Some(l)
+        if uncertain != 0 {
+            exact_lanes(&mut l, uncertain, b, r, tnear, tfar);
+        }
+        l
+    }
+
+    /// The exact test (`geometry::intersect_exact`) for the triangles `lanes` of the block.
+    #[cold]
+    #[inline(never)]
+    fn exact_lanes(l: &mut Lanes, lanes: u32, b: &TriBlock, r: &RayPre, tnear: f32, tfar: f32) {
+        for lane in (0..WIDTH).filter(|i| lanes & (1 << i) != 0) {
+            let [v0, v1, v2] = b.triangle(lane);
+            if let Some(h) = intersect_exact(r, v0, v1, v2, tnear, tfar) {
+                l.mask |= 1 << lane;
+                (l.t[lane], l.u[lane], l.v[lane]) = (h.t, h.u, h.v);
+            }
+        }
     }
 
     /// Lanes whose edge functions `e` may have the wrong sign in single precision
