@@ -1316,6 +1316,14 @@ pub fn run(p: &Program) -> Stats {
 
 /// [`run`], skipping the named checks (as `RTANIM_FUZZ_IGNORE` does, which adds to them).
 pub fn run_ignoring(p: &Program, ignore: &[&str]) -> Stats {
+    // The one call that takes nothing: its string matches the header's version macros.
+    // SAFETY: rta_version returns a static NUL-terminated string.
+    let version = unsafe { std::ffi::CStr::from_ptr(rta_version()) };
+    assert_eq!(
+        version.to_str().ok(),
+        Some(format!("{RTA_VERSION_MAJOR}.{RTA_VERSION_MINOR}.{RTA_VERSION_PATCH}").as_str()),
+        "rta_version"
+    );
     let main = rta_context_new(p.build_threads);
     let shadow = rta_context_new(p.build_threads);
     assert!(

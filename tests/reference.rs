@@ -86,6 +86,7 @@ fn rays_for(
 ) -> Vec<RtaRay> {
     let mut rays = random_rays(mesh_lo, mesh_hi, random, seed);
     rays.extend(camera_rays(mesh_lo, mesh_hi, cam, cam));
+    rays.extend(awkward_rays(mesh_lo, mesh_hi, random / 8, seed + 1));
     rays
 }
 

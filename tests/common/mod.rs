@@ -101,6 +101,50 @@ pub fn random_rays(lo: [f32; 3], hi: [f32; 3], n: usize, seed: u64) -> Vec<RtaRa
         .collect()
 }
 
+/// Rays the watertight test finds awkward, `n` of each kind, toward random points of the box:
+/// directions with two or three components of equal magnitude (ties in its choice of axis),
+/// along the box's diagonals as well; intervals starting before the origin (`tnear < 0`) and
+/// lying wholly behind it, from origins placed past the target so the mesh is behind them;
+/// and origins 1e4 box sizes away (the triangles a few ulps of their distance across).
+pub fn awkward_rays(lo: [f32; 3], hi: [f32; 3], n: usize, seed: u64) -> Vec<RtaRay> {
+    let mut rng = Rng(seed);
+    let size = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f32, f32::max);
+    let mut rays = Vec::with_capacity(4 * n);
+    let point = |rng: &mut Rng| -> [f32; 3] { std::array::from_fn(|k| rng.range(lo[k], hi[k])) };
+    for i in 0..n {
+        // Tied: a target, a direction of equal magnitudes with signs from `i`, the origin
+        // two box sizes back along it.
+        let p = point(&mut rng);
+        let m = rng.range(0.5, 2.0);
+        let mut d = [m, m, m].map(|x| x * size);
+        for (k, dk) in d.iter_mut().enumerate() {
+            if (i >> k) & 1 == 1 {
+                *dk = -*dk;
+            }
+        }
+        if i % 4 == 3 {
+            d[i % 3] *= rng.range(0.1, 0.9); // two tied, one smaller
+        }
+        let o: [f32; 3] = std::array::from_fn(|k| p[k] - 2.0 * d[k]);
+        rays.push(ray(o, d, 0.0, f32::INFINITY));
+        // Behind: from past the target, looking away, the interval before the origin; and
+        // starting before it but running on.
+        let p = point(&mut rng);
+        let away: [f32; 3] = std::array::from_fn(|_| rng.range(-1.0, 1.0));
+        let o: [f32; 3] = std::array::from_fn(|k| p[k] + 1.5 * size * away[k]);
+        let d: [f32; 3] = std::array::from_fn(|k| o[k] - p[k]);
+        rays.push(ray(o, d, -3.0, -0.01));
+        rays.push(ray(o, d, f32::NEG_INFINITY, 0.5));
+        // Far: 1e4 box sizes out, toward the target.
+        let p = point(&mut rng);
+        let dir: [f32; 3] = std::array::from_fn(|_| rng.range(-1.0, 1.0));
+        let o: [f32; 3] = std::array::from_fn(|k| p[k] + 1e4 * size * dir[k]);
+        let d: [f32; 3] = std::array::from_fn(|k| p[k] - o[k]);
+        rays.push(ray(o, d, 0.0, f32::INFINITY));
+    }
+    rays
+}
+
 /// Pinhole camera rays (`w` x `h`) looking at the box centre from the front-right.
 pub fn camera_rays(lo: [f32; 3], hi: [f32; 3], w: usize, h: usize) -> Vec<RtaRay> {
     let c = [
