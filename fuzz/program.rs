@@ -1980,7 +1980,19 @@ impl Exec {
             }
         };
         let product = cur.mul(&op);
-        e.doubt(!product.surely_good(), RTA_ERROR_INVALID_ARGUMENT);
+        // The library checks the factor on its own as well as the product: a scale by 1e-15
+        // has a determinant (1e-45) and an inverse beyond single precision (finding 17).
+        let factor = Mat64 {
+            m: [
+                op.m[0], op.m[1], op.m[2], 0.0, op.m[4], op.m[5], op.m[6], 0.0, op.m[8], op.m[9],
+                op.m[10], 0.0,
+            ],
+            tainted: op.tainted,
+        };
+        e.doubt(
+            !product.surely_good() || !factor.surely_good(),
+            RTA_ERROR_INVALID_ARGUMENT,
+        );
         let call = |c: *mut RtaContext| unsafe {
             match x {
                 Xf::Translate(t) => rta_translate(c, t[0], t[1], t[2]),
