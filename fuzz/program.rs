@@ -1809,8 +1809,14 @@ impl Exec {
         let id = self.obj_id(r);
         let mut e = Expect::default();
         self.object_problems(id, &mut e);
+        // A static object takes only the default (it is never updated).
+        let is_static = self
+            .model
+            .objects
+            .get(&id)
+            .is_some_and(|o| o.motion == RTA_MOTION_STATIC);
         e.problem(
-            update > RTA_UPDATE_ASYNC_REBUILD,
+            update > RTA_UPDATE_ASYNC_REBUILD || (is_static && update != RTA_UPDATE_DEFAULT),
             RTA_ERROR_INVALID_ARGUMENT,
         );
         let what = format!("rta_object_set_update(ctx, {id}, {update})");

@@ -33,7 +33,9 @@
 #define RTA_TRACE_COHERENT 1
 
 /*
- Hint in `RtaPacket.flags`: all rays share the origin of ray 0.
+ Flag of `RtaPacket.flags`, accepted and ignored: the packet traversal finds out itself,
+ exactly, whether the rays share one origin (and then translates each leaf's vertices once
+ for the packet), so a wrong hint can never change a result.
  */
 #define RTA_PACKET_COMMON_ORIGIN 1
 
@@ -136,7 +138,9 @@ typedef uint32_t RtaMotion;
 typedef uint32_t RtaObjectId;
 
 /*
- How an object's structure is built (`RTA_BUILD_*`); kd-tree builds come later.
+ How an object's structure is built (`RTA_BUILD_*`). Each engine supports its own builders
+ (`rta_object_set_build` rejects the others): 1-15 are the BVH's, 16-31 are kept for the
+ kd-tree's, 32-47 for the grid's.
  */
 typedef uint32_t RtaBuild;
 
@@ -146,8 +150,10 @@ typedef uint32_t RtaBuild;
 typedef uint32_t RtaUpdate;
 
 /*
- Settings and figures of an object's structure (`rta_object_stats`). `build` and `update`
- are the ones in force (defaults resolved; `RTA_UPDATE_DEFAULT` for static objects).
+ Settings and figures of an object's structure (`rta_object_stats`). `accel`, `build` and
+ `update` are the ones in force (what `RTA_ACCEL_AUTO` chose, the engine's default builder
+ for `RTA_BUILD_DEFAULT`, the motion's update for `RTA_UPDATE_DEFAULT`; `RTA_UPDATE_DEFAULT`
+ for static objects, which are never updated).
  */
 typedef struct {
   RtaAccel accel;
@@ -338,7 +344,9 @@ RtaStatus rta_delete_object(RtaContext *ctx, RtaObjectId object);
 
 /*
  Chooses how an object's structure is built. For an open object it applies at
- `rta_end_object`; for a built one at the next `rta_end_frame`, which rebuilds it.
+ `rta_end_object`; for a built one at the next `rta_end_frame`, which rebuilds it. A builder
+ the object's engine does not have fails with `RTA_ERROR_INVALID_ARGUMENT`, naming the
+ engine's builders.
 
  # Safety
  `ctx` is a live context.
@@ -346,7 +354,9 @@ RtaStatus rta_delete_object(RtaContext *ctx, RtaObjectId object);
 RtaStatus rta_object_set_build(RtaContext *ctx, RtaObjectId object, RtaBuild build);
 
 /*
- Chooses how a built object's structure follows `rta_update_vertices` from now on.
+ Chooses how a built object's structure follows `rta_update_vertices` from now on. An update
+ the object's engine does not support, or any but `RTA_UPDATE_DEFAULT` for a static object,
+ fails with `RTA_ERROR_INVALID_ARGUMENT` and changes nothing.
 
  # Safety
  `ctx` is a live context.

@@ -39,6 +39,19 @@ impl Error {
     pub fn unknown_id(message: impl Into<String>) -> Self {
         Self::new(Status::UnknownId, message)
     }
+
+    /// The `Internal` error for a panic caught in `what` (its payload's text when it has one).
+    pub(crate) fn from_panic(what: &str, payload: Box<dyn std::any::Any + Send>) -> Self {
+        let text = payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown panic".into());
+        Self::new(
+            Status::Internal,
+            format!("internal error in {what} (please report): {text}"),
+        )
+    }
 }
 
 impl fmt::Display for Error {

@@ -14,7 +14,6 @@ pub mod math;
 pub mod scene;
 mod types;
 
-pub use accel::bvh::traverse_packet::{take_packet_stats, PacketStats};
 pub use accel::PACKET_MAX;
 pub use error::{Error, Result, Status};
 pub use math::Ray;

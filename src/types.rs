@@ -63,6 +63,44 @@ pub enum UpdateKind {
     AsyncRebuild = 4,
 }
 
+impl AccelKind {
+    /// The C API's name of the value, for messages.
+    pub fn c_name(self) -> &'static str {
+        match self {
+            AccelKind::Auto => "RTA_ACCEL_AUTO",
+            AccelKind::Bvh => "RTA_ACCEL_BVH",
+            AccelKind::KdTree => "RTA_ACCEL_KDTREE",
+            AccelKind::Grid => "RTA_ACCEL_GRID",
+        }
+    }
+}
+
+impl BuildKind {
+    /// The C API's name of the value, for messages.
+    pub fn c_name(self) -> &'static str {
+        match self {
+            BuildKind::Default => "RTA_BUILD_DEFAULT",
+            BuildKind::SweepSah => "RTA_BUILD_SWEEP_SAH",
+            BuildKind::BinnedSah => "RTA_BUILD_BINNED_SAH",
+            BuildKind::SpatialMedian => "RTA_BUILD_SPATIAL_MEDIAN",
+            BuildKind::Morton => "RTA_BUILD_MORTON",
+        }
+    }
+}
+
+impl UpdateKind {
+    /// The C API's name of the value, for messages.
+    pub fn c_name(self) -> &'static str {
+        match self {
+            UpdateKind::Default => "RTA_UPDATE_DEFAULT",
+            UpdateKind::Refit => "RTA_UPDATE_REFIT",
+            UpdateKind::Rebuild => "RTA_UPDATE_REBUILD",
+            UpdateKind::RefitOrRebuild => "RTA_UPDATE_REFIT_OR_REBUILD",
+            UpdateKind::AsyncRebuild => "RTA_UPDATE_ASYNC_REBUILD",
+        }
+    }
+}
+
 /// Result of tracing one ray. A miss has `instance_id == INVALID_ID` and `t == inf`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {

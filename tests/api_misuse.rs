@@ -4205,16 +4205,24 @@ fn null_out_stats() {
 /// Settings that make no sense for a static object are accepted and change nothing: it is
 /// never updated, and its statistics keep `RTA_UPDATE_DEFAULT`.
 #[test]
-fn update_strategy_of_a_static_object_is_accepted_and_moot() {
+fn update_strategy_of_a_static_object_is_refused() {
     check_no_effect(false, |fx| {
         let c = fx.ctx;
+        // A static object is never updated: only the default is accepted.
         for u in [RTA_UPDATE_REFIT, RTA_UPDATE_ASYNC_REBUILD] {
-            ok(
+            let msg = expect_fail(
                 c,
-                unsafe { rta_object_set_update(c, fx.obj_a, u) },
-                "set_update(A)",
+                RTA_ERROR_INVALID_ARGUMENT,
+                "set_update(static A)",
+                || unsafe { rta_object_set_update(c, fx.obj_a, u) },
             );
+            assert!(msg.contains("static"), "{msg}");
         }
+        ok(
+            c,
+            unsafe { rta_object_set_update(c, fx.obj_a, RTA_UPDATE_DEFAULT) },
+            "set_update(A, default)",
+        );
         ok(
             c,
             unsafe { rta_object_set_rebuild_threshold(c, fx.obj_a, 3.0) },

@@ -1085,7 +1085,11 @@ impl Harness {
                 let id = self.obj_id(obj);
                 let st = self.obj_status(id);
                 let mut errs = if st == RTA_OK { vec![] } else { vec![st] };
-                if *update > RTA_UPDATE_ASYNC_REBUILD {
+                // A static object takes only the default (it is never updated).
+                let is_static = st == RTA_OK && self.m.objects[&id].motion == RTA_MOTION_STATIC;
+                if *update > RTA_UPDATE_ASYNC_REBUILD
+                    || (is_static && *update != RTA_UPDATE_DEFAULT)
+                {
                     errs.push(RTA_ERROR_INVALID_ARGUMENT);
                 }
                 let s = unsafe { rta_object_set_update(c, id, *update) };

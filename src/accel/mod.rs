@@ -2,38 +2,27 @@
 //! object, and the top level of a frame is a BVH over instances (see `scene::frame`).
 
 pub mod bvh;
+pub(crate) mod engine;
+mod hit;
+pub mod isa;
+pub(crate) mod kernels;
 mod packet;
+mod packet_stats;
 mod sah;
+pub(crate) mod widen;
 
+pub(crate) use bvh::InstanceTree;
+pub use hit::ObjHit;
+pub(crate) use hit::NO_PRIM;
+pub use isa::Isa;
 pub use packet::{PacketQuery, PooledPacket, PACKET_MAX};
+pub(crate) use packet_stats::PacketCounters;
+pub use packet_stats::PacketStats;
 pub use sah::{SahCosts, SAH, SAH_INSTANCES};
 
 use crate::error::Result;
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre};
-
-/// Closest hit found so far inside one object. `t` doubles as the ray's current `tfar`.
-#[derive(Clone, Copy, Debug)]
-pub struct ObjHit {
-    pub t: f32,
-    pub u: f32,
-    pub v: f32,
-    pub prim: u32,
-}
-
-/// `prim` of a ray that has no hit yet.
-pub(crate) const NO_PRIM: u32 = u32::MAX;
-
-impl ObjHit {
-    pub fn miss(tfar: f32) -> Self {
-        Self {
-            t: tfar,
-            u: 0.0,
-            v: 0.0,
-            prim: NO_PRIM,
-        }
-    }
-}
 
 /// How and where to build: the builder chosen for the object, and the context's thread pool
 /// (never the host's global one).

@@ -2,7 +2,8 @@ use std::cell::RefCell;
 use std::ops::{Deref, DerefMut};
 
 #[cfg(target_arch = "x86_64")]
-use crate::accel::bvh::traverse_wide::Isa;
+use crate::accel::isa::Isa;
+use crate::accel::packet_stats::PacketStats;
 use crate::math::{Ray, RayPre, Vec3, MAX_DIRECTION, MIN_DIRECTION, PERM};
 use crate::types::PacketRays;
 
@@ -29,6 +30,9 @@ pub struct PacketQuery {
     pub perm: [u8; PACKET_MAX],
     pub parallel: [u8; PACKET_MAX],
     pub len: usize,
+    /// What the traversals decided, summed over the calls since the last `take` (plain
+    /// counters of this query, so of one thread: see `packet_stats`).
+    pub(crate) stats: PacketStats,
 }
 
 impl PacketQuery {

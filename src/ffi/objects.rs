@@ -106,7 +106,9 @@ pub unsafe extern "C" fn rta_delete_object(ctx: *mut RtaContext, object: RtaObje
 }
 
 /// Chooses how an object's structure is built. For an open object it applies at
-/// `rta_end_object`; for a built one at the next `rta_end_frame`, which rebuilds it.
+/// `rta_end_object`; for a built one at the next `rta_end_frame`, which rebuilds it. A builder
+/// the object's engine does not have fails with `RTA_ERROR_INVALID_ARGUMENT`, naming the
+/// engine's builders.
 ///
 /// # Safety
 /// `ctx` is a live context.
@@ -119,7 +121,9 @@ pub unsafe extern "C" fn rta_object_set_build(
     with_context(ctx, |c| c.scene().set_build(object, build_from_c(build)?))
 }
 
-/// Chooses how a built object's structure follows `rta_update_vertices` from now on.
+/// Chooses how a built object's structure follows `rta_update_vertices` from now on. An update
+/// the object's engine does not support, or any but `RTA_UPDATE_DEFAULT` for a static object,
+/// fails with `RTA_ERROR_INVALID_ARGUMENT` and changes nothing.
 ///
 /// # Safety
 /// `ctx` is a live context.

@@ -19,7 +19,9 @@ const _: () = assert!(RTA_PACKET_MAX == PACKET_MAX);
 /// batch of 4096 rays is sorted by direction) and traces those with the packet traversal.
 /// Results are those of single rays, except which triangle wins an exact tie.
 pub const RTA_TRACE_COHERENT: u32 = 1;
-/// Hint in `RtaPacket.flags`: all rays share the origin of ray 0.
+/// Flag of `RtaPacket.flags`, accepted and ignored: the packet traversal finds out itself,
+/// exactly, whether the rays share one origin (and then translates each leaf's vertices once
+/// for the packet), so a wrong hint can never change a result.
 pub const RTA_PACKET_COMMON_ORIGIN: u32 = 1;
 
 /// Acceleration structure of an object (`RTA_ACCEL_*`). Passed as a plain integer so that any
@@ -36,7 +38,9 @@ pub const RTA_MOTION_STATIC: RtaMotion = 0;
 pub const RTA_MOTION_DEFORMABLE: RtaMotion = 1;
 pub const RTA_MOTION_DYNAMIC: RtaMotion = 2;
 
-/// How an object's structure is built (`RTA_BUILD_*`); kd-tree builds come later.
+/// How an object's structure is built (`RTA_BUILD_*`). Each engine supports its own builders
+/// (`rta_object_set_build` rejects the others): 1-15 are the BVH's, 16-31 are kept for the
+/// kd-tree's, 32-47 for the grid's.
 pub type RtaBuild = u32;
 pub const RTA_BUILD_DEFAULT: RtaBuild = 0;
 pub const RTA_BUILD_SWEEP_SAH: RtaBuild = 1;
@@ -78,8 +82,10 @@ pub(crate) fn update_from_c(v: RtaUpdate) -> Result<UpdateKind> {
     }
 }
 
-/// Settings and figures of an object's structure (`rta_object_stats`). `build` and `update`
-/// are the ones in force (defaults resolved; `RTA_UPDATE_DEFAULT` for static objects).
+/// Settings and figures of an object's structure (`rta_object_stats`). `accel`, `build` and
+/// `update` are the ones in force (what `RTA_ACCEL_AUTO` chose, the engine's default builder
+/// for `RTA_BUILD_DEFAULT`, the motion's update for `RTA_UPDATE_DEFAULT`; `RTA_UPDATE_DEFAULT`
+/// for static objects, which are never updated).
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
 pub struct RtaObjectStats {

@@ -10,8 +10,9 @@ use rayon::prelude::*;
 
 use super::frame::{Frame, FrameInstance, FrameSource};
 use super::matrix_stack::{check_matrix, MatrixStack};
-use super::object::{build_accel, check_supported, NewVersion, ObjectGeom, ObjectSlot};
-use crate::accel::BuildCtx;
+use super::object::{NewVersion, ObjectGeom, ObjectSlot};
+use crate::accel::engine::engine;
+use crate::accel::{BuildCtx, PacketCounters, PacketStats};
 use crate::error::{try_vec, Error, Result};
 use crate::geometry::TriangleMesh;
 use crate::types::{AccelKind, BuildKind, InstanceId, Motion, ObjectId, UpdateKind, INVALID_ID};
@@ -22,8 +23,12 @@ pub const MAX_BUILD_THREADS: u32 = 1024;
 /// What `object_stats` reports.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ObjectStats {
+    /// The engine in force (what `AccelKind::Auto` chose).
     pub accel: AccelKind,
+    /// The builder in force (`BuildKind::Default` resolved for the engine).
     pub build: BuildKind,
+    /// The update in force (`UpdateKind::Default` resolved from the motion; `Default` for
+    /// a static object, which is never updated).
     pub update: UpdateKind,
     pub triangles: usize,
     /// Time of the last build or update of the structure, in milliseconds.
@@ -61,6 +66,9 @@ pub struct Scene {
     matrices: MatrixStack,
     frames: FrameSource,
     committed: u64,
+    /// Packet traversal statistics, when asked for (`set_packet_stats`): frames committed
+    /// while they are on sum into them.
+    packet_stats: Option<Arc<PacketCounters>>,
 }
 
 fn check_finite(xyz: &[[f32; 3]], what: &str) -> Result<()> {
@@ -96,6 +104,7 @@ impl Scene {
             matrices: MatrixStack::default(),
             frames: FrameSource::new(),
             committed: 0,
+            packet_stats: None,
         })
     }
 
@@ -107,6 +116,21 @@ impl Scene {
     /// The last committed frame.
     pub fn frame(&self) -> Arc<Frame> {
         self.frames.current()
+    }
+
+    /// Turns the counting of packet traversal decisions (the reference's Table 2) on or off
+    /// for the frames committed from now on. Off by default: then tracing threads write
+    /// nothing shared.
+    pub fn set_packet_stats(&mut self, on: bool) {
+        self.packet_stats = on.then(|| self.packet_stats.take().unwrap_or_default());
+    }
+
+    /// The packet statistics summed since the previous call (zero when they are off),
+    /// resetting them.
+    pub fn take_packet_stats(&self) -> PacketStats {
+        self.packet_stats
+            .as_ref()
+            .map_or_else(PacketStats::default, |c| c.take())
     }
 
     pub fn build_threads(&self) -> usize {
@@ -144,7 +168,7 @@ impl Scene {
                 o.id
             )));
         }
-        check_supported(kind)?;
+        engine(kind)?;
         let id = self.objects.len();
         if id >= INVALID_ID as usize {
             return Err(Error::out_of_memory("object ids are exhausted"));
@@ -202,7 +226,7 @@ impl Scene {
         let Some(open) = self.open.as_mut() else {
             return Err(Error::invalid_operation("end_object without begin_object"));
         };
-        check_supported(open.kind)?;
+        let engine = engine(open.kind)?;
         self.objects.try_reserve(1)?;
         let start = std::time::Instant::now();
         // The vertices and triangles move into the mesh (no copy, and the `Arc` is a small
@@ -213,7 +237,7 @@ impl Scene {
             pool: &self.pool,
             build: open.build,
         };
-        let accel = match build_accel(open.kind, &mesh, &ctx) {
+        let accel = match engine.build(&mesh, &ctx) {
             Ok(a) => a,
             Err(e) => {
                 open.vertices = mesh.vertices;
@@ -227,7 +251,7 @@ impl Scene {
         debug_assert_eq!(open.id as usize, self.objects.len());
         let geom = ObjectGeom { mesh, accel };
         self.objects.push(Some(ObjectSlot::new(
-            open.kind,
+            engine,
             open.motion,
             open.build,
             geom,
@@ -240,10 +264,11 @@ impl Scene {
     /// at the next `end_frame` (which rebuilds it).
     pub fn set_build(&mut self, id: ObjectId, build: BuildKind) -> Result<()> {
         if let Some(o) = self.open.as_mut().filter(|o| o.id == id) {
+            engine(o.kind)?.check_build(build)?;
             o.build = build;
             return Ok(());
         }
-        self.object(id)?;
+        self.object(id)?.engine.check_build(build)?;
         let slot = self.objects[id as usize].as_mut().expect("checked");
         if slot.build != build {
             slot.build = build;
@@ -252,9 +277,11 @@ impl Scene {
         Ok(())
     }
 
-    /// Chooses how a built object follows `update_vertices` from now on.
+    /// Chooses how a built object follows `update_vertices` from now on. The object's engine
+    /// must support it, and a static object takes only `UpdateKind::Default`.
     pub fn set_update(&mut self, id: ObjectId, update: UpdateKind) -> Result<()> {
-        self.object(id)?;
+        let o = self.object(id)?;
+        o.engine.check_update(o.motion, update)?;
         self.objects[id as usize].as_mut().expect("checked").update = update;
         Ok(())
     }
@@ -279,12 +306,8 @@ impl Scene {
         let o = self.object(id)?;
         let a = &o.geom.accel;
         Ok(ObjectStats {
-            accel: AccelKind::Bvh,
-            build: if o.build == BuildKind::Default {
-                BuildKind::BinnedSah
-            } else {
-                o.build
-            },
+            accel: o.engine.kind,
+            build: o.engine.build_in_force(o.build),
             update: if o.motion == Motion::Static {
                 UpdateKind::Default
             } else {
@@ -440,7 +463,8 @@ impl Scene {
                 }),
         );
         let number = self.committed + 1;
-        let frame = self.pool.install(|| Frame::new(number, instances))?;
+        let stats = self.packet_stats.clone();
+        let frame = self.pool.install(|| Frame::new(number, instances, stats))?;
         self.frames.publish(frame);
         self.committed = number;
         let background = &mut self.background;

@@ -8,8 +8,9 @@ use arc_swap::ArcSwap;
 use glam::{Affine3A, Mat3A, Vec3};
 
 use super::object::ObjectGeom;
-use crate::accel::bvh::{traverse, Built, Bvh};
-use crate::accel::{ObjHit, PacketQuery, PooledPacket, NO_PRIM, PACKET_MAX, SAH_INSTANCES};
+use crate::accel::{
+    InstanceTree, ObjHit, PacketCounters, PacketQuery, PooledPacket, NO_PRIM, PACKET_MAX,
+};
 use crate::error::{try_vec, Error, Result};
 use crate::math::{Aabb, Ray, RayPre};
 use crate::types::{Hit, InstanceId, ObjectId, PacketHits, PacketRays};
@@ -78,7 +79,9 @@ pub struct Frame {
     number: u64,
     instances: Vec<FrameInstance>,
     /// BVH over `instances` (its primitive indices are instance slots).
-    top: Bvh,
+    top: InstanceTree,
+    /// Where packet traversals' statistics go, when the scene asked for them.
+    packet_stats: Option<Arc<PacketCounters>>,
 }
 
 impl Frame {
@@ -87,20 +90,26 @@ impl Frame {
         Self {
             number: 0,
             instances: Vec::new(),
-            top: Bvh::from_built(Built::empty()),
+            top: InstanceTree::empty(),
+            packet_stats: None,
         }
     }
 
     /// Builds the top level over `instances` (those of empty objects are left out); fails only
     /// with `OutOfMemory`. Runs on the current rayon pool.
-    pub(crate) fn new(number: u64, mut instances: Vec<FrameInstance>) -> Result<Self> {
+    pub(crate) fn new(
+        number: u64,
+        mut instances: Vec<FrameInstance>,
+        packet_stats: Option<Arc<PacketCounters>>,
+    ) -> Result<Self> {
         instances.retain(|i| !i.geom.accel.bounds().is_empty());
         let mut bounds: Vec<Aabb> = try_vec(instances.len())?;
         bounds.extend(instances.iter().map(FrameInstance::world_bounds));
         Ok(Self {
             number,
             instances,
-            top: Bvh::from_built(crate::accel::bvh::build(&bounds, &SAH_INSTANCES)?),
+            top: InstanceTree::build(&bounds)?,
+            packet_stats,
         })
     }
 
@@ -119,7 +128,7 @@ impl Frame {
         if self.instances.is_empty() {
             Aabb::EMPTY
         } else {
-            self.top.nodes[0].bounds()
+            self.top.bounds()
         }
     }
 
@@ -198,7 +207,7 @@ impl Frame {
         }
         let mut best: Option<(usize, ObjHit)> = None;
         let mut tfar = ray.tfar;
-        let mut visit = |ii: usize, tfar: &mut f32| {
+        let visit = |ii: usize, tfar: &mut f32| {
             let fi = &self.instances[ii];
             let Some(opre) = fi.object_ray(ray, &pre) else {
                 return;
@@ -219,17 +228,7 @@ impl Frame {
                 best = Some((ii, h));
             }
         };
-        traverse::closest(
-            &self.top.nodes,
-            &pre,
-            ray.tnear,
-            &mut tfar,
-            |first, count, tfar| {
-                for &ii in &self.top.prims[first as usize..(first + count) as usize] {
-                    visit(ii as usize, tfar);
-                }
-            },
-        );
+        self.top.closest(&pre, ray.tnear, &mut tfar, visit);
         match best {
             Some((inst, h)) => self.make_hit(inst, &h),
             None => Hit::MISS,
@@ -258,17 +257,7 @@ impl Frame {
         if self.instances.len() == 1 {
             return blocks(0); // as in `intersect`
         }
-        traverse::any(
-            &self.top.nodes,
-            &pre,
-            ray.tnear,
-            ray.tfar,
-            |first, count| {
-                self.top.prims[first as usize..(first + count) as usize]
-                    .iter()
-                    .any(|&ii| blocks(ii as usize))
-            },
-        )
+        self.top.any(&pre, ray.tnear, ray.tfar, blocks)
     }
 
     /// A ray with a tiny or huge direction, traced with its direction scaled by a power of
@@ -438,6 +427,10 @@ impl Frame {
             } else {
                 fi.geom.accel.intersect_packet(&fi.geom.mesh, q, rfirst);
             }
+            let stats = std::mem::take(&mut q.stats);
+            if let Some(c) = &self.packet_stats {
+                c.add(&stats);
+            }
         };
         if self.instances.len() == 1 && self.instances[0].identity {
             // A lone instance needs no top level (see `intersect`), and without a transform
@@ -499,11 +492,7 @@ impl Frame {
             through(q, 0, 0);
             return;
         }
-        traverse::packet(&self.top.nodes, q, 0, any_hit, |q, first, count, rfirst| {
-            for &ii in &self.top.prims[first as usize..(first + count) as usize] {
-                through(q, ii, rfirst);
-            }
-        });
+        self.top.packet(q, any_hit, through);
     }
 
     /// Closest hits of up to `PACKET_MAX` rays traced together as a packet.

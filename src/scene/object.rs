@@ -4,37 +4,18 @@
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use crate::accel::bvh::Bvh;
+use crate::accel::engine::Engine;
 use crate::accel::{Accel, BuildCtx};
 use crate::error::{try_copy, Error, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::Vec3;
-use crate::types::{AccelKind, BuildKind, Motion, UpdateKind};
+use crate::types::{BuildKind, Motion, UpdateKind};
 
 /// One version of an object's geometry with its acceleration structure. Immutable: frames
 /// share it through `Arc`, and an update makes a new version.
 pub struct ObjectGeom {
     pub mesh: TriangleMesh,
     pub accel: Box<dyn Accel>,
-}
-
-/// Whether an engine exists for `kind`; checked when an object is begun so the error comes early.
-pub fn check_supported(kind: AccelKind) -> Result<()> {
-    match kind {
-        AccelKind::Auto | AccelKind::Bvh => Ok(()),
-        AccelKind::KdTree => Err(Error::invalid_argument(
-            "RTA_ACCEL_KDTREE is not available in this version",
-        )),
-        AccelKind::Grid => Err(Error::invalid_argument(
-            "RTA_ACCEL_GRID is not available in this version",
-        )),
-    }
-}
-
-/// Builds the structure of `kind` over `mesh`.
-pub fn build_accel(kind: AccelKind, mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Box<dyn Accel>> {
-    check_supported(kind)?;
-    Ok(Box::new(Bvh::build(mesh, ctx)?))
 }
 
 /// Default growth of the SAH cost, relative to the last build, past which `RefitOrRebuild`
@@ -51,7 +32,8 @@ type BuildResult = Result<Box<dyn Accel>>;
 
 /// An object as the editor keeps it.
 pub(crate) struct ObjectSlot {
-    pub kind: AccelKind,
+    /// The engine in force (`AccelKind::Auto` resolved when the object was built).
+    pub engine: &'static Engine,
     pub motion: Motion,
     pub build: BuildKind,
     pub update: UpdateKind,
@@ -82,7 +64,7 @@ pub(crate) struct NewVersion {
 
 impl ObjectSlot {
     pub fn new(
-        kind: AccelKind,
+        engine: &'static Engine,
         motion: Motion,
         build: BuildKind,
         geom: ObjectGeom,
@@ -90,7 +72,7 @@ impl ObjectSlot {
     ) -> Self {
         let sah_at_build = geom.accel.sah_cost();
         Self {
-            kind,
+            engine,
             motion,
             build,
             update: UpdateKind::Default,
@@ -129,7 +111,7 @@ impl ObjectSlot {
         let vertices = self.pending.as_ref().unwrap_or(&self.geom.mesh.vertices);
         let mesh = TriangleMesh::new(try_copy(vertices)?, self.geom.mesh.triangles.clone());
         let rebuild = |mesh: TriangleMesh| -> Result<ObjectGeom> {
-            let accel = build_accel(self.kind, &mesh, &ctx)?;
+            let accel = self.engine.build(&mesh, &ctx)?;
             Ok(ObjectGeom { mesh, accel })
         };
         let refit = |mesh: TriangleMesh, from: &dyn Accel, fresh: bool| -> Result<ObjectGeom> {
@@ -225,13 +207,18 @@ impl ObjectSlot {
             let done = Arc::new(Mutex::new(None));
             // The job shares this version's mesh rather than copying it (no allocation here,
             // after the frame is published, that could fail).
-            let (slot, geom, kind, build) =
-                (done.clone(), self.geom.clone(), self.kind, self.build);
+            let (slot, geom, engine, build) =
+                (done.clone(), self.geom.clone(), self.engine, self.build);
             let pool = background();
             let p = pool.clone();
             pool.spawn(move || {
                 let ctx = BuildCtx { pool: &p, build };
-                let a = build_accel(kind, &geom.mesh, &ctx);
+                // A panic must not reach rayon, which would abort the host: it becomes the
+                // job's error, and the object keeps refitting its current tree.
+                let a = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    engine.build(&geom.mesh, &ctx)
+                }))
+                .unwrap_or_else(|p| Err(Error::from_panic("asynchronous rebuild", p)));
                 if let Ok(mut s) = slot.lock() {
                     *s = Some(a);
                 }

@@ -14,7 +14,7 @@
 use glam::Vec4;
 use rayon::prelude::*;
 
-use super::node::Node;
+use super::built::{Built, MAX_LEAF, MAX_SPLIT_DEPTH};
 use super::topdown::{build_tree, Splitter, Step};
 use crate::accel::SahCosts;
 use crate::error::{try_vec, Result};
@@ -29,16 +29,9 @@ const MAX_BINS: usize = 32;
 const WIDE_BINNING: usize = 1024;
 /// Nodes of at most this many primitives are split by a full sweep instead of binning.
 const SWEEP_MAX: usize = 16;
-/// Leaves hold at most this many primitives: larger sets are always split (by index when their
-/// centroids coincide).
-pub(crate) const MAX_LEAF: usize = 8;
 /// Above this size a node bins its primitives in parallel.
 const PAR_BINNING: usize = 32 * 1024;
 const PAR_CHUNK: usize = 8192;
-/// Past this depth only median splits are made, bounding the depth (and so the traversal
-/// stack) by `MAX_SAH_DEPTH + 32` whatever the geometry.
-const MAX_SAH_DEPTH: usize = 64;
-pub(crate) const MAX_DEPTH: usize = MAX_SAH_DEPTH + 33;
 
 /// A box as two `Vec4`; the `w` lanes are not part of the box.
 #[derive(Clone, Copy, Debug)]
@@ -269,23 +262,6 @@ impl<const N: usize> Bins<N> {
     }
 }
 
-/// Output of a build: nodes (root at 0, children after their parent) and the primitive
-/// indices in leaf order.
-pub struct Built {
-    pub nodes: Vec<Node>,
-    pub prims: Vec<u32>,
-}
-
-impl Built {
-    /// The tree of no primitives: one empty leaf.
-    pub fn empty() -> Self {
-        Built {
-            nodes: vec![Node::leaf(Aabb::EMPTY, 0, 0)],
-            prims: Vec::new(),
-        }
-    }
-}
-
 /// Builds a BVH over primitives with the given bounds under the cost model `costs`; fails only
 /// with `OutOfMemory`. Runs on the current rayon pool (the caller installs the context's pool).
 pub fn build(prim_bounds: &[Aabb], costs: &SahCosts) -> Result<Built> {
@@ -349,7 +325,7 @@ fn decide(c: &SahCosts, refs: &mut [PrimRef], s: NodeState, depth: usize) -> Ste
             median_split(refs, set.cent.aabb().largest_axis())
         }
     };
-    if depth >= MAX_SAH_DEPTH {
+    if depth >= MAX_SPLIT_DEPTH {
         return fallback(refs);
     }
     if n <= SWEEP_MAX {

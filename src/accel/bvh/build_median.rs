@@ -7,7 +7,7 @@
 
 use rayon::prelude::*;
 
-use super::build_binned::Built;
+use super::built::{Built, MAX_SPLIT_DEPTH};
 use super::topdown::{build_tree, partition, Splitter, Step};
 use crate::error::{try_vec, Result};
 use crate::math::{Aabb, Vec3};
@@ -15,8 +15,7 @@ use crate::math::{Aabb, Vec3};
 /// Leaves of up to one triangle block (`SAH.block`): without a cost function to weigh
 /// them, leaves that fill the eight-lane blocks are the better default.
 const LEAF_SIZE: usize = crate::accel::SAH.block;
-/// Past this depth (or after this many empty halvings) split by index, bounding the depth.
-const MAX_DEPTH: usize = 64;
+/// After this many empty halvings (or past `MAX_SPLIT_DEPTH`) split by index.
 const MAX_HALVINGS: usize = 32;
 
 #[derive(Clone, Copy)]
@@ -40,7 +39,7 @@ impl Splitter<CentRef> for SpatialMedian {
         if n <= LEAF_SIZE {
             return Step::Leaf;
         }
-        if depth < MAX_DEPTH {
+        if depth < MAX_SPLIT_DEPTH {
             for _ in 0..MAX_HALVINGS {
                 let axis = b.largest_axis();
                 let mid = 0.5 * (b.min[axis] + b.max[axis]);

@@ -6,7 +6,7 @@
 
 use rayon::prelude::*;
 
-use super::build_binned::Built;
+use super::built::Built;
 use super::radix;
 use super::topdown::{build_tree, Splitter, Step};
 use crate::error::{try_vec, Result};

@@ -5,14 +5,11 @@
 
 use rayon::prelude::*;
 
-use super::build_binned::{Built, MAX_LEAF};
+use super::built::{Built, MAX_LEAF, MAX_SPLIT_DEPTH};
 use super::node::Node;
 use crate::accel::SahCosts;
 use crate::error::{try_push, try_vec, Result};
 use crate::math::Aabb;
-
-/// Past this depth splits are by median index, bounding the tree depth.
-const MAX_SAH_DEPTH: usize = 64;
 
 struct Sweep<'a> {
     bounds: &'a [Aabb],
@@ -83,7 +80,7 @@ impl Sweep<'_> {
         let parent_area = node_bounds.area().max(f32::MIN_POSITIVE);
         // Best split over all axes: (cost, axis, number of primitives on the left).
         let mut best = (f32::INFINITY, 0usize, n / 2);
-        if depth < MAX_SAH_DEPTH {
+        if depth < MAX_SPLIT_DEPTH {
             for axis in 0..3 {
                 let ord = &self.order[axis][lo..hi];
                 let mut acc = Aabb::EMPTY;

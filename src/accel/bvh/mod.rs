@@ -5,22 +5,27 @@ mod build_binned;
 mod build_median;
 mod build_morton;
 mod build_sweep;
+mod built;
+mod instances;
 mod node;
+#[cfg(target_arch = "x86_64")]
+mod packet;
 mod radix;
 mod refit;
 mod topdown;
-pub mod traverse;
-pub mod traverse_packet;
-pub mod traverse_wide;
-pub mod wide;
+pub(crate) mod traverse;
+pub(crate) mod traverse_wide;
+pub(crate) mod wide;
 
+pub use build_binned::build;
+pub use built::Built;
 #[cfg(test)]
-use build_binned::MAX_LEAF;
-pub use build_binned::{build, Built};
+use built::MAX_LEAF;
+pub(crate) use instances::InstanceTree;
 
+use crate::accel::isa::Isa;
 use crate::error::{try_vec, Result};
 use crate::types::BuildKind;
-use traverse_wide::Isa;
 use wide::WideBvh;
 
 /// Builds a BVH over primitive bounds with the chosen builder (`Default` is binned SAH). Runs
@@ -61,6 +66,10 @@ static NEXT_TOPOLOGY: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU6
 impl Bvh {
     /// A binary BVH without the wide collapse (the top level over instances).
     pub fn from_built(b: Built) -> Self {
+        debug_assert!(
+            b.depth() <= built::MAX_DEPTH,
+            "the traversal stacks assume it"
+        );
         Self {
             nodes: b.nodes,
             prims: b.prims,
@@ -202,16 +211,16 @@ impl Accel for Bvh {
         traverse_wide::any(self.isa, &self.wide, ray, tnear, tfar)
     }
 
-    /// DynBVH over the wide tree with AVX2 (`traverse_packet`); ray by ray through the wide
+    /// DynBVH over the wide tree with AVX2 (`packet`); ray by ray through the wide
     /// tree without AVX2 or when the packet's rays are too incoherent.
     fn intersect_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2` is only chosen when the CPU supports AVX2.
         if self.isa == Isa::Avx2 {
-            unsafe { traverse_packet::closest_avx2(&self.wide, q, first) };
+            unsafe { packet::closest(&self.wide, q, first) };
             return;
         }
-        traverse_packet::count_fallback();
+        q.stats.fallback_packets += 1;
         for i in first..q.len {
             if q.active(i) {
                 let mut h = ObjHit::miss(q.t[i]);
@@ -226,10 +235,10 @@ impl Accel for Bvh {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
         if self.isa == Isa::Avx2 {
-            unsafe { traverse_packet::any_avx2(&self.wide, q, first) };
+            unsafe { packet::any(&self.wide, q, first) };
             return;
         }
-        traverse_packet::count_fallback();
+        q.stats.fallback_packets += 1;
         for i in first..q.len {
             if q.active(i)
                 && traverse_wide::any(self.isa, &self.wide, &q.ray(i), q.tnear[i], q.t[i])

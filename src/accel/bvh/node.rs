@@ -1,3 +1,4 @@
+use crate::accel::widen::{widen_exit, widen_t};
 use crate::math::{Aabb, RayPre, Vec3};
 
 /// A 32-byte BVH node. Inner nodes store the index of their first child (the second follows
@@ -69,18 +70,14 @@ impl Node {
     pub fn hit(&self, r: &RayPre, tnear: f32, tfar: f32) -> Option<f32> {
         // Finite bounds for the comparisons (empty slots and infinite intervals).
         let (tnear, tfar) = (tnear.max(-f32::MAX), tfar.min(f32::MAX));
-        // The far limit widened as the wide trees' tests do (`traverse_wide::WIDEN_T`).
-        let far = crate::accel::bvh::traverse_wide::widen_t(tfar).min(f32::MAX);
-        const WIDEN: f32 =
-            1.0 + 2.0 * (3.0 * f32::EPSILON * 0.5) / (1.0 - 3.0 * f32::EPSILON * 0.5);
+        // The far limit widened as every box test does (`widen::WIDEN_T`).
+        let far = widen_t(tfar).min(f32::MAX);
         if r.parallel == 0 {
             let t0 = (self.min - r.org) * r.inv_dir;
             let t1 = (self.max - r.org) * r.inv_dir;
             let tmin = t0.min(t1).max_element().max(tnear);
             let exit = t0.max(t1).min_element();
-            // Widen away from zero: a negative exit (box behind the origin, tnear < 0) must
-            // grow too, or flat boxes behind the origin are culled.
-            let tmax = (exit * WIDEN).max(exit * (2.0 - WIDEN)).min(far);
+            let tmax = widen_exit(exit).min(far);
             return (tmin <= tmax).then_some(tmin);
         }
         // Axis-parallel ray: parallel axes by containment (see `RayPre::parallel`).
@@ -97,7 +94,7 @@ impl Node {
             lo = lo.max(a.min(b));
             exit = exit.min(a.max(b));
         }
-        let hi = (exit * WIDEN).max(exit * (2.0 - WIDEN)).min(far);
+        let hi = widen_exit(exit).min(far);
         (lo <= hi).then_some(lo)
     }
 }

@@ -4,7 +4,8 @@ use crate::geometry::{intersect_triangle, TriangleMesh};
 use crate::math::Vec3;
 use crate::types::BuildKind;
 
-const ALL_BUILDS: [BuildKind; 4] = [
+/// Every builder of the engine.
+pub(crate) const ALL_BUILDERS: [BuildKind; 4] = [
     BuildKind::SweepSah,
     BuildKind::BinnedSah,
     BuildKind::SpatialMedian,
@@ -75,7 +76,7 @@ fn check_invariants(bvh: &Bvh, mesh: &TriangleMesh) {
         }
     }
     assert!(reached.iter().all(|&r| r), "no orphan nodes");
-    assert!(bvh.depth() <= build_binned::MAX_DEPTH);
+    assert!(bvh.depth() <= built::MAX_DEPTH);
 }
 
 fn brute(mesh: &TriangleMesh, r: &RayPre) -> Option<(f32, u32)> {
@@ -93,7 +94,7 @@ fn brute(mesh: &TriangleMesh, r: &RayPre) -> Option<(f32, u32)> {
 #[test]
 fn build_invariants_on_several_sizes() {
     let pool = pool();
-    for build in ALL_BUILDS {
+    for build in ALL_BUILDERS {
         let ctx = BuildCtx { pool: &pool, build };
         // Sizes straddle the sequential and parallel build paths.
         for (n, seed) in [(1, 1), (2, 2), (7, 3), (100, 4), (5000, 5), (20000, 6)] {
@@ -136,7 +137,7 @@ fn coincident_centroids_still_split() {
     let t: Vec<[u32; 3]> = (0..1000).map(|_| [0, 1, 2]).collect();
     let mesh = TriangleMesh::new(v, t.into());
     let pool = pool();
-    for build in ALL_BUILDS {
+    for build in ALL_BUILDERS {
         let bvh = Bvh::build(&mesh, &BuildCtx { pool: &pool, build }).unwrap();
         check_invariants(&bvh, &mesh);
     }
@@ -145,7 +146,7 @@ fn coincident_centroids_still_split() {
 #[test]
 fn traversal_matches_brute_force_and_refit_tracks_motion() {
     let pool = pool();
-    for build in ALL_BUILDS {
+    for build in ALL_BUILDERS {
         traversal_case(&pool, build);
     }
 }
@@ -223,7 +224,7 @@ fn every_instruction_set_gives_bit_identical_results() {
             })
             .collect::<Vec<_>>()
     };
-    let isas = traverse_wide::Isa::all_supported();
+    let isas = crate::accel::Isa::all_supported();
     let reference = answers(isas[0]);
     assert!(reference.iter().filter(|a| a.0).count() > 100);
     for &isa in &isas[1..] {
@@ -321,7 +322,7 @@ fn deform(mesh: &mut TriangleMesh, k: f32) {
 #[test]
 fn direct_wide_refit_equals_the_two_pass_refit() {
     let pool = pool();
-    for build in ALL_BUILDS {
+    for build in ALL_BUILDERS {
         let ctx = BuildCtx { pool: &pool, build };
         // Sizes straddle the one-leaf tree and the sequential and parallel refit paths.
         for (n, seed) in [(1, 1), (5, 2), (300, 3), (20000, 4), (70000, 5)] {
@@ -396,7 +397,7 @@ fn torus_mesh() -> TriangleMesh {
 #[test]
 fn partial_refit_equals_the_full_refit() {
     let pool = pool();
-    for build in ALL_BUILDS {
+    for build in ALL_BUILDERS {
         let ctx = BuildCtx { pool: &pool, build };
         for (name, mut mesh) in [("soup", random_mesh(20000, 7)), ("torus", torus_mesh())] {
             let mut cur = Bvh::build(&mesh, &ctx).unwrap();

@@ -5,7 +5,7 @@
 
 use std::mem::MaybeUninit;
 
-use super::build_binned::MAX_DEPTH;
+use super::built::MAX_DEPTH;
 use super::node::Node;
 use crate::accel::PacketQuery;
 use crate::math::RayPre;

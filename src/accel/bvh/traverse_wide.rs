@@ -4,78 +4,18 @@
 //! bit-identical results. Children are visited nearest first (ordered by entry distance).
 
 use std::mem::MaybeUninit;
-use std::sync::OnceLock;
 
-use super::wide::{is_leaf, leaf_range, TriBlock, WideBvh, WideNode, EMPTY, WIDTH};
-use crate::accel::ObjHit;
-use crate::geometry::{intersect_exact, intersect_triangle};
+use super::built::MAX_DEPTH;
+use super::wide::{is_leaf, leaf_range, WideBvh, WideNode, EMPTY, WIDTH};
+use crate::accel::hit::ObjHit;
+use crate::accel::isa::Isa;
+use crate::accel::kernels::{one_ray, TriBlock};
+use crate::accel::widen::{widen_exit, widen_t};
 use crate::math::RayPre;
 
-/// Box exits are widened by `1 + 2 gamma(3)` (Ize 2013) away from zero, as in the binary
-/// traversal.
-pub(crate) const WIDEN: f32 =
-    1.0 + 2.0 * (3.0 * f32::EPSILON * 0.5) / (1.0 - 3.0 * f32::EPSILON * 0.5);
-/// Deep enough for any tree the builders make (depth <= 97 binary levels) with up to seven
-/// entries pushed per wide level.
-const STACK: usize = 7 * 100 + 1;
-/// The ray's far limit `t` as box tests use it, widened by 2^-19 away from zero
-/// (`widen_t`). A box's entry and a triangle's distance are computed with different
-/// roundings, so a triangle lying on a flat box's face can be at `tt < t` while the box's
-/// entry rounds above `t`: culling that box by the exact `t` lost the nearest of two nearly
-/// coincident triangles whenever the farther was found first (a fuzzer finding; packets and
-/// single rays then disagreed, having visited the leaves in different orders). Triangle
-/// tests keep the exact `t`.
-pub(crate) const WIDEN_T: f32 = 1.0 + 1.0 / 524_288.0;
-
-/// `t` widened away from zero by `WIDEN_T` (infinities stay).
-#[inline(always)]
-pub(crate) fn widen_t(t: f32) -> f32 {
-    (t * WIDEN_T).max(t * (2.0 - WIDEN_T))
-}
-
-/// Instruction set of the box test.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Isa {
-    Scalar,
-    Sse2,
-    Avx2,
-}
-
-impl Isa {
-    /// The best one this CPU supports; `RTANIM_SIMD=scalar|sse2|avx2` narrows it (for testing
-    /// and comparisons; a request the CPU cannot honour falls back to the detected one).
-    pub fn detect() -> Isa {
-        static ISA: OnceLock<Isa> = OnceLock::new();
-        *ISA.get_or_init(|| {
-            let best = best_supported();
-            match std::env::var("RTANIM_SIMD").as_deref() {
-                Ok("scalar") => Isa::Scalar,
-                Ok("sse2") if best != Isa::Scalar => Isa::Sse2,
-                _ => best,
-            }
-        })
-    }
-
-    pub fn all_supported() -> Vec<Isa> {
-        let best = best_supported();
-        [Isa::Scalar, Isa::Sse2, Isa::Avx2]
-            .into_iter()
-            .filter(|&i| i as u8 <= best as u8)
-            .collect()
-    }
-}
-
-fn best_supported() -> Isa {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            return Isa::Avx2;
-        }
-        Isa::Sse2
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    Isa::Scalar
-}
+/// Deep enough for any tree the builders make (`built::MAX_DEPTH` binary levels, each wide
+/// level at least one of them) with up to seven entries pushed per wide level.
+const STACK: usize = 7 * MAX_DEPTH + 1;
 
 /// Per-ray values for the box test, splatted once.
 pub(crate) struct BoxRay {
@@ -106,46 +46,16 @@ pub(crate) trait BoxTest {
         t: &mut [f32; WIDTH],
     ) -> u32;
 
-    /// Closest hit among the first `count` triangles of a leaf block, as the scalar test of
-    /// each lane in order would find it.
+    /// Closest hit among the first `count` triangles of a leaf block (`kernels::one_ray`).
     #[inline(always)]
     fn leaf_closest(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
-        scalar_leaf_closest(b, count, r, tnear, hit)
+        one_ray::closest_scalar(b, count, r, tnear, hit)
     }
 
     #[inline(always)]
     fn leaf_any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
-        (0..count)
-            .filter(|&l| b.degenerate & (1 << l) == 0)
-            .any(|lane| {
-                let [a, bb, c] = b.triangle(lane);
-                intersect_triangle(r, a, bb, c, tnear, tfar).is_some()
-            })
+        one_ray::any_scalar(b, count, r, tnear, tfar)
     }
-}
-
-#[inline(always)]
-fn scalar_leaf_closest(
-    b: &TriBlock,
-    count: usize,
-    r: &RayPre,
-    tnear: f32,
-    hit: &mut ObjHit,
-) -> bool {
-    let mut found = false;
-    for lane in (0..count).filter(|&l| b.degenerate & (1 << l) == 0) {
-        let [a, bb, c] = b.triangle(lane);
-        if let Some(h) = intersect_triangle(r, a, bb, c, tnear, hit.t) {
-            *hit = ObjHit {
-                t: h.t,
-                u: h.u,
-                v: h.v,
-                prim: b.prim[lane],
-            };
-            found = true;
-        }
-    }
-    found
 }
 
 struct Scalar;
@@ -175,7 +85,7 @@ impl BoxTest for Scalar {
                 lo = lo.max(a.min(b));
                 exit = exit.min(a.max(b));
             }
-            hi = hi.min((exit * WIDEN).max(exit * (2.0 - WIDEN)));
+            hi = hi.min(widen_exit(exit));
             t[i] = lo;
             mask |= ((lo <= hi && !outside) as u32) << i;
         }
@@ -184,11 +94,12 @@ impl BoxTest for Scalar {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub(crate) use x86::{any_avx2, closest_avx2, uncertain_avx2, Avx2};
+pub(crate) use x86::{any_avx2, closest_avx2, Avx2};
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::*;
+    use crate::accel::widen::WIDEN;
     use std::arch::x86_64::*;
 
     /// Note on operand order: `min_ps(a, b)` returns `b` when either is NaN; no NaN can occur
@@ -309,213 +220,15 @@ mod x86 {
             hit: &mut ObjHit,
         ) -> bool {
             // SAFETY: as for `hits`.
-            let l = unsafe { woop8(b, count, r, tnear, hit.t) };
-            if l.mask == 0 {
-                return false;
-            }
-            // Nearest lane; on equal distances the lowest lane, as the scalar loop keeps.
-            let mut best = l.mask.trailing_zeros() as usize;
-            let mut m = l.mask & (l.mask - 1);
-            while m != 0 {
-                let i = m.trailing_zeros() as usize;
-                m &= m - 1;
-                if l.t[i] < l.t[best] {
-                    best = i;
-                }
-            }
-            *hit = ObjHit {
-                t: l.t[best],
-                u: l.u[best],
-                v: l.v[best],
-                prim: b.prim[best],
-            };
-            true
+            unsafe { one_ray::closest_avx2(b, count, r, tnear, hit) }
         }
 
         #[inline(always)]
         fn leaf_any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
             // SAFETY: as for `hits`.
-            unsafe { woop8(b, count, r, tnear, tfar) }.mask != 0
+            unsafe { one_ray::any_avx2(b, count, r, tnear, tfar) }
         }
     }
-
-    pub struct Lanes {
-        pub mask: u32,
-        pub t: [f32; WIDTH],
-        pub u: [f32; WIDTH],
-        pub v: [f32; WIDTH],
-    }
-
-    /// The watertight test (`geometry::triangle`) on eight triangles at once, with the same
-    /// operations in the same order per lane; lanes whose edge signs single precision cannot
-    /// vouch for (`uncertain_avx2`) take the exact test, as the scalar test would.
-    #[inline(always)]
-    unsafe fn woop8(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> Lanes {
-        let [kx, ky, kz] = [r.k[0] as usize, r.k[1] as usize, r.k[2] as usize];
-        let o = r.org.to_array();
-        // Lanes below `count` that are not degenerate.
-        let lanes = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
-        let live = _mm256_castsi256_ps(_mm256_and_si256(
-            _mm256_cmpgt_epi32(
-                _mm256_set1_epi32(count as i32),
-                _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
-            ),
-            _mm256_cmpeq_epi32(
-                _mm256_and_si256(_mm256_set1_epi32(b.degenerate as i32), lanes),
-                _mm256_setzero_si256(),
-            ),
-        ));
-        let (sx, sy, sz) = (
-            _mm256_set1_ps(r.s.x),
-            _mm256_set1_ps(r.s.y),
-            _mm256_set1_ps(r.s.z),
-        );
-        // Closures would not inherit AVX2 from the caller and would leave the intrinsics as
-        // calls; macros inline them. Sheared, translated vertex `vi`: (x, y) and unscaled z.
-        macro_rules! vert {
-            ($vi:expr) => {{
-                let x = _mm256_sub_ps(_mm256_load_ps(b.v[$vi][kx].as_ptr()), _mm256_set1_ps(o[kx]));
-                let y = _mm256_sub_ps(_mm256_load_ps(b.v[$vi][ky].as_ptr()), _mm256_set1_ps(o[ky]));
-                let z = _mm256_sub_ps(_mm256_load_ps(b.v[$vi][kz].as_ptr()), _mm256_set1_ps(o[kz]));
-                (
-                    _mm256_sub_ps(x, _mm256_mul_ps(sx, z)),
-                    _mm256_sub_ps(y, _mm256_mul_ps(sy, z)),
-                    z,
-                )
-            }};
-        }
-        let (ax, ay, az) = vert!(0);
-        let (bx, by, bz) = vert!(1);
-        let (cx, cy, cz) = vert!(2);
-        let u = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
-        let v = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
-        let w = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
-        let zero = _mm256_setzero_ps();
-        macro_rules! cmp3 {
-            ($op:ident) => {
-                _mm256_or_ps(
-                    _mm256_or_ps(_mm256_cmp_ps::<$op>(u, zero), _mm256_cmp_ps::<$op>(v, zero)),
-                    _mm256_cmp_ps::<$op>(w, zero),
-                )
-            };
-        }
-        // `geometry::ShearBound`: 4 max(|Sx|, |Sy|) and 2^-20 of it.
-        let sigma = {
-            let sign = _mm256_set1_ps(-0.0);
-            _mm256_max_ps(_mm256_andnot_ps(sign, sx), _mm256_andnot_ps(sign, sy))
-        };
-        let near_edge = uncertain_avx2!(
-            [ax, ay, bx, by, cx, cy],
-            [az, bz, cz],
-            [u, v, w],
-            _mm256_mul_ps(sigma, _mm256_set1_ps(4.0)),
-            _mm256_mul_ps(sigma, _mm256_set1_ps(crate::geometry::EDGE_SECOND_ORDER))
-        );
-        let uncertain = _mm256_movemask_ps(_mm256_and_ps(near_edge, live)) as u32;
-        let neg = cmp3!(_CMP_LT_OQ);
-        let pos = cmp3!(_CMP_GT_OQ);
-        let mut l = Lanes {
-            mask: 0,
-            t: [0.0; WIDTH],
-            u: [0.0; WIDTH],
-            v: [0.0; WIDTH],
-        };
-        // Usually no triangle of the block holds the ray: skip the division and distances.
-        let inside = _mm256_movemask_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), live)) as u32;
-        if inside & !uncertain == 0 {
-            if uncertain != 0 {
-                exact_lanes(&mut l, uncertain, b, r, tnear, tfar);
-            }
-            return l;
-        }
-        let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
-        let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
-        let det_ok = _mm256_and_ps(
-            _mm256_cmp_ps::<_CMP_NEQ_OQ>(det, zero),
-            _mm256_cmp_ps::<_CMP_LT_OQ>(abs, _mm256_set1_ps(f32::INFINITY)),
-        );
-        let inv = _mm256_div_ps(_mm256_set1_ps(1.0), det);
-        // The shear's scale last: `u az sz` can overflow where `t` does not (tiny directions).
-        let t = _mm256_mul_ps(
-            _mm256_mul_ps(
-                _mm256_add_ps(
-                    _mm256_add_ps(_mm256_mul_ps(u, az), _mm256_mul_ps(v, bz)),
-                    _mm256_mul_ps(w, cz),
-                ),
-                inv,
-            ),
-            sz,
-        );
-        let in_range = _mm256_and_ps(
-            _mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(tnear)),
-            _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(tfar)),
-        );
-        let ok = _mm256_and_ps(
-            _mm256_and_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), det_ok), in_range),
-            live,
-        );
-        l.mask = _mm256_movemask_ps(ok) as u32 & !uncertain;
-        _mm256_storeu_ps(l.t.as_mut_ptr(), t);
-        _mm256_storeu_ps(l.u.as_mut_ptr(), _mm256_mul_ps(v, inv));
-        _mm256_storeu_ps(l.v.as_mut_ptr(), _mm256_mul_ps(w, inv));
-        if uncertain != 0 {
-            exact_lanes(&mut l, uncertain, b, r, tnear, tfar);
-        }
-        l
-    }
-
-    /// The exact test (`geometry::intersect_exact`) for the triangles `lanes` of the block.
-    #[cold]
-    #[inline(never)]
-    fn exact_lanes(l: &mut Lanes, lanes: u32, b: &TriBlock, r: &RayPre, tnear: f32, tfar: f32) {
-        for lane in (0..WIDTH).filter(|i| lanes & (1 << i) != 0) {
-            let [v0, v1, v2] = b.triangle(lane);
-            if let Some(h) = intersect_exact(r, v0, v1, v2, tnear, tfar) {
-                l.mask |= 1 << lane;
-                (l.t[lane], l.u[lane], l.v[lane]) = (h.t, h.u, h.v);
-            }
-        }
-    }
-
-    /// Lanes whose edge functions `e` may have the wrong sign in single precision
-    /// (`geometry::edge_error_bound`, the same operations in the same order), from the
-    /// sheared `(x, y)` and translated `z` of the three vertices and the ray's two constants
-    /// (`geometry::ShearBound`, broadcast or per lane); NaN lanes too. A macro, so that the
-    /// intrinsics inline into the AVX2 caller.
-    macro_rules! uncertain_avx2 {
-        ([$ax:expr, $ay:expr, $bx:expr, $by:expr, $cx:expr, $cy:expr], [$az:expr, $bz:expr, $cz:expr], [$u:expr, $v:expr, $w:expr], $first:expr, $second:expr) => {{
-            let sign = _mm256_set1_ps(-0.0);
-            let s = _mm256_add_ps(
-                _mm256_add_ps(
-                    _mm256_add_ps(_mm256_andnot_ps(sign, $ax), _mm256_andnot_ps(sign, $ay)),
-                    _mm256_add_ps(_mm256_andnot_ps(sign, $bx), _mm256_andnot_ps(sign, $by)),
-                ),
-                _mm256_add_ps(_mm256_andnot_ps(sign, $cx), _mm256_andnot_ps(sign, $cy)),
-            );
-            let zs = _mm256_add_ps(
-                _mm256_add_ps(_mm256_andnot_ps(sign, $az), _mm256_andnot_ps(sign, $bz)),
-                _mm256_andnot_ps(sign, $cz),
-            );
-            let bound = _mm256_add_ps(
-                _mm256_mul_ps(
-                    _mm256_mul_ps(
-                        _mm256_add_ps(s, _mm256_mul_ps(zs, $first)),
-                        _mm256_add_ps(s, _mm256_mul_ps(zs, $second)),
-                    ),
-                    _mm256_set1_ps($crate::geometry::EDGE_SCALE),
-                ),
-                _mm256_set1_ps($crate::geometry::EDGE_FLOOR),
-            );
-            let sure_u = _mm256_cmp_ps::<_CMP_GT_OQ>(_mm256_andnot_ps(sign, $u), bound);
-            let sure_v = _mm256_cmp_ps::<_CMP_GT_OQ>(_mm256_andnot_ps(sign, $v), bound);
-            let sure_w = _mm256_cmp_ps::<_CMP_GT_OQ>(_mm256_andnot_ps(sign, $w), bound);
-            _mm256_xor_ps(
-                _mm256_and_ps(_mm256_and_ps(sure_u, sure_v), sure_w),
-                _mm256_castsi256_ps(_mm256_set1_epi32(-1)),
-            )
-        }};
-    }
-    pub(crate) use uncertain_avx2;
 
     #[target_feature(enable = "avx2")]
     pub unsafe fn closest_avx2(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {

@@ -5,6 +5,7 @@
 //! refit, in O(n).
 
 use super::node::Node;
+use crate::accel::kernels::TriBlock;
 use crate::error::{try_copy, try_push, try_vec, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, Vec3};
@@ -81,72 +82,6 @@ impl WideNode {
     fn set(&mut self, lane: usize, b: Aabb, r: u32) {
         self.set_box(lane, b);
         self.child[lane] = r;
-    }
-}
-
-/// Up to eight triangles of one leaf: `v[vertex][axis][lane]`, with the original triangle
-/// index per lane. Lanes past the leaf's count are unused.
-#[derive(Clone, Copy, Debug)]
-#[repr(C, align(32))]
-pub struct TriBlock {
-    pub v: [[[f32; WIDTH]; 3]; 3],
-    pub prim: [u32; WIDTH],
-    /// Bit per lane: the triangle has zero area (its edges' cross product is exactly zero in
-    /// double precision). Such triangles are never hit, even where rounding in the single
-    /// precision test would find a non-zero determinant.
-    pub degenerate: u8,
-}
-
-/// Whether a triangle has exactly zero area in double precision.
-fn is_degenerate(t: &[Vec3; 3]) -> bool {
-    let [a, b, c] = t.map(|p| p.as_dvec3());
-    (b - a).cross(c - a) == glam::DVec3::ZERO
-}
-
-impl TriBlock {
-    fn new(prims: &[u32], mesh: &TriangleMesh) -> Self {
-        let mut b = TriBlock {
-            v: [[[0.0; WIDTH]; 3]; 3],
-            prim: [u32::MAX; WIDTH],
-            degenerate: 0,
-        };
-        b.prim[..prims.len()].copy_from_slice(prims);
-        b.refit(prims.len(), mesh);
-        b
-    }
-
-    /// Rewrites the first `count` lanes from `mesh` and returns their bounds.
-    #[inline]
-    fn refit(&mut self, count: usize, mesh: &TriangleMesh) -> Aabb {
-        let mut bounds = Aabb::EMPTY;
-        self.degenerate = 0;
-        for lane in 0..count.min(WIDTH) {
-            let tri = mesh.triangle(self.prim[lane]);
-            bounds = bounds.union(Aabb::new(
-                tri[0].min(tri[1]).min(tri[2]),
-                tri[0].max(tri[1]).max(tri[2]),
-            ));
-            self.degenerate |= (is_degenerate(&tri) as u8) << lane;
-            for (vi, vert) in tri.iter().enumerate() {
-                for k in 0..3 {
-                    self.v[vi][k][lane] = vert[k];
-                }
-            }
-        }
-        bounds
-    }
-
-    /// The triangle in `lane`.
-    #[inline(always)]
-    pub fn triangle(&self, lane: usize) -> [Vec3; 3] {
-        let p = |vi: usize| {
-            Vec3::new(
-                self.v[vi][0][lane],
-                self.v[vi][1][lane],
-                self.v[vi][2][lane],
-            )
-        };
-        [p(0), p(1), p(2)]
     }
 }
 
@@ -313,7 +248,7 @@ impl WideBvh {
                     break;
                 }
                 let tri = mesh.triangle(block.prim[lane]);
-                block.degenerate |= (is_degenerate(&tri) as u8) << lane;
+                block.degenerate |= (crate::accel::kernels::is_degenerate(&tri) as u8) << lane;
                 for (vi, vert) in tri.iter().enumerate() {
                     for a in 0..3 {
                         block.v[vi][a][lane] = vert[a];

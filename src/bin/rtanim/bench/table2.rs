@@ -5,7 +5,7 @@
 //! on the shared meshes and the faerie at one keyframe.
 
 use glam::Vec3;
-use rtanim::{take_packet_stats, AccelKind, Hit, Motion, Ray, Scene};
+use rtanim::{AccelKind, Hit, Motion, Ray, Scene};
 
 use super::assets::{bounds, Assets};
 use super::options::Options;
@@ -67,6 +67,7 @@ pub fn run(o: &Options, assets: &Assets) -> Result<(), String> {
     println!("| --- | ---: | ---: | ---: | ---: | ---: | ---: |");
     for (name, mesh) in &meshes {
         let mut scene = Scene::new(1).map_err(|e| e.to_string())?;
+        scene.set_packet_stats(true);
         let id = scene
             .begin_object(AccelKind::Bvh, Motion::Static)
             .map_err(|e| e.to_string())?;
@@ -91,13 +92,13 @@ pub fn run(o: &Options, assets: &Assets) -> Result<(), String> {
         };
         let prim = tiled(&rays::primary(&view, w, h), w, h);
         let mut hits = vec![Hit::MISS; 256];
-        take_packet_stats();
+        scene.take_packet_stats();
         for p in prim.chunks(256) {
             frame
                 .intersect_packet(p, &mut hits[..p.len()])
                 .map_err(|e| e.to_string())?;
         }
-        let s = take_packet_stats();
+        let s = scene.take_packet_stats();
         let all = (s.early_hit + s.frustum_exit + s.last_resort).max(1) as f64;
         let pct = |x: u64| 100.0 * x as f64 / all;
         println!(

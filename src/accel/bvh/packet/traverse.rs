@@ -1,0 +1,200 @@
+//! The packet traversal proper: DynBVH (Algorithm 2) per child of each wide node, nearest
+//! child first, with first- and last-active-ray ranges, down to the leaves' eight-ray
+//! triangle test.
+
+use super::boxes::{box8, find_first, find_last, frustum_misses};
+use super::rays::{active, range_ia, Rays};
+use crate::accel::bvh::built::MAX_DEPTH;
+use crate::accel::bvh::traverse_wide::{box_ray_of, Avx2, BoxTest};
+use crate::accel::bvh::wide::{is_leaf, leaf_range, WideBvh, EMPTY, WIDTH};
+use crate::accel::kernels::eight_rays::{block_rays8, translate, Translated};
+use crate::accel::kernels::simd::L8;
+use crate::accel::packet::PacketQuery;
+use crate::accel::packet_stats::PacketStats;
+use crate::accel::widen::widen_t;
+
+/// As the single-ray traversal: seven entries per wide level, at most `MAX_DEPTH` levels.
+const STACK: usize = 7 * MAX_DEPTH + 1;
+
+#[derive(Clone, Copy)]
+pub(super) struct Entry {
+    pub(super) node: u32,
+    /// The first and last ray that may hit the node (rays outside missed an ancestor).
+    pub(super) first: u16,
+    pub(super) last: u16,
+    /// The wide node holding this child's box, and its lane (`EMPTY` for a root leaf).
+    pub(super) parent: u32,
+    pub(super) lane: u32,
+}
+
+/// Inserts `(entry, distance)` into `order[..k]`, kept farthest first (ties keep lane
+/// order, as the single-ray traversal).
+#[inline(always)]
+pub(super) fn insert(order: &mut [(Entry, f32); WIDTH], k: &mut usize, e: Entry, d: f32) {
+    let mut j = *k;
+    while j > 0 && order[j - 1].1 < d {
+        order[j] = order[j - 1];
+        j -= 1;
+    }
+    order[j] = (e, d);
+    *k += 1;
+}
+
+#[inline(always)]
+pub(super) fn lane_box(w: &WideBvh, parent: u32, lane: u32) -> ([f32; 3], [f32; 3]) {
+    let n = &w.nodes[parent as usize];
+    let l = lane as usize;
+    (
+        [n.min[0][l], n.min[1][l], n.min[2][l]],
+        [n.max[0][l], n.max[1][l], n.max[2][l]],
+    )
+}
+
+/// The traversal; `ANY` for occlusion. Returns false when the packet is not suitable
+/// (see [`load`]); the caller then traces ray by ray.
+#[inline(always)]
+pub(super) unsafe fn traverse<const ANY: bool, const PAR: bool, const CO: bool>(
+    w: &WideBvh,
+    q: &mut PacketQuery,
+    r: &Rays,
+    first: usize,
+    stats: &mut PacketStats,
+) {
+    // Not zero-filled (11 KB per packet); only entries below `sp` are read.
+    let mut stack = [std::mem::MaybeUninit::<Entry>::uninit(); STACK];
+    stack[0].write(Entry {
+        node: w.root,
+        first: first as u16,
+        last: (q.len - 1) as u16,
+        parent: EMPTY,
+        lane: 0,
+    });
+    let mut sp = 1;
+    let mut tbuf = [0f32; WIDTH];
+    let mut tv: Translated = [[L8([0.0; 8]); 3]; 3];
+    while sp > 0 {
+        sp -= 1;
+        // SAFETY: entries below `sp` were written.
+        let e = unsafe { stack[sp].assume_init() };
+        let f = e.first as usize;
+        let last = e.last as usize;
+        if is_leaf(e.node) {
+            let (bi, count) = leaf_range(e.node);
+            let block = &w.blocks[bi];
+            let mut hit_any = false;
+            let mut translated = false;
+            // Groups in range as bits (cheaper to walk than the range here).
+            let mut c = (!0u32 << (f / 8)) & (!0u32 >> (31 - last / 8));
+            while c != 0 {
+                let g = c.trailing_zeros() as usize;
+                c &= c - 1;
+                let mut m = active(q, r, g);
+                if g == f / 8 {
+                    m &= !0u32 << (f % 8);
+                }
+                if g == last / 8 {
+                    m &= !(!1u32 << (last % 8));
+                }
+                if m == 0 {
+                    continue;
+                }
+                if e.parent != EMPTY {
+                    let (bmin, bmax) = lane_box(w, e.parent, e.lane);
+                    m &= box8::<PAR>(q, r, g, bmin, bmax).0;
+                    if m == 0 {
+                        continue;
+                    }
+                }
+                if CO && !translated {
+                    translate(r.k, r.corg, block, &mut tv);
+                    translated = true;
+                }
+                let h = block_rays8::<ANY, CO>(q, r.k, g, m, block, count, &tv);
+                if ANY && h != 0 {
+                    hit_any = true;
+                    let mut hm = h;
+                    while hm != 0 {
+                        let i = 8 * g + hm.trailing_zeros() as usize;
+                        hm &= hm - 1;
+                        q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
+                    }
+                }
+            }
+            if ANY && hit_any && (r.g0..r.groups).all(|g| active(q, r, g) == 0) {
+                return;
+            }
+            continue;
+        }
+        // Inner node: decide each child for the packet (Algorithm 2 per child).
+        let n = &w.nodes[e.node as usize];
+        let mut early = if q.active(f) {
+            let (o, i) = (&q.org, &q.inv_dir);
+            let br = box_ray_of(
+                [o[0][f], o[1][f], o[2][f]],
+                [i[0][f], i[1][f], i[2][f]],
+                q.parallel[f],
+            );
+            Avx2::hits::<PAR>(
+                n,
+                &br,
+                q.tnear[f].max(-f32::MAX),
+                widen_t(q.t[f]).min(f32::MAX),
+                &mut tbuf,
+            )
+        } else {
+            0
+        };
+        let mut valid = 0u32;
+        for (i, &c) in n.child.iter().enumerate() {
+            valid |= ((c != EMPTY) as u32) << i;
+        }
+        early &= valid;
+        let mut rest = valid & !early;
+        stats.early_hit += early.count_ones() as u64;
+        if rest != 0 {
+            // The frustum of the rays that can still reach this node (first..last):
+            // much tighter than the whole packet's deep in the tree.
+            let ia = range_ia(r, f / 8, last / 8);
+            let culled = frustum_misses(r, &ia, n) & rest;
+            stats.frustum_exit += culled.count_ones() as u64;
+            rest &= !culled;
+        }
+        let mut order = [(e, 0f32); WIDTH];
+        let mut k = 0;
+        let mut m = early;
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            let (bmin, bmax) = lane_box(w, e.node, i as u32);
+            let child = Entry {
+                node: n.child[i],
+                first: f as u16,
+                last: find_last::<PAR>(q, r, f, last, bmin, bmax) as u16,
+                parent: e.node,
+                lane: i as u32,
+            };
+            insert(&mut order, &mut k, child, tbuf[i]);
+        }
+        let mut m = rest;
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            stats.last_resort += 1;
+            let (bmin, bmax) = lane_box(w, e.node, i as u32);
+            if let Some((fi, d)) = find_first::<PAR>(q, r, f, last, bmin, bmax) {
+                let child = Entry {
+                    node: n.child[i],
+                    first: fi as u16,
+                    last: find_last::<PAR>(q, r, fi, last, bmin, bmax) as u16,
+                    parent: e.node,
+                    lane: i as u32,
+                };
+                insert(&mut order, &mut k, child, d);
+            }
+        }
+        for (s, o) in stack[sp..sp + k].iter_mut().zip(&order[..k]) {
+            s.write(o.0);
+        }
+        sp += k;
+    }
+}

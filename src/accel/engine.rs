@@ -1,0 +1,158 @@
+//! The engines an object can use, what each supports, and which one `AccelKind::Auto` means:
+//! the one place the scene asks about engines, so adding one touches nothing else.
+
+use super::bvh::Bvh;
+use super::{Accel, BuildCtx};
+use crate::error::{Error, Result};
+use crate::geometry::TriangleMesh;
+use crate::types::{AccelKind, BuildKind, Motion, UpdateKind};
+
+/// What one engine offers.
+pub(crate) struct Engine {
+    pub(crate) kind: AccelKind,
+    /// The builders it supports besides `BuildKind::Default`, which means `default_build`.
+    pub(crate) builds: &'static [BuildKind],
+    pub(crate) default_build: BuildKind,
+    /// The updates it supports besides `UpdateKind::Default` (which follows the motion).
+    pub(crate) updates: &'static [UpdateKind],
+    build: fn(&TriangleMesh, &BuildCtx) -> Result<Box<dyn Accel>>,
+}
+
+const BVH: Engine = Engine {
+    kind: AccelKind::Bvh,
+    builds: &[
+        BuildKind::SweepSah,
+        BuildKind::BinnedSah,
+        BuildKind::SpatialMedian,
+        BuildKind::Morton,
+    ],
+    default_build: BuildKind::BinnedSah,
+    updates: &[
+        UpdateKind::Refit,
+        UpdateKind::Rebuild,
+        UpdateKind::RefitOrRebuild,
+        UpdateKind::AsyncRebuild,
+    ],
+    build: |mesh, ctx| Ok(Box::new(Bvh::build(mesh, ctx)?)),
+};
+
+/// The engine behind `kind`; `Auto` is the BVH, the only engine so far. Other kinds fail with
+/// `InvalidArgument`, early (at `begin_object`).
+pub(crate) fn engine(kind: AccelKind) -> Result<&'static Engine> {
+    match kind {
+        AccelKind::Auto | AccelKind::Bvh => Ok(&BVH),
+        AccelKind::KdTree | AccelKind::Grid => Err(Error::invalid_argument(format!(
+            "{} is not available in this version (available: RTA_ACCEL_AUTO, RTA_ACCEL_BVH)",
+            kind.c_name()
+        ))),
+    }
+}
+
+/// `names` as "A, B or C".
+fn list<T: Copy>(items: &[T], name: impl Fn(T) -> &'static str) -> String {
+    let names: Vec<&str> = items.iter().map(|&x| name(x)).collect();
+    match names.split_last() {
+        Some((last, [])) => last.to_string(),
+        Some((last, rest)) => format!("{} or {last}", rest.join(", ")),
+        None => String::new(),
+    }
+}
+
+impl Engine {
+    /// Whether `build` is one of this engine's builders; the error names what it supports.
+    pub(crate) fn check_build(&self, build: BuildKind) -> Result<()> {
+        if build == BuildKind::Default || self.builds.contains(&build) {
+            return Ok(());
+        }
+        Err(Error::invalid_argument(format!(
+            "{} objects do not support {}; they support RTA_BUILD_DEFAULT, {}",
+            self.kind.c_name(),
+            build.c_name(),
+            list(self.builds, BuildKind::c_name)
+        )))
+    }
+
+    /// Whether an object of `motion` can follow updates with `update` on this engine. Static
+    /// objects are never updated: only `UpdateKind::Default` is accepted for them.
+    pub(crate) fn check_update(&self, motion: Motion, update: UpdateKind) -> Result<()> {
+        if update == UpdateKind::Default {
+            return Ok(());
+        }
+        if motion == Motion::Static {
+            return Err(Error::invalid_argument(format!(
+                "{} does not apply to a static object, which is never updated (create it with RTA_MOTION_DEFORMABLE or RTA_MOTION_DYNAMIC)",
+                update.c_name()
+            )));
+        }
+        if self.updates.contains(&update) {
+            return Ok(());
+        }
+        Err(Error::invalid_argument(format!(
+            "{} objects do not support {}; they support RTA_UPDATE_DEFAULT, {}",
+            self.kind.c_name(),
+            update.c_name(),
+            list(self.updates, UpdateKind::c_name)
+        )))
+    }
+
+    /// The builder `build` stands for on this engine (`Default` resolved).
+    pub(crate) fn build_in_force(&self, build: BuildKind) -> BuildKind {
+        if build == BuildKind::Default {
+            self.default_build
+        } else {
+            build
+        }
+    }
+
+    /// Builds this engine's structure over `mesh`; fails only with `OutOfMemory`.
+    pub(crate) fn build(&self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Box<dyn Accel>> {
+        (self.build)(mesh, ctx)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An engine with one builder and one update, as the BVH but narrower.
+    const NARROW: Engine = Engine {
+        builds: &[BuildKind::Morton],
+        default_build: BuildKind::Morton,
+        updates: &[UpdateKind::Rebuild],
+        ..BVH
+    };
+
+    #[test]
+    fn settings_an_engine_lacks_are_refused_by_name() {
+        assert!(NARROW.check_build(BuildKind::Default).is_ok());
+        assert!(NARROW.check_build(BuildKind::Morton).is_ok());
+        let e = NARROW.check_build(BuildKind::SweepSah).unwrap_err();
+        assert_eq!(e.status, crate::error::Status::InvalidArgument);
+        assert_eq!(
+            e.message,
+            "RTA_ACCEL_BVH objects do not support RTA_BUILD_SWEEP_SAH; they support \
+             RTA_BUILD_DEFAULT, RTA_BUILD_MORTON"
+        );
+        assert!(NARROW
+            .check_update(Motion::Dynamic, UpdateKind::Rebuild)
+            .is_ok());
+        let e = NARROW
+            .check_update(Motion::Deformable, UpdateKind::Refit)
+            .unwrap_err();
+        assert!(
+            e.message
+                .ends_with("RTA_UPDATE_DEFAULT, RTA_UPDATE_REBUILD"),
+            "{}",
+            e.message
+        );
+        let e = NARROW
+            .check_update(Motion::Static, UpdateKind::Rebuild)
+            .unwrap_err();
+        assert!(e.message.contains("static"), "{}", e.message);
+        assert_eq!(BVH.build_in_force(BuildKind::Default), BuildKind::BinnedSah);
+        assert_eq!(
+            list(BVH.updates, UpdateKind::c_name).matches(", ").count(),
+            2
+        );
+    }
+}
