@@ -211,8 +211,6 @@ typedef uint32_t RtaInstanceId;
 
 #define RTA_UPDATE_ASYNC_REBUILD 4
 
-
-
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
