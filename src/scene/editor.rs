@@ -462,26 +462,30 @@ impl Scene {
                     FrameInstance::new(geom_of(s.object), s.object, id as InstanceId, s.transform)
                 }),
         );
+        // The asynchronous rebuilds' thread is started before the frame is published: past
+        // publication nothing may fail.
+        if self.background.is_none() && updated.iter().any(|(_, v)| v.start_job) {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .thread_name(|_| "rtanim-async-rebuild".into())
+                .build()
+                .map_err(|e| {
+                    Error::out_of_memory(format!(
+                        "cannot start the asynchronous rebuild thread: {e}"
+                    ))
+                })?;
+            self.background = Some(Arc::new(pool));
+        }
         let number = self.committed + 1;
         let stats = self.packet_stats.clone();
         let frame = self.pool.install(|| Frame::new(number, instances, stats))?;
         self.frames.publish(frame);
         self.committed = number;
-        let background = &mut self.background;
         for (i, v) in updated {
-            let slot = self.objects[i].as_mut().expect("live");
-            slot.adopt(v, || {
-                background
-                    .get_or_insert_with(|| {
-                        let p = rayon::ThreadPoolBuilder::new()
-                            .num_threads(1)
-                            .thread_name(|_| "rtanim-async-rebuild".into())
-                            .build()
-                            .expect("one background thread");
-                        Arc::new(p)
-                    })
-                    .clone()
-            });
+            // (Every index is a live object's: `updated` was made from them above.)
+            if let Some(slot) = self.objects[i].as_mut() {
+                slot.adopt(v, self.background.as_ref());
+            }
         }
         Ok(self.frames.current())
     }

@@ -186,8 +186,9 @@ impl ObjectSlot {
     }
 
     /// Adopts a version computed by [`ObjectSlot::next_version`]; starts a background rebuild
-    /// on `background` when asked.
-    pub fn adopt(&mut self, v: NewVersion, background: impl FnOnce() -> Arc<rayon::ThreadPool>) {
+    /// on `background` when asked (the caller started that pool before publishing the frame,
+    /// so nothing here can fail).
+    pub fn adopt(&mut self, v: NewVersion, background: Option<&Arc<rayon::ThreadPool>>) {
         if v.rebuilt {
             self.sah_at_build = v.geom.accel.sah_cost();
         }
@@ -203,13 +204,12 @@ impl ObjectSlot {
         if v.job_taken {
             self.job = None;
         }
-        if v.start_job && self.job.is_none() {
+        if let Some(pool) = background.filter(|_| v.start_job && self.job.is_none()) {
             let done = Arc::new(Mutex::new(None));
             // The job shares this version's mesh rather than copying it (no allocation here,
             // after the frame is published, that could fail).
             let (slot, geom, engine, build) =
                 (done.clone(), self.geom.clone(), self.engine, self.build);
-            let pool = background();
             let p = pool.clone();
             pool.spawn(move || {
                 let ctx = BuildCtx { pool: &p, build };
