@@ -13,7 +13,7 @@ use super::types::{
     RTA_TRACE_COHERENT,
 };
 use crate::error::{Error, Result};
-use crate::{Hit, PacketHits, PacketRays, Ray};
+use crate::{PacketHits, PacketRays, Ray};
 
 /// Commits the edits made since the last frame: applies vertex updates, builds the top level
 /// and makes the new frame the one tracing calls see. Frames being traced stay valid.
@@ -102,58 +102,19 @@ pub unsafe extern "C" fn rta_occluded(
     })
 }
 
-/// Rays converted per `Frame::intersect_coherent` call: bounds the temporary memory of a call
-/// with millions of rays.
-const COHERENT_CHUNK: usize = 1 << 14;
-
-/// `RTA_TRACE_COHERENT`: grouped into packets by the frame (see `Frame::intersect_coherent`).
+/// `RTA_TRACE_COHERENT`: grouped into packets by the frame (see `Frame::intersect_coherent`);
+/// rays and hits are converted one by one as the frame reads and writes them, so the call
+/// needs no buffer whatever its size.
 fn trace_coherent(f: &crate::Frame, rays: &[RtaRay], hits: &mut [RtaHit]) -> Result<()> {
-    in_chunks(
-        rays,
-        hits,
-        Hit::MISS,
-        |r, h| f.intersect_coherent(r, h),
-        |h| RtaHit::from(h),
+    f.intersect_coherent_by(
+        rays.len(),
+        |i| Ray::from(&rays[i]),
+        |i, h| hits[i] = RtaHit::from(&h),
     )
 }
 
 fn occluded_coherent(f: &crate::Frame, rays: &[RtaRay], out: &mut [u8]) -> Result<()> {
-    in_chunks(
-        rays,
-        out,
-        false,
-        |r, o| f.occluded_coherent(r, o),
-        |&b| b as u8,
-    )
-}
-
-/// Converts `rays` to the safe API's rays `COHERENT_CHUNK` at a time, traces them with
-/// `trace` and converts the results back into `out`.
-fn in_chunks<C, T: Clone>(
-    rays: &[RtaRay],
-    out: &mut [C],
-    empty: T,
-    trace: impl Fn(&[Ray], &mut [T]) -> Result<()>,
-    back: impl Fn(&T) -> C,
-) -> Result<()> {
-    let n = COHERENT_CHUNK.min(rays.len());
-    let (mut rs, mut ts) = (Vec::new(), Vec::new());
-    rs.try_reserve_exact(n)?;
-    ts.try_reserve_exact(n)?;
-    for (rc, oc) in rays
-        .chunks(COHERENT_CHUNK)
-        .zip(out.chunks_mut(COHERENT_CHUNK))
-    {
-        rs.clear();
-        rs.extend(rc.iter().map(Ray::from));
-        ts.clear();
-        ts.resize(rc.len(), empty.clone());
-        trace(&rs, &mut ts)?;
-        for (o, t) in oc.iter_mut().zip(&ts) {
-            *o = back(t);
-        }
-    }
-    Ok(())
+    f.occluded_coherent_by(rays.len(), |i| Ray::from(&rays[i]), |i, o| out[i] = o as u8)
 }
 
 thread_local! {

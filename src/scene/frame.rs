@@ -2,6 +2,7 @@
 //! world bounds. Rays are transformed into each instance's object space; geometry never is.
 //! Frames are shared through `Arc`, so tracing a frame never waits for the next commit.
 
+use std::cell::RefCell;
 use std::sync::Arc;
 
 use arc_swap::ArcSwap;
@@ -300,12 +301,40 @@ impl Frame {
     /// in any order (rows of pixels, say): each batch of up to [`COHERENT_BATCH`] rays is
     /// sorted by the Morton code of its directions, so a packet takes a compact bundle.
     pub fn intersect_coherent(&self, rays: &[Ray], hits: &mut [Hit]) -> Result<()> {
-        coherent(rays, hits, Hit::MISS, |r, h| self.intersect_packet(r, h))
+        check_lengths(rays.len(), hits.len())?;
+        self.intersect_coherent_by(rays.len(), |i| rays[i], |i, h| hits[i] = h)
     }
 
     /// Occlusion of many coherent rays, grouped as in [`Frame::intersect_coherent`].
     pub fn occluded_coherent(&self, rays: &[Ray], out: &mut [bool]) -> Result<()> {
-        coherent(rays, out, false, |r, o| self.occluded_packet(r, o))
+        check_lengths(rays.len(), out.len())?;
+        self.occluded_coherent_by(rays.len(), |i| rays[i], |i, o| out[i] = o)
+    }
+
+    /// [`Frame::intersect_coherent`] for rays `0..n` given by `ray(i)`, results handed to
+    /// `put(i, hit)`: the C API converts its rays and hits one by one, with no buffer.
+    pub(crate) fn intersect_coherent_by(
+        &self,
+        n: usize,
+        ray: impl Fn(usize) -> Ray,
+        mut put: impl FnMut(usize, Hit),
+    ) -> Result<()> {
+        coherent_packets(n, ray, |q, lanes| {
+            self.closest_hits(q, |i, h| put(lanes[i] as usize, h))
+        })
+    }
+
+    /// [`Frame::occluded_coherent`] for rays `0..n` given by `ray(i)`, as
+    /// [`Frame::intersect_coherent_by`].
+    pub(crate) fn occluded_coherent_by(
+        &self,
+        n: usize,
+        ray: impl Fn(usize) -> Ray,
+        mut put: impl FnMut(usize, bool),
+    ) -> Result<()> {
+        coherent_packets(n, ray, |q, lanes| {
+            self.occlusion(q, |i, o| put(lanes[i] as usize, o))
+        })
     }
 
     /// A world-space packet for `n` rays, or the error for a count out of `1..=PACKET_MAX`.
@@ -543,39 +572,60 @@ impl Frame {
 /// makes square-ish packets, small enough that the sort stays cheap.
 pub(crate) const COHERENT_BATCH: usize = 4096;
 
-/// Traces `rays` as packets of neighbouring directions with `packet`, results into `out`.
-fn coherent<T: Copy>(
-    rays: &[Ray],
-    out: &mut [T],
-    empty: T,
-    packet: impl Fn(&[Ray], &mut [T]) -> Result<()>,
+thread_local! {
+    /// Each thread's sort keys for [`coherent_order`] (`COHERENT_BATCH` of them, 32 KB,
+    /// reserved by the thread's first coherent call): later calls allocate nothing.
+    static ORDER_KEYS: RefCell<Vec<u64>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Traces rays `0..n` (ray `i` is `ray(i)`) as packets of neighbouring directions: each batch
+/// of up to [`COHERENT_BATCH`] rays is sorted by [`coherent_order`], and each run of up to
+/// `PACKET_MAX` of the sorted rays is loaded into one packet and handed to `trace` with the
+/// indices of its lanes' rays. Allocates nothing after the thread's first call; fails only
+/// with `OutOfMemory`, when that first call cannot reserve the sort keys.
+fn coherent_packets(
+    n: usize,
+    ray: impl Fn(usize) -> Ray,
+    mut trace: impl FnMut(&mut PacketQuery, &[u32]),
 ) -> Result<()> {
-    check_lengths(rays.len(), out.len())?;
-    let mut pr = [Ray::new(Vec3::ZERO, Vec3::Z); PACKET_MAX];
-    let mut po = [empty; PACKET_MAX];
-    for (rb, ob) in rays
-        .chunks(COHERENT_BATCH)
-        .zip(out.chunks_mut(COHERENT_BATCH))
-    {
-        for group in coherent_order(rb).chunks(PACKET_MAX) {
-            for (p, &i) in pr.iter_mut().zip(group) {
-                *p = rb[i as usize];
+    if n == 0 {
+        return Ok(());
+    }
+    // Taken out of the thread's slot for the call (a nested call, or one during thread
+    // teardown, would just use a buffer of its own) and put back after.
+    let mut keys = ORDER_KEYS.try_with(|k| k.take()).unwrap_or_default();
+    // The whole batch's worth on the first call, whatever `n`: a later, larger call must not
+    // grow it.
+    keys.clear();
+    keys.try_reserve_exact(COHERENT_BATCH)?;
+    let mut q = PooledPacket::take();
+    let mut rays = [Ray::new(Vec3::ZERO, Vec3::Z); PACKET_MAX];
+    let mut lanes = [0u32; PACKET_MAX];
+    for start in (0..n).step_by(COHERENT_BATCH) {
+        let len = COHERENT_BATCH.min(n - start);
+        coherent_order(len, |i| ray(start + i), &mut keys);
+        for group in keys.chunks(PACKET_MAX) {
+            for ((r, l), &k) in rays.iter_mut().zip(lanes.iter_mut()).zip(group) {
+                let i = start + (k & 0xFFF) as usize;
+                *r = ray(i);
+                *l = i as u32;
             }
-            let n = group.len();
-            packet(&pr[..n], &mut po[..n])?;
-            for (o, &i) in po.iter().zip(group) {
-                ob[i as usize] = *o;
-            }
+            let m = group.len();
+            q.load(&rays[..m]);
+            trace(&mut q, &lanes[..m]);
         }
     }
+    let _ = ORDER_KEYS.try_with(|k| *k.borrow_mut() = keys);
     Ok(())
 }
 
-/// Indices of `rays` (at most `COHERENT_BATCH`) sorted by the Morton code of their directions
-/// on the octahedron, quantized over the batch's own range, so runs of the result are bundles
-/// of nearby directions. Untraceable rays sort last; packets skip them.
-fn coherent_order(rays: &[Ray]) -> Vec<u16> {
-    debug_assert!(rays.len() <= COHERENT_BATCH);
+/// Sorts rays `0..len` (ray `i` is `ray(i)`, `len` at most `COHERENT_BATCH`) by the Morton
+/// code of their directions on the octahedron, quantized over the batch's own range, so runs
+/// of the result are bundles of nearby directions. Untraceable rays sort last; packets skip
+/// them. `keys` gets one key per ray, in sorted order, whose low 12 bits are the ray's index;
+/// it must have room for `len` keys (it is not grown).
+fn coherent_order(len: usize, ray: impl Fn(usize) -> Ray, keys: &mut Vec<u64>) {
+    debug_assert!(len <= COHERENT_BATCH && keys.capacity() >= len);
     fn spread(x: u32) -> u64 {
         let mut x = x as u64 & 0xFFFF;
         x = (x | (x << 8)) & 0x00FF_00FF;
@@ -583,28 +633,31 @@ fn coherent_order(rays: &[Ray]) -> Vec<u16> {
         x = (x | (x << 2)) & 0x3333_3333;
         (x | (x << 1)) & 0x5555_5555
     }
-    // Octahedral map of the direction onto [-1, 1]^2, the lower hemisphere folded outwards.
-    let oct: Vec<Option<[f32; 2]>> = rays
-        .iter()
-        .map(|r| {
-            let d = r.dir;
-            let l1 = d.x.abs() + d.y.abs() + d.z.abs();
-            (l1 > 0.0 && l1.is_finite()).then(|| {
-                let (u, v) = (d.x / l1, d.y / l1);
-                if d.z < 0.0 {
-                    [(1.0 - v.abs()) * u.signum(), (1.0 - u.abs()) * v.signum()]
-                } else {
-                    [u, v]
-                }
-            })
-        })
-        .collect();
+    /// No octahedral point (a zero or non-finite direction): both halves are NaN bits, which
+    /// no point has.
+    const NONE: u64 = u64::MAX;
+    // First pass: the octahedral map of each direction onto [-1, 1]^2 (the lower hemisphere
+    // folded outwards), its two coordinates' bits held in the key's place, and their range.
+    keys.clear();
     let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
-    for p in oct.iter().flatten() {
-        for a in 0..2 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
-        }
+    for i in 0..len {
+        let d = ray(i).dir;
+        let l1 = d.x.abs() + d.y.abs() + d.z.abs();
+        keys.push(if l1 > 0.0 && l1.is_finite() {
+            let (u, v) = (d.x / l1, d.y / l1);
+            let p = if d.z < 0.0 {
+                [(1.0 - v.abs()) * u.signum(), (1.0 - u.abs()) * v.signum()]
+            } else {
+                [u, v]
+            };
+            for a in 0..2 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+            ((p[0].to_bits() as u64) << 32) | p[1].to_bits() as u64
+        } else {
+            NONE
+        });
     }
     let scale = [0, 1].map(|a| {
         if hi[a] > lo[a] {
@@ -613,22 +666,18 @@ fn coherent_order(rays: &[Ray]) -> Vec<u16> {
             0.0
         }
     });
-    let mut keys: Vec<u64> = oct
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let key = match p {
-                Some(p) => {
-                    let q = |a: usize| (((p[a] - lo[a]) * scale[a]) as u32).min(65535);
-                    spread(q(0)) | (spread(q(1)) << 1)
-                }
-                None => u32::MAX as u64,
-            };
-            (key << 12) | i as u64
-        })
-        .collect();
+    // Second pass: the quantized Morton code above the index.
+    for (i, k) in keys.iter_mut().enumerate() {
+        let code = if *k == NONE {
+            u32::MAX as u64
+        } else {
+            let p = [f32::from_bits((*k >> 32) as u32), f32::from_bits(*k as u32)];
+            let q = |a: usize| (((p[a] - lo[a]) * scale[a]) as u32).min(65535);
+            spread(q(0)) | (spread(q(1)) << 1)
+        };
+        *k = (code << 12) | i as u64;
+    }
     keys.sort_unstable();
-    keys.iter().map(|k| (k & 0xFFF) as u16).collect()
 }
 
 fn check_lengths(rays: usize, out: usize) -> Result<()> {
