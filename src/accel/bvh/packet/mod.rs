@@ -42,9 +42,13 @@ thread_local! {
 
 #[target_feature(enable = "avx2")]
 unsafe fn run<const ANY: bool>(w: &WideBvh, q: &mut PacketQuery, first: usize) {
-    if w.root == EMPTY {
+    // Before the scratch is taken: every path from there on puts it back.
+    let Some(mut i0) = (first..q.len)
+        .find(|&i| q.active(i))
+        .filter(|_| w.root != EMPTY)
+    else {
         return;
-    }
+    };
     let mut slot = SCRATCH.with(|c| c.borrow_mut().take());
     let r = slot.get_or_insert_with(|| {
         // SAFETY: all fields are numbers, for which zero bits are valid.
@@ -54,9 +58,6 @@ unsafe fn run<const ANY: bool>(w: &WideBvh, q: &mut PacketQuery, first: usize) {
     // each permutation with enough rays is traced as a packet of its own (a tile on the
     // boundary between dominant axes takes two passes), and the others go ray by ray.
     let mut stats = PacketStats::default();
-    let Some(mut i0) = (first..q.len).find(|&i| q.active(i)) else {
-        return;
-    };
     let mut done = 0u8; // bit p: permutation p traced
     loop {
         let perm = q.perm[i0];
