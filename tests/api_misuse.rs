@@ -2498,11 +2498,6 @@ fn degenerate_rays_miss_in_packets() {
 
 // ----- errors are per thread -----------------------------------------------------------------
 
-/// A context pointer to hand to another thread (the API is thread-safe).
-#[derive(Clone, Copy)]
-struct SendCtx(*mut RtaContext);
-unsafe impl Send for SendCtx {}
-
 #[test]
 fn errors_are_per_thread_with_a_context() {
     let fx = fixture();
@@ -2510,18 +2505,22 @@ fn errors_are_per_thread_with_a_context() {
         rta_pop_matrix(fx.ctx);
         rta_pop_matrix(fx.ctx)
     });
-    let c = SendCtx(fx.ctx);
-    let b_msg = std::thread::spawn(move || {
-        let c = c;
-        assert_eq!(last_error(c.0), "", "thread B sees thread A's failure");
-        let b = expect_fail(c.0, RTA_ERROR_UNKNOWN_ID, "B: remove", || unsafe {
-            rta_remove_instance(c.0, 4242)
-        });
-        assert_eq!(last_error(c.0), b);
-        b
-    })
-    .join()
-    .unwrap();
+    // The context crosses to thread B by shared reference, as `RtaContext` is `Sync`; the entry
+    // points only ever make a shared reference of the pointer they are given.
+    let shared: &RtaContext = unsafe { &*fx.ctx };
+    let b_msg = std::thread::scope(|s| {
+        s.spawn(|| {
+            let c = shared as *const RtaContext as *mut RtaContext;
+            assert_eq!(last_error(c), "", "thread B sees thread A's failure");
+            let b = expect_fail(c, RTA_ERROR_UNKNOWN_ID, "B: remove", || unsafe {
+                rta_remove_instance(c, 4242)
+            });
+            assert_eq!(last_error(c), b);
+            b
+        })
+        .join()
+        .unwrap()
+    });
     assert_ne!(a_msg, b_msg);
     assert_eq!(
         last_error(fx.ctx),

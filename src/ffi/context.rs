@@ -19,6 +19,13 @@ pub struct RtaContext {
     errors: Mutex<HashMap<ThreadId, CString>>,
 }
 
+// Every entry point takes the context by shared reference from any thread, and tracing runs
+// concurrently with edits: that is sound only because the context is `Send + Sync`.
+const _: fn() = || {
+    fn check<T: Send + Sync>() {}
+    check::<RtaContext>();
+};
+
 impl RtaContext {
     /// The scene for an editing call. A panic caught earlier may have poisoned the mutex; every
     /// edit validates before it mutates, so the scene is still consistent and we go on.

@@ -10,3 +10,13 @@ pub use editor::{ObjectStats, Scene};
 pub use frame::{Frame, FrameSource};
 pub use matrix_stack::MatrixStack;
 pub use object::ObjectGeom;
+
+// Frames are traced from any number of threads while the editing thread commits the next
+// (`FrameSource`), and a scene moves to whichever thread edits it (the C API keeps it behind a
+// mutex): checked here so that a field that breaks this fails the build, not a host.
+const _: fn() = || {
+    fn check<T: Send + Sync>() {}
+    check::<Frame>();
+    check::<FrameSource>();
+    check::<Scene>();
+};

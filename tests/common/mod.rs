@@ -547,10 +547,19 @@ pub fn compare_occlusion(label: &str, tris: &[RefTri], rays: &[RtaRay], occ: &[u
 
 // ----- a thin safe wrapper over the C ABI ---------------------------------------------------
 
+/// Owns a context, as a C host would: through the raw pointer the entry points take.
 pub struct Ctx(pub *mut RtaContext);
 
+// A raw pointer is never `Send` or `Sync` by itself, whatever it points to, so the wrapper
+// needs these to be shared with tracing threads. They claim no more than the library checks
+// at compile time for the context itself (asserted again here, so they cannot outlive it):
+// every entry point may be called from any thread.
 unsafe impl Send for Ctx {}
 unsafe impl Sync for Ctx {}
+const _: fn() = || {
+    fn check<T: Send + Sync>() {}
+    check::<RtaContext>();
+};
 
 pub fn last_error(ctx: *const RtaContext) -> String {
     unsafe { CStr::from_ptr(rta_last_error(ctx)) }
