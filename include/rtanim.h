@@ -232,7 +232,10 @@ void rta_context_free(RtaContext *ctx);
 /*
  Message of the last failed call made on this thread through `ctx` (with `ctx` NULL: of the
  last failed call on this thread that had no context). Never NULL; "" when there was none.
- Valid until the next failing call on this thread through the same context, or its free.
+ Valid until the next failing call on this thread through the same context (with `ctx`
+ NULL: the next failing call on this thread without a context), the thread's exit, or the
+ context's free. A context keeps one message per thread that failed through it and drops it
+ when that thread exits, so threads that come and go leave nothing behind.
 
  # Safety
  `ctx` is NULL or a live context.
