@@ -693,18 +693,21 @@ fn scaled(s: f32) -> (Scene, Vec<RtaRay>, Results) {
     (sc, rays, res)
 }
 
-/// Beyond the documented range (docs/BAD_INPUT.md, "Known limits": coordinates relative to the
-/// ray origin beyond about 1e18, triangles below about 1e-20) hits may be missed, because the
-/// single-precision edge functions overflow or underflow; the results must still be well
-/// formed, which is all this test asserts. It prints what the library returns against the
-/// reference (run with `--nocapture`).
+/// Every scale, inside the measured domain (docs/BAD_INPUT.md, "Precision") and outside it,
+/// where hits may be missed (the band from about 2e12 to 5e18 in which the single-precision
+/// distance numerator overflows) or distances are coarse (subnormal coordinates): the answers
+/// are well formed, which is all this test asserts. It prints what the library returns against
+/// the reference (run with `--nocapture`).
 #[test]
 fn huge_and_tiny_scenes_build_and_trace_cleanly() {
-    // Includes scales where f32 products of coordinates overflow (1e20, 1e30, 1e37, 1e38) or
-    // underflow (1e-20, 1e-30, 1e-38: subnormal), and f32::MAX / 4 where box areas and
-    // centroids overflow.
+    // Includes scales where f32 products of coordinates overflow (1e13 and beyond) or
+    // underflow (1e-20 and below), subnormal coordinates (1e-40, 1e-45), and f32::MAX / 4
+    // where box areas and centroids overflow.
     for s in [
-        1e20f32,
+        1e13f32,
+        1e15,
+        1e18,
+        1e20,
         1e30,
         1e37,
         1e38,
@@ -712,6 +715,8 @@ fn huge_and_tiny_scenes_build_and_trace_cleanly() {
         1e-20,
         1e-30,
         1e-38,
+        1e-40,
+        1e-45,
     ] {
         let (sc, rays, res) = scaled(s);
         let want = rays
@@ -725,7 +730,7 @@ fn huge_and_tiny_scenes_build_and_trace_cleanly() {
             res.occ.iter().filter(|&&o| o == 1).count()
         );
     }
-    // The single triangle of the report, straight down through its middle.
+    // A single triangle, straight down through its middle.
     for s in [1e30f32, 1e-30] {
         let tri = mesh(
             vec![
@@ -750,8 +755,7 @@ fn huge_and_tiny_scenes_build_and_trace_cleanly() {
 }
 
 /// Results agree with the reference from scale 1e-12 to 1e12, for directions of length 1 as
-/// well as of the scene's scale. Beyond, see `bug_tiny_triangles_get_wrong_distances` and
-/// `bug_large_scenes_are_missed_with_unit_directions`.
+/// well as of the scene's scale. The ends of the domain are tested below.
 #[test]
 fn moderate_scales_agree_with_the_reference() {
     for s in [1e-12f32, 1e-9, 1e-6, 1.0, 1e6, 1e9, 1e12] {
@@ -761,18 +765,94 @@ fn moderate_scales_agree_with_the_reference() {
     }
 }
 
-// BUG: triangles with coordinates around 1e-15 are hit at a wrong distance, several percent off,
-// with ray directions of ordinary length (docs/BAD_INPUT.md says only that triangles below about
-// 1e-20 may be missed). The distance's numerator, edge function (~1e-30) times a sheared
-// z-coordinate (~1e-15), is subnormal in f32, so most of its digits are lost. Minimal repro:
-//   one static object, one triangle (-2e-15, -2e-15, -1e-15), (3e-15, -2e-15, -1e-15),
-//   (0.5e-15, 3e-15, -1e-15), identity instance, rta_end_frame; rta_trace of
-//   org (0, 0, 2.5e-15), dir (0, 0, -3), tnear 0, tfar inf returns t = 1.1210387e-15, expected
-//   1.1666667e-15 (3.9% short; with dir (0, 0, -1): 3.47522e-15 instead of 3.5e-15). With
-//   triangles of 1e-15 and unit directions, most rays of `scaled_scene` miss or are off.
+// ----- the ends of the precision domain (docs/BAD_INPUT.md, "Precision") ----------------------
+
+/// `2^e` as a float (subnormal included; `f32::powi` underflows below 2^-126).
+fn pow2(e: i32) -> f32 {
+    2f64.powi(e) as f32
+}
+
+/// The scaled scene agrees with the reference, with enough hits to mean something.
+fn assert_scale_agrees(s: f32) {
+    let (sc, rays, res) = scaled(s);
+    assert_matches_reference(&format!("scale {s:e}"), &sc, &rays, &res);
+    assert!(hits(&res) > 8, "scale {s:e}: only {} hits", hits(&res));
+}
+
+/// `rays` with their directions scaled to length `l`.
+fn with_length(rays: &[RtaRay], l: f64) -> Vec<RtaRay> {
+    rays.iter()
+        .map(|r| {
+            let d = [r.dir_x, r.dir_y, r.dir_z].map(|x| x as f64);
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let d = d.map(|x| (x / n * l) as f32);
+            ray([r.org_x, r.org_y, r.org_z], d, r.tnear, r.tfar)
+        })
+        .collect()
+}
+
+/// Where coordinates or distances are subnormal, so that `compare`'s relative tolerances do
+/// not apply: a ray the reference finds well inside a triangle (barycentric margin above
+/// 0.01) is hit by all four calls, on that triangle with `t` within `tol(ray, t)` of the
+/// reference, or on another one it meets no farther than that (nearer, or tied at this
+/// precision); a ray clear of every triangle by that margin is a
+/// miss everywhere; answers in between need only be well formed (`assert_clean`). Returns how
+/// many rays were held to a hit.
+fn assert_coarsely_agrees(
+    label: &str,
+    sc: &Scene,
+    rays: &[RtaRay],
+    res: &Results,
+    tol: impl Fn(&RtaRay, f64) -> f64,
+) -> usize {
+    assert_clean(label, sc, rays, res);
+    let tri_of = |h: &RtaHit| {
+        sc.tris
+            .iter()
+            .find(|t| t.1 == h.prim_id && t.2 == h.instance_id)
+            .map(|t| t.0)
+    };
+    let mut held = 0;
+    for (i, r) in rays.iter().enumerate() {
+        let all = std::iter::once(&res.single).chain(&res.packets);
+        let occ = std::iter::once(&res.occ).chain(&res.occ_packets);
+        match brute_closest(&sc.tris, r) {
+            Some((w, wi)) if w.margin > 0.01 => {
+                held += 1;
+                for h in all.map(|hits| &hits[i]) {
+                    let ok = if (h.prim_id, h.instance_id) == (w.prim, wi) {
+                        (h.t as f64 - w.t).abs() <= tol(r, w.t)
+                    } else {
+                        h.instance_id != RTA_INVALID_ID
+                            && (h.t as f64) <= w.t + tol(r, w.t)
+                            && tri_of(h).is_some_and(|t| margin_on(t, r) > -0.01)
+                    };
+                    assert!(ok, "{label}: ray {i} {r:?}: {h:?}, reference {w:?}");
+                }
+                assert!(occ.into_iter().all(|o| o[i] == 1), "{label}: ray {i} {r:?}");
+            }
+            _ if brute_closest_with(&sc.tris, r, 0.01).is_none() => {
+                for h in all.map(|hits| &hits[i]) {
+                    assert_eq!(h.instance_id, RTA_INVALID_ID, "{label}: ray {i} {r:?}");
+                }
+                assert!(occ.into_iter().all(|o| o[i] == 0), "{label}: ray {i} {r:?}");
+            }
+            _ => {}
+        }
+    }
+    held
+}
+
+/// The small end: scenes agree with the reference at every scale down to the smallest normal
+/// coordinate, `f32::MIN_POSITIVE` (2^-126). A triangle with an edge function below 2^-80
+/// (about 1e-12 across, seen from the ray origin) is decided, and its distance computed, in
+/// double precision (`EDGE_FLOOR` in src/geometry/triangle.rs); above it, the single-precision
+/// distance numerator (an edge function times a distance) cannot lose a significant digit to
+/// underflow. Checked on the 1e-15 triangle straight down, whose single-precision numerator
+/// would be about 1e-45, and at scales 2^-46 to 2^-51, where it would be subnormal for most
+/// rays.
 #[test]
-#[ignore = "known precision limit: single-precision distances lose accuracy below ~1e-12 scale (subnormal numerators)"]
-fn bug_tiny_triangles_get_wrong_distances() {
+fn tiny_scenes_agree_with_the_reference_down_to_the_smallest_normal_coordinate() {
     let s = 1e-15f32;
     let tri = mesh(
         vec![
@@ -787,46 +867,171 @@ fn bug_tiny_triangles_get_wrong_distances() {
         ray([0.0, 0.0, 2.5 * s], [0.0, 0.0, -3.0], 0.0, f32::INFINITY),
         ray([0.0, 0.0, 2.5 * s], [0.0, 0.0, -1.0], 0.0, f32::INFINITY),
     ];
-    let res = trace_every_way(&sc.ctx, &rays);
-    assert_clean("1e-15 triangle", &sc, &rays, &res);
-    assert_matches_reference("1e-15 triangle", &sc, &rays, &res);
-    let (sc, rays, res) = scaled(s);
-    assert_matches_reference("scale 1e-15", &sc, &rays, &res);
+    let res = check("1e-15 triangle", &sc, &rays);
+    for (h, want) in res.single.iter().zip([3.5e-15 / 3.0, 3.5e-15f64]) {
+        let rel = (h.t as f64 - want).abs() / want;
+        assert!(rel < 1e-6, "1e-15 triangle: t {} for {want:e}", h.t);
+    }
+    for s in [
+        1e-15,
+        pow2(-46),
+        pow2(-48),
+        pow2(-51),
+        1e-20,
+        1e-30,
+        pow2(-126),
+    ] {
+        assert_scale_agrees(s);
+    }
 }
 
-// BUG: with a direction of ordinary length, triangles at coordinates around 1e13..1e15 from
-// the ray origin are missed, although docs/BAD_INPUT.md gives about 1e18 as the limit (which
-// holds only when the direction is as long as the scene is large). The distance's numerator,
-// an edge function (~coordinate^2) times a sheared z-coordinate (~coordinate / |dir|),
-// overflows f32. Minimal repro:
-//   one static object, one triangle (-2e15, -2e15, -1e15), (3e15, -2e15, -1e15),
-//   (0.5e15, 3e15, -1e15), identity instance, rta_end_frame; rta_trace of
-//   org (0, 0, 2.5e15), dir (0, 0, -1), tnear 0, tfar inf misses; expected t = 3.5e15. With
-//   dir (0, 0, -1e15) it hits at t = 3.5.
+/// Below the domain, subnormal coordinates (down to the smallest, 2^-149) carry fewer digits
+/// and round absolutely: hits are still found where the reference finds them well inside a
+/// triangle, with `t` accurate to a few subnormal ulps (2^-149) divided by the direction's
+/// length, but not to `compare`'s relative tolerance (2^-140 with directions of the scene's
+/// length is a percent off).
 #[test]
-#[ignore = "known precision limit: with unit directions, scenes beyond ~1e12 overflow the single-precision test"]
-fn bug_large_scenes_are_missed_with_unit_directions() {
-    let s = 1e15f32;
-    let tri = mesh(
-        vec![
-            [-2.0 * s, -2.0 * s, -s],
-            [3.0 * s, -2.0 * s, -s],
-            [0.5 * s, 3.0 * s, -s],
-        ],
-        vec![[0, 1, 2]],
-    );
-    let sc = one(&tri);
-    let rays = [
-        ray([0.0, 0.0, 2.5 * s], [0.0, 0.0, -s], 0.0, f32::INFINITY),
-        ray([0.0, 0.0, 2.5 * s], [0.0, 0.0, -1.0], 0.0, f32::INFINITY),
-    ];
-    let res = trace_every_way(&sc.ctx, &rays);
-    assert_clean("1e15 triangle", &sc, &rays, &res);
-    assert_matches_reference("1e15 triangle", &sc, &rays, &res);
-    for s in [1e13f32, 1e15] {
-        let (sc, rays, res) = scaled(s);
-        assert_matches_reference(&format!("scale {s:e}"), &sc, &rays, &res);
+fn subnormal_scenes_find_their_hits_with_distances_to_a_few_subnormal_ulps() {
+    for e in [-130, -140, -145, -149] {
+        let (sc, rays, res) = scaled(pow2(e));
+        let ulp = pow2(-149) as f64;
+        let held = assert_coarsely_agrees(&format!("scale 2^{e}"), &sc, &rays, &res, |r, t| {
+            let d = [r.dir_x, r.dir_y, r.dir_z].map(|x| x as f64);
+            1e-4 * t + 4.0 * ulp / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+        });
+        assert!(
+            held > 8,
+            "scale 2^{e}: only {held} rays well inside a triangle"
+        );
     }
+}
+
+/// The large end: the single-precision test finds a triangle while its distance numerator
+/// stays finite: the determinant of the sheared test (twice the triangle's area projected
+/// along the ray) times the distance of the hit from the ray origin along the direction's
+/// dominant axis, below `f32::MAX`. Beyond, the numerator overflows and the triangle is
+/// missed by every call alike, whatever the direction's length. Here the determinant is
+/// 2^82 (a triangle 2^41 across), so the limit lies between the planes 1.9 * 2^45 and 2^46
+/// below the origin.
+#[test]
+fn large_triangles_are_hit_while_the_distance_numerator_stays_finite() {
+    let l = pow2(40);
+    let o = [0.125 * l, -0.25 * l, 0.0];
+    let dirs = [
+        [0.0, 0.0, -1.0],
+        [0.0, 0.0, -pow2(46)],
+        [0.001, 0.002, -1.0],
+        [0.001 * l, 0.002 * l, -l],
+    ];
+    for (z, found) in [
+        (-pow2(40), true),
+        (-1.9 * pow2(45), true),
+        (-pow2(46), false),
+        (-1.5 * pow2(46), false),
+    ] {
+        let tri = mesh(vec![[-l, -l, z], [l, -l, z], [0.0, l, z]], vec![[0, 1, 2]]);
+        let sc = one(&tri);
+        let rays: Vec<RtaRay> = dirs
+            .iter()
+            .map(|&d| ray(o, d, 0.0, f32::INFINITY))
+            .collect();
+        let label = format!("plane {z:e}");
+        let res = trace_every_way(&sc.ctx, &rays);
+        assert_clean(&label, &sc, &rays, &res);
+        if found {
+            assert_matches_reference(&label, &sc, &rays, &res);
+            assert_eq!(hits(&res), rays.len(), "{label}: {:?}", res.single);
+        } else {
+            let all = std::iter::once(&res.single).chain(&res.packets);
+            for (i, h) in all.flatten().enumerate() {
+                assert_eq!(h.instance_id, RTA_INVALID_ID, "{label}: answer {i}: {h:?}");
+            }
+            let occ = std::iter::once(&res.occ).chain(&res.occ_packets);
+            assert!(occ.flatten().all(|&o| o == 0), "{label}");
+        }
+    }
+    // The scaled scene's triangles (up to 5 s across, 1.5 s to 3.5 s below the origins)
+    // stay inside up to s = 2^40.
+    assert_scale_agrees(pow2(40));
+}
+
+/// Beyond the overflow band: once the vertices' sheared coordinates sum to 2^64 (about 1.8e19)
+/// the edge functions' error bound overflows, every triangle takes the double-precision test,
+/// and scenes agree with the reference again, up to 2^125 (4.3e37).
+#[test]
+fn huge_scenes_agree_with_the_reference_in_double_precision() {
+    for s in [pow2(64), 1e25, 1e30, pow2(125)] {
+        assert_scale_agrees(s);
+    }
+}
+
+/// Direction lengths: a direction of any length finds what it meets (`Ray::range_scale`
+/// traces directions outside [2^-32, 2^32] scaled by a power of two), while the hit's `t` (its
+/// distance over the direction's length) lies below `f32::MAX`: a farther hit is no hit, for
+/// every call alike. A `t` below `f32::MIN_POSITIVE` is subnormal, accurate to a few ulps of
+/// 2^-149.
+#[test]
+fn direction_lengths_agree_with_the_reference_while_t_is_finite() {
+    let (m, base) = scaled_scene(1.0);
+    let sc = one(&m);
+    // Distances of 1 to 6 from the origins: t at most about 6 / |d|.
+    for e in [-125, -100, -33, 0, 33, 100, 127] {
+        let rays = with_length(&base, 2f64.powi(e));
+        let res = check(&format!("length 2^{e}"), &sc, &rays);
+        assert!(hits(&res) > 8, "length 2^{e}: only {} hits", hits(&res));
+    }
+    // Farther than f32::MAX: no hit; nearer (some rays at 2^-127): as the reference.
+    for e in [-127, -140, -149] {
+        let rays = with_length(&base, 2f64.powi(e));
+        let t = |r: &RtaRay| brute_closest(&sc.tris, r).map_or(0.0, |w| w.0.t);
+        let near: Vec<RtaRay> = rays
+            .iter()
+            .filter(|r| t(r) < 0.999 * f32::MAX as f64)
+            .copied()
+            .collect();
+        let far: Vec<RtaRay> = rays
+            .iter()
+            .filter(|r| t(r) > 1.001 * f32::MAX as f64)
+            .copied()
+            .collect();
+        let label = format!("length 2^{e}");
+        check(&label, &sc, &near);
+        let res = trace_every_way(&sc.ctx, &far);
+        assert_clean(&label, &sc, &far, &res);
+        assert!(
+            far.len() > 8 && hits(&res) == 0,
+            "{label}: {:?}",
+            res.single
+        );
+        assert!(res
+            .occ
+            .iter()
+            .chain(res.occ_packets.iter().flatten())
+            .all(|&o| o == 0));
+    }
+    // Tiny directions in a tiny scene, huge ones in a large scene: t in range.
+    for (s, e) in [(-100, -140), (20, 127)] {
+        let (m, base) = scaled_scene(pow2(s));
+        let sc = one(&m);
+        let rays = with_length(&base, 2f64.powi(e));
+        let res = check(&format!("scale 2^{s}, length 2^{e}"), &sc, &rays);
+        assert!(
+            hits(&res) > 8,
+            "scale 2^{s}, length 2^{e}: {} hits",
+            hits(&res)
+        );
+    }
+    // t subnormal (scale 2^-10, length 2^127: t about 2^-137).
+    let (m, base) = scaled_scene(pow2(-10));
+    let sc = one(&m);
+    let rays = with_length(&base, 2f64.powi(127));
+    let res = trace_every_way(&sc.ctx, &rays);
+    let ulp = pow2(-149) as f64;
+    let held = assert_coarsely_agrees("subnormal t", &sc, &rays, &res, |_, t| 1e-4 * t + 4.0 * ulp);
+    assert!(
+        held > 8,
+        "subnormal t: only {held} rays well inside a triangle"
+    );
 }
 
 /// Hits on very large and very small triangles have unit normals (the normal must not be

@@ -90,10 +90,17 @@ const U32: f32 = f32::EPSILON / 2.0;
 /// product and difference round once each), so the edge function `Cx By - Cy Bx` is off by at
 /// most `6u (|Cx By| + |Cy Bx|) + 4u sigma (|zc| Sb + |zb| Sc) <= u s (1.5 s + 4 sigma z)`.
 /// This takes `4u (s + 4 sigma z)(s + 2^-20 sigma z)`: at least 2.6 times that, a
-/// second-order term, and a floor below which products lose relative precision
-/// (subnormals). Every SIMD triangle kernel computes it with these operations in this order
-/// (the ray's two constants precomputed as in [`ShearBound`]), so each path takes the same
-/// lanes to the exact test.
+/// second-order term, and a floor `EDGE_FLOOR` = 2^-80 below which the triangle takes the
+/// exact test, distance included. The floor is for the distance: its numerator
+/// `u a_z + v b_z + w c_z` is an edge function times a translated `z`, and each product that
+/// underflows into subnormals loses up to 2^-150. Divided by the determinant (above three
+/// floors on this path) that is at most 2^-70 along the dominant axis, while the triangle's
+/// farthest coordinate from the origin is at least `sqrt(2^-80 / 8) = 2^-41.5` (an edge
+/// function is at most 8 times its square), whose ulp is 2^-65: the loss stays below a tenth
+/// of an ulp. (With a floor of 2^-100, distances to triangles 1e-15 across were several
+/// percent off.) Every SIMD triangle kernel computes the bound with these operations in this
+/// order (the ray's two constants precomputed as in [`ShearBound`]), so each path takes the
+/// same lanes to the exact test.
 #[inline(always)]
 pub fn edge_error_bound(s: f32, z: f32, k: ShearBound) -> f32 {
     ((s + z * k.first) * (s + z * k.second)) * EDGE_SCALE + EDGE_FLOOR
@@ -123,10 +130,11 @@ impl ShearBound {
     }
 }
 
-/// [`edge_error_bound`]'s scale `4u = 2^-22` and second-order factor `2^-20`, and its floor.
+/// [`edge_error_bound`]'s scale `4u = 2^-22` and second-order factor `2^-20`, and its floor
+/// 2^-80.
 pub(crate) const EDGE_SCALE: f32 = 4.0 * U32;
 pub(crate) const EDGE_SECOND_ORDER: f32 = 16.0 * U32;
-pub(crate) const EDGE_FLOOR: f32 = 7.888_609e-31;
+pub(crate) const EDGE_FLOOR: f32 = 8.271_806e-25;
 
 /// The watertight test in double precision from the original vertices and ray: the
 /// translation is exact there (a difference of two floats), and the shear and edge functions
