@@ -3018,13 +3018,10 @@ fn matrix_products_that_overflow_are_rejected() {
     });
 }
 
-// BUG (fails at commit bd5f7d0; uncommitted work in src/scene/frame.rs addresses it):
-// hits on finite, accepted triangles whose edges are longer than about 1e10 or shorter than
-// about 1e-11 come back with the normal (0, 0, 0) instead of a unit vector: the
-// object-space geometric normal (v1 - v0) x (v2 - v0) is normalised without rescaling, so its
-// squared length overflows (or underflows) f32 and `normalize_or_zero` gives zero. E.g. the
-// triangle (0,0,0), (1e10,0,0), (0,1e10,0) instanced with the identity, rta_trace of the ray
-// (2.5e9, 2.5e9, 1) -> (0, 0, -1): t = 1, u = v = 0.25, normal (0, 0, 0); expected (0, 0, 1).
+/// Hits on finite, accepted triangles with edges of 1e10, 1e15, 1e19 and 1e-12 have the unit
+/// normal (0, 0, 1) (from rta_trace; the other calls agree with it). The squared length of the cross product
+/// (v1 - v0) x (v2 - v0) overflows (or underflows) single precision for edges beyond about
+/// 1e10 (below about 1e-11), so the normal must not be normalised from it directly.
 #[test]
 fn hits_on_very_large_or_small_triangles_have_unit_normals() {
     let mut failures = Vec::new();
@@ -3124,12 +3121,10 @@ fn occluded_count_that_overflows_allocation_sizes() {
     });
 }
 
-// BUG (fails at commit bd5f7d0; uncommitted work in src/ffi/frame.rs addresses it):
-// rta_trace(ctx, NULL, NULL, 3, 0) and rta_occluded(ctx, NULL, NULL, 3, 0) return
-// RTA_ERROR_INVALID_ARGUMENT (right) with the message "rays and hits overlap" / "rays and
-// occluded overlap" (wrong): the overlap check runs before the NULL checks, and two NULL
-// arrays "overlap" at address 0. The message should name the NULL pointer. (The status is
-// right, and nothing is written.)
+/// rta_trace(ctx, NULL, NULL, 3, flags) and rta_occluded(ctx, NULL, NULL, 3, flags), with and
+/// without `RTA_TRACE_COHERENT`, fail with `RTA_ERROR_INVALID_ARGUMENT` and a message naming
+/// the NULL pointer, and change nothing. Two NULL arrays also "overlap" (both at address 0), so
+/// the NULL checks must run before the overlap check for the message to say what is wrong.
 #[test]
 fn null_rays_and_output_together() {
     check_no_effect(false, |fx| {
@@ -4273,24 +4268,19 @@ fn stats_written_at_an_odd_address() {
 
 // ----- single rays and packets on box faces and at huge distances ------------------------------
 
-// BUG (fails at commit bd5f7d0; uncommitted work in src/accel/bvh/node.rs and src/math/ray.rs
-// addresses it): the box test (`Node::hit`, with the huge finite reciprocal `safe_rcp` gives a zero
-// direction component) culls boxes that the ray touches, although its comment promises it never
-// does, so accepted rays miss accepted geometry, the answer depends on the sign of a zero
-// direction component, and rta_trace and rta_trace_packet disagree (a packet enters a leaf
-// when any of its rays hits the box, and then tests every ray against the triangles):
-// - a ray with a +0.0 direction component lying exactly on a box's max face in that axis gets
-//   the slab [-x, 0] and is culled (with -0.0, on the min face). E.g. the quad (-1,-1,0),
-//   (1,-1,0), (1,1,0), (-1,1,0) instanced with the identity, the ray (1, 0.3, 10) -> (0, 0, -1):
-//   rta_trace misses, while (1, 0.3, 10) -> (-0.0, -0.0, -1) hits at t = 10 (the triangle test
-//   accepts points on edges), and in a packet with other rays (1, 0.3, 10) -> (0, 0, -1) hits.
-// - a box that rounding made zero-wide (an instance translated by 1e30 or f32::MAX) gets the
-//   slab [0, 0] for a ray exactly on it: A translated by (1e30, 0, 0), the ray
-//   (1e30, 0.5, 10) -> (0, 0, -1) misses with every call; in object space it is
-//   (0, 0.5, 10) -> (0, 0, -1), exactly, and hits at t = 10.
-// - the finite reciprocal bounds the slab at |offset| * 1e30, so hits further away than that
-//   are culled: A scaled by (1e19, 1, 1), the ray (0, 0.5, -1e30) -> (0, 0, 1) misses with
-//   every call; it hits the quad at t = 1e30 (exact in object space).
+/// Rays that touch a box are never culled by it: rta_trace, rta_trace_packet, rta_occluded and
+/// rta_occluded_packet (also with `RTA_TRACE_COHERENT`) find the hit at the expected `t`, and
+/// the answer does not depend on the sign of a zero direction component. The quad (-1,-1,0),
+/// (1,-1,0), (1,1,0), (-1,1,0), with these rays, all straight along z:
+/// - on each face of its box, with +0.0 and -0.0 in the other two components (e.g. from
+///   (1, 0.3, 10)): a slab test with the huge stand-in reciprocal of a zero component would
+///   give the slab [-x, 0] or [0, x] by the sign of the zero and cull one of them, so such axes
+///   are decided by containment of the origin (`RayPre::parallel`);
+/// - translated by (1e30, 0, 0) and by (f32::MAX, 0, 0), whose world box rounding made zero
+///   wide, from (1e30, 0.5, 10) (or f32::MAX): exactly on the box, at t = 10;
+/// - scaled by (1e19, 1, 1), from (0, 0.5, -1e30), at t = 1e30: with a finite stand-in
+///   reciprocal, the slab of a zero component would end at the origin's offset from the box
+///   face times that reciprocal, which a hit this far away can exceed.
 #[test]
 fn rays_touching_a_box_are_never_culled() {
     let mut failures = Vec::new();

@@ -10,8 +10,9 @@
 //! meaningful (finite, non-overflowing), results must agree with it under its tolerance rules.
 //! Sizes are small; a test finishing at all is the check that nothing loops forever.
 //!
-//! Tests named `bug_*` reproduce library bugs (see their `// BUG:` comments) and fail until the
-//! library is fixed.
+//! The precision tests check the scene scales and direction lengths of docs/BAD_INPUT.md
+//! ("Precision") at both ends: agreement with the reference inside, the documented behaviour
+//! outside.
 
 mod common;
 
@@ -449,16 +450,13 @@ fn refitting_to_a_point_and_back() {
     }
 }
 
-// BUG: a zero-area triangle whose three corners are distinct and collinear is hit, with a
-// zero normal (README: "Degenerate triangles are accepted and never hit"). Minimal repro:
-//   one static object, one triangle (-0.5, 0.5, -0.25), (-0.125, 0.25, 0.25), (0.25, 0, 0.75)
-//   (exactly collinear: the first corner plus 1 and 2 times (0.375, -0.25, 0.5)), instanced
-//   with the identity, rta_end_frame; rta_trace of the ray
-//   org (-2.6525602, -2.375391, 4), dir (2.1525602, 2.875391, -4.25), tnear 0, tfar inf
-//   returns t = 1, u = v = 0, normal (0, 0, 0), prim 0 instead of a miss. Many other rays
-//   aimed at a corner or at a point of the segment hit it too.
+/// A zero-area triangle with three distinct, exactly collinear corners (the first plus 1 and
+/// 2 times (0.375, -0.25, 0.5)) is never hit (README: "Degenerate triangles are accepted and
+/// never hit"), by rays aimed at its corners or at points of its segment, nor is an
+/// axis-aligned one. Its determinant is zero, while a ray through its segment makes every
+/// edge function zero or within rounding of zero: such a ray must not count as inside.
 #[test]
-fn bug_collinear_triangle_is_hit() {
+fn collinear_triangles_are_never_hit() {
     let m = mesh(
         vec![[-0.5, 0.5, -0.25], [-0.125, 0.25, 0.25], [0.25, 0.0, 0.75]],
         vec![[0, 1, 2]],
@@ -1249,16 +1247,14 @@ fn rays_starting_on_tilted_surfaces() {
     assert_consistent("starting on a tilted cube", &rays, &res, 1e-6);
 }
 
-// BUG: with tnear < 0 (an interval starting behind the origin, which `Ray::is_traceable`
-// accepts), an axis-aligned (flat) triangle behind the origin is missed: the box test widens
-// the exit distance by multiplying it by 1 + 2 gamma(3), which for a negative exit distance
-// moves it toward -inf, so the zero-thickness box of a flat triangle behind the origin has
-// exit < entry and is culled. Tilted triangles behind the origin are found. Minimal repro:
-//   one static object, one triangle (-2, -2, 0), (2, -2, 0), (2, 2, 0), identity instance,
-//   rta_end_frame; rta_trace of org (1, 0, 1), dir (0, 0, 1), tnear -2, tfar inf returns a
-//   miss (rta_occluded 0); expected t = -1. With dir (0, 0, -1) it hits at t = 1.
+/// With `tnear < 0` (an interval starting behind the origin, which `Ray::is_traceable`
+/// accepts), a flat axis-aligned triangle behind the origin is found at its negative `t`, also
+/// with `tnear = -inf` and with an interval wholly behind the origin. Its box has zero
+/// thickness, so entry and exit are equal: the box test must widen the exit toward +inf
+/// whatever its sign (multiplying a negative exit by 1 + 2 gamma(3) would move it before the
+/// entry and cull the box).
 #[test]
-fn bug_negative_tnear_misses_flat_triangle_behind_origin() {
+fn negative_tnear_finds_flat_triangles_behind_the_origin() {
     let tri = mesh(
         vec![[-2.0, -2.0, 0.0], [2.0, -2.0, 0.0], [2.0, 2.0, 0.0]],
         vec![[0, 1, 2]],
@@ -1280,18 +1276,13 @@ fn bug_negative_tnear_misses_flat_triangle_behind_origin() {
     assert_eq!(hits(&res), 3);
 }
 
-// BUG: a ray with tnear = -inf and a direction whose three components are all negative makes
-// single-ray traversal panic (caught at the C boundary: rta_trace returns RTA_ERROR_INTERNAL,
-// "index out of bounds: the len is 1 but the index is 4294967295", src/accel/bvh/
-// traverse_wide.rs). Empty lanes of a wide node have min = max = +inf, so for such a ray every
-// axis gives entry = exit = -inf, the lane passes `lo <= hi` as -inf <= -inf, and its EMPTY
-// child index is followed. (tnear = -1e30, or any positive direction component, is fine.)
-// Minimal repro:
-//   one static object with two triangles (0.25, 1, 0.5), (1, -0.75, -0.5), (1, 1, -1) and
-//   (1, -0.75, -0.25), (0.25, -0.5, 1.75), (-1.25, -1.25, -0.5), identity instance,
-//   rta_end_frame; rta_trace of org (0, 0, 0), dir (-0.25, -0.5, -1), tnear -inf, tfar inf.
+/// A ray with `tnear = -inf` and a direction whose three components are all negative traces
+/// with `RTA_OK` and agrees with the reference. Empty lanes of a wide node sit at +inf on both
+/// sides, so for such a ray every axis gives entry = exit = -inf: the box test must still
+/// count them as missed (the traversal clamps its limits to finite values), or the empty
+/// child's index would be followed.
 #[test]
-fn bug_tnear_minus_infinity_fails_with_an_internal_error() {
+fn tnear_minus_infinity_traces_cleanly() {
     let m = mesh(
         vec![
             [0.25, 1.0, 0.5],
@@ -1549,21 +1540,16 @@ fn exponentially_spaced_triangles_make_a_deep_tree() {
 
 // ----- instance boxes --------------------------------------------------------------------------
 
-// BUG: a ray through a corner vertex of a transformed instance is missed by rta_trace (and
-// rta_occluded), but hit by rta_trace_packet when another ray of the packet enters the
-// instance; README says single rays and packets agree. Likely cause: the single-ray path culls
-// the instance at the top level, whose world box (the object box's corners transformed in
-// single precision) need not contain the vertex as the ray, transformed into object space,
-// meets it; in a packet the instance is entered for the other ray and the ray then finds the
-// corner. Minimal repro:
-//   one static object: the flat 7 x 1 grid over [-2, 2]^2 at z = 0 below (16 vertices,
-//   14 triangles), instanced with the matrix `PLACE` below, rta_end_frame;
-//   ray R: org (0.5350518, 2.1155877, -3.8378792), dir (2.8053405, -2.370747, 0.27750182),
-//   tnear 0, tfar inf, aimed at the world position of the corner (2, -2, 0);
-//   rta_trace([R]) misses; rta_trace_packet([R0, R]) with R0 from the same origin toward the
-//   world position of (0, 0, 0) hits R at t = 1, prim 12.
+/// A ray through a corner vertex of a transformed instance gets the same answer from
+/// `rta_trace` alone as from `rta_trace_packet` next to a ray that enters the instance
+/// (README: single rays and packets agree), and agrees with the reference. The instance's
+/// world box is the object box's corners transformed in single precision, so it need not
+/// contain the vertex where the ray, transformed into object space, meets it; the top level
+/// pads it by a few ulps so as not to cull the instance. The scene: the flat 7 x 1 grid over [-2, 2]^2 at
+/// z = 0, placed with `PLACE`; ray R aims at the world position of the corner (2, -2, 0), R0
+/// from the same origin at that of (0, 0, 0).
 #[test]
-fn bug_ray_through_an_instance_corner_single_and_packet_differ() {
+fn ray_through_an_instance_corner_is_hit_alike_by_single_rays_and_packets() {
     const PLACE: [f32; 12] = [
         0.14597225,
         -0.58707297,
