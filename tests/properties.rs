@@ -21,8 +21,9 @@
 //!    vertices and edges of grids.
 //!
 //! Comparisons use the tolerance rules of tests/common (see [`Class`] for the rays where
-//! rounding legitimately decides). `bug_*` properties turn on inputs that known library bugs
-//! break (see [`GEN`]) and fail until they are fixed.
+//! rounding legitimately decides). Random meshes include zero-area triangles with three
+//! distinct collinear corners, and random rays have intervals that start before the origin
+//! (down to `tnear = -inf`) or lie wholly behind it.
 //!
 //! Case counts are modest (the file runs in a few seconds); `PROPTEST_CASES` overrides them for
 //! longer runs.
@@ -224,11 +225,6 @@ fn degenerate(v: [[f32; 3]; 3]) -> bool {
     n == [0.0; 3]
 }
 
-/// Zero-area with three distinct, collinear corners.
-fn collinear(v: [[f32; 3]; 3]) -> bool {
-    degenerate(v) && v[0] != v[1] && v[1] != v[2] && v[0] != v[2]
-}
-
 /// Twice the area over the longest edge squared: 0 for degenerate, about 0.87 at best.
 fn shape_quality64(v: [[f64; 3]; 3]) -> f64 {
     let d = |a: [f64; 3], b: [f64; 3]| [0, 1, 2].map(|k| b[k] - a[k]);
@@ -246,29 +242,6 @@ fn shape_quality64(v: [[f64; 3]; 3]) -> f64 {
         l2(n).sqrt() / longest
     }
 }
-
-fn has_collinear(verts: &[[f32; 3]], tris: &[[u32; 3]]) -> bool {
-    tris.iter().any(|t| collinear(t.map(|k| verts[k as usize])))
-}
-
-/// What random scenes and rays include. Two kinds are left out of the main properties because
-/// of known library bugs; each has its own failing property (`bug_*` below) and minimal
-/// reproductions in tests/degenerate.rs. Turn them on in `GEN` once the library is fixed.
-#[derive(Clone, Copy, Debug)]
-struct Gen {
-    /// Zero-area triangles with three distinct collinear corners.
-    collinear: bool,
-    /// Rays whose interval starts before their origin (`tnear < 0`).
-    negative_tnear: bool,
-}
-
-// Both were bugs (tests/degenerate.rs: `bug_collinear_triangle_is_hit`,
-// `bug_negative_tnear_misses_flat_triangle_behind_origin`,
-// `bug_tnear_minus_infinity_fails_with_an_internal_error`), fixed: generated again.
-const GEN: Gen = Gen {
-    collinear: true,
-    negative_tnear: true,
-};
 
 /// Reference triangles of one instance of a mesh; zero-area triangles are left out, since the
 /// library never hits them (a hit on one then fails the comparison).
@@ -344,21 +317,10 @@ fn hit_bits(h: &RtaHit) -> [u32; 9] {
 
 /// Packets must give the same closest distance as single rays, bit for bit (README: each ray of
 /// a packet is traced as a single ray would be, and exact ties go to the lowest instance); the
-/// primitive may differ only where distances tie exactly.
-// BUG: except for rays aimed exactly at mesh vertices (`Class::Exact`), exempt here: through a
-// corner of a transformed instance, a single ray may miss what the same ray hits in a packet
-// (tests/degenerate.rs `bug_ray_through_an_instance_corner_single_and_packet_differ`).
-fn assert_packets_match(
-    label: &str,
-    rays: &[RtaRay],
-    single: &[RtaHit],
-    packed: &[RtaHit],
-    class: &[Class],
-) {
+/// primitive may differ only where distances tie exactly. This holds for every ray, those
+/// aimed exactly at mesh vertices included (through the corner of a transformed instance, say).
+fn assert_packets_match(label: &str, rays: &[RtaRay], single: &[RtaHit], packed: &[RtaHit]) {
     for (i, ((r, s), p)) in rays.iter().zip(single).zip(packed).enumerate() {
-        if class[i] == Class::Exact {
-            continue;
-        }
         assert_eq!(
             s.t.to_bits(),
             p.t.to_bits(),
@@ -539,7 +501,7 @@ fn check_against_reference(
         let packed = ctx.trace_packets(rays, size);
         assert_well_formed(&what, rays, &packed);
         compare_classes(&what, tris, rays, &packed, &class);
-        assert_packets_match(&what, rays, &single, &packed, &class);
+        assert_packets_match(&what, rays, &single, &packed);
     }
     // Shadow rays: the same rays, and the same cut before or after their closest hit (each set
     // compared on its own, so that one near-edge ray does not count twice).
@@ -570,29 +532,24 @@ fn check_against_reference(
             let what = format!("{label}: rta_occluded_packet x{size}, {name}");
             let occ_p = ctx.occluded_packets(set, size);
             compare_occlusion_classes(&what, tris, set, &occ_p, cls);
-            // The same answers as single rays (rays aimed at vertices exempt, see
-            // `assert_packets_match`).
+            // The same answers as single rays.
             for (i, r) in set.iter().enumerate() {
-                if cls[i] != Class::Exact {
-                    assert_eq!(
-                        occ[i], occ_p[i],
-                        "{what}: ray {i} {r:?} differs from rta_occluded"
-                    );
-                }
+                assert_eq!(
+                    occ[i], occ_p[i],
+                    "{what}: ray {i} {r:?} differs from rta_occluded"
+                );
             }
         }
         if name == "rays" {
             // Occlusion agrees with closest hit on the uncut rays.
             for (i, h) in single.iter().enumerate() {
-                if class[i] != Class::Exact {
-                    assert_eq!(
-                        occ[i] == 1,
-                        h.instance_id != RTA_INVALID_ID,
-                        "{label}: ray {i} {:?}: rta_occluded {} but rta_trace {h:?}",
-                        rays[i],
-                        occ[i]
-                    );
-                }
+                assert_eq!(
+                    occ[i] == 1,
+                    h.instance_id != RTA_INVALID_ID,
+                    "{label}: ray {i} {:?}: rta_occluded {} but rta_trace {h:?}",
+                    rays[i],
+                    occ[i]
+                );
             }
         }
     }
@@ -1001,25 +958,18 @@ impl Harness {
                 } else {
                     let o = &self.m.objects[&id];
                     let n = o.verts.len();
-                    let moved = |seed: u64| {
+                    let moved = |seed: u64| -> Vec<[f32; 3]> {
                         let mut rng = Rng(seed);
-                        for _ in 0..100 {
-                            let v: Vec<[f32; 3]> = o
-                                .verts
-                                .iter()
-                                .map(|&p| {
-                                    if rng.u64() & 1 == 0 {
-                                        lattice_point(&mut rng)
-                                    } else {
-                                        p
-                                    }
-                                })
-                                .collect();
-                            if GEN.collinear || !has_collinear(&v, &o.tris) {
-                                return v;
-                            }
-                        }
-                        o.verts.clone()
+                        o.verts
+                            .iter()
+                            .map(|&p| {
+                                if rng.u64() & 1 == 0 {
+                                    lattice_point(&mut rng)
+                                } else {
+                                    p
+                                }
+                            })
+                            .collect()
                     };
                     if o.motion == RTA_MOTION_STATIC {
                         errs.push(RTA_ERROR_INVALID_OPERATION);
@@ -1462,9 +1412,6 @@ fn soup() -> impl Strategy<Value = Soup> {
                     let t = tris[0];
                     tris.push([t[1], t[2], t[0]]);
                 }
-                if !GEN.collinear {
-                    tris.retain(|t| !collinear(t.map(|k| verts[k as usize])));
-                }
                 Soup { verts, tris }
             }),
     ]
@@ -1819,7 +1766,7 @@ struct MeshCase {
 
 /// Adds zero-area triangles (a point, two equal corners, three collinear lattice points) and
 /// coincident copies (same corners, rotated or reversed) of some triangles.
-fn decorate(mut m: MeshCase, degenerate_extra: usize, coincident: &[usize], g: Gen) -> MeshCase {
+fn decorate(mut m: MeshCase, degenerate_extra: usize, coincident: &[usize]) -> MeshCase {
     let nt = m.tris.len();
     for &k in coincident {
         if nt > 0 {
@@ -1839,7 +1786,7 @@ fn decorate(mut m: MeshCase, degenerate_extra: usize, coincident: &[usize], g: G
                 let (a, b) = (k as u32 % nv, (k as u32 + 1) % nv);
                 m.tris.push([a, b, a]);
             }
-            _ if g.collinear => {
+            _ => {
                 let p = [0.25 * k as f32 - 1.0, 0.5, -0.125 * k as f32];
                 let d = [0.375, -0.25, 0.5];
                 for s in 0..3 {
@@ -1849,24 +1796,19 @@ fn decorate(mut m: MeshCase, degenerate_extra: usize, coincident: &[usize], g: G
                 }
                 m.tris.push([nv, nv + 1, nv + 2]);
             }
-            _ => {}
         }
     }
     m
 }
 
-fn soup_mesh(coord: BoxedStrategy<f32>, g: Gen) -> impl Strategy<Value = MeshCase> {
+fn soup_mesh(coord: BoxedStrategy<f32>) -> impl Strategy<Value = MeshCase> {
     (
         vec(prop::array::uniform3(coord), 3..40),
         vec((any::<u32>(), any::<u32>(), any::<u32>()), 1..60),
     )
         .prop_map(move |(verts, raw)| {
             let n = verts.len() as u32;
-            let mut tris: Vec<[u32; 3]> =
-                raw.iter().map(|&(a, b, c)| [a % n, b % n, c % n]).collect();
-            if !g.collinear {
-                tris.retain(|t| !collinear(t.map(|k| verts[k as usize])));
-            }
+            let tris: Vec<[u32; 3]> = raw.iter().map(|&(a, b, c)| [a % n, b % n, c % n]).collect();
             MeshCase {
                 tris,
                 verts,
@@ -1947,17 +1889,17 @@ fn grid_mesh() -> impl Strategy<Value = MeshCase> {
         })
 }
 
-fn mesh_case(g: Gen) -> impl Strategy<Value = MeshCase> {
+fn mesh_case() -> impl Strategy<Value = MeshCase> {
     let base = prop_oneof![
-        3 => soup_mesh(lattice().boxed(), g),
-        3 => soup_mesh(frange(-2.0, 2.0).boxed(), g),
+        3 => soup_mesh(lattice().boxed()),
+        3 => soup_mesh(frange(-2.0, 2.0).boxed()),
         // Triangles a few ulps of the rays' origins across, at the lattice point (0, 0, 0):
         // the translation to the origin snaps them to the float grid.
-        1 => soup_mesh(frange(-2e-6, 2e-6).boxed(), g),
+        1 => soup_mesh(frange(-2e-6, 2e-6).boxed()),
         4 => grid_mesh(),
     ];
     (base, 0usize..6, vec(any::<usize>(), 0..6))
-        .prop_map(move |(m, deg, coinc)| decorate(m, deg, &coinc, g))
+        .prop_map(|(m, deg, coinc)| decorate(m, deg, &coinc))
 }
 
 /// A random ray toward the mesh's box: origin in [-4, 4]^3 (sometimes on the lattice, so on
@@ -1965,32 +1907,20 @@ fn mesh_case(g: Gen) -> impl Strategy<Value = MeshCase> {
 /// point (sometimes a lattice point) with some components forced to `+0.0` or `-0.0`,
 /// and an interval that is usually (0, inf) but may start before the origin, start later,
 /// or end early. Some directions have two or three components of equal magnitude (ties in
-/// the watertight test's choice of axis); with `negative_tnear`, some intervals lie wholly
-/// behind the origin.
-fn ray_case(g: Gen) -> impl Strategy<Value = (RtaRay, bool)> {
-    let (tnear, tfar) = if g.negative_tnear {
-        (
-            prop_oneof![
-                6 => Just(0.0f32),
-                2 => frange(0.0, 1.0),
-                1 => Just(-1.0f32),
-                1 => frange(-8.0, -1.0),
-                1 => Just(f32::NEG_INFINITY)
-            ]
-            .boxed(),
-            prop_oneof![
-                6 => Just(f32::INFINITY),
-                2 => frange(0.0, 3.0),
-                1 => frange(-3.0, 0.0)
-            ]
-            .boxed(),
-        )
-    } else {
-        (
-            prop_oneof![6 => Just(0.0f32), 2 => frange(0.0, 1.0)].boxed(),
-            prop_oneof![6 => Just(f32::INFINITY), 2 => frange(0.0, 3.0)].boxed(),
-        )
-    };
+/// the watertight test's choice of axis), and some intervals lie wholly behind the origin.
+fn ray_case() -> impl Strategy<Value = (RtaRay, bool)> {
+    let tnear = prop_oneof![
+        6 => Just(0.0f32),
+        2 => frange(0.0, 1.0),
+        1 => Just(-1.0f32),
+        1 => frange(-8.0, -1.0),
+        1 => Just(f32::NEG_INFINITY)
+    ];
+    let tfar = prop_oneof![
+        6 => Just(f32::INFINITY),
+        2 => frange(0.0, 3.0),
+        1 => frange(-3.0, 0.0)
+    ];
     (
         prop::array::uniform3(frange(-4.0, 4.0)),
         prop::array::uniform3(frange(-2.0, 2.0)),
@@ -2203,11 +2133,11 @@ proptest! {
     /// rta_trace_packet, rta_occluded and rta_occluded_packet against the brute force.
     #[test]
     fn random_meshes_agree_with_brute_force(
-        mesh in mesh_case(GEN),
+        mesh in mesh_case(),
         motion in 0u32..3,
         build in 0u32..5,
         placements in instancing(),
-        rays in vec(ray_case(GEN), 1..160),
+        rays in vec(ray_case(), 1..160),
         seed in any::<u64>(),
     ) {
         check_mesh_case(&mesh, motion, build, &placements, &rays, seed);
@@ -2217,12 +2147,12 @@ proptest! {
     /// structures, including collapsing vertices onto one point or a line.
     #[test]
     fn updated_meshes_agree_with_brute_force(
-        mesh in mesh_case(GEN),
+        mesh in mesh_case(),
         deformable in any::<bool>(),
         build in 0u32..5,
         update in 0u32..5,
         how in 0u8..4,
-        rays in vec(ray_case(GEN), 1..100),
+        rays in vec(ray_case(), 1..100),
         seed in any::<u64>(),
     ) {
         let ctx = Ctx::new(1);
@@ -2234,17 +2164,12 @@ proptest! {
         let inst = ctx.instantiate(obj, &IDENTITY);
         ctx.end_frame();
         let mut rng = Rng(seed);
-        let how = if GEN.collinear { how } else { how.min(2) };
-        let mut moved: Vec<[f32; 3]> = mesh.verts.iter().map(|&p| match how {
+        let moved: Vec<[f32; 3]> = mesh.verts.iter().map(|&p| match how {
             0 => lattice_point(&mut rng),
             1 => [p[0] * 0.5 + 0.25, p[1], p[2] * -1.5],
             2 => [0.5, -0.25, 0.125],
             _ => [p[0], 0.0, 0.0],
         }).collect();
-        if !GEN.collinear && has_collinear(&moved, &mesh.tris) {
-            // An affine map keeps the mesh free of collinear triangles.
-            moved = mesh.verts.iter().map(|&p| [p[0] * 0.5 + 0.25, p[1], p[2] * -1.5]).collect();
-        }
         let s = unsafe { rta_update_vertices(ctx.0, obj, moved.as_ptr() as *const f32, moved.len() as u32) };
         ctx.ok(s, "update_vertices");
         ctx.end_frame();
@@ -2262,33 +2187,6 @@ proptest! {
             let hits = ctx.trace(&rays);
             prop_assert!(hits.iter().all(|h| h.instance_id == RTA_INVALID_ID));
         }
-    }
-}
-
-proptest! {
-    #![proptest_config(config(64))]
-
-    // BUG: see `GEN`: random meshes with collinear zero-area triangles; the library hits them.
-    #[test]
-    fn bug_random_meshes_with_collinear_triangles(
-        mesh in mesh_case(Gen { collinear: true, ..GEN }),
-        placements in instancing(),
-        rays in vec(ray_case(GEN), 1..160),
-        seed in any::<u64>(),
-    ) {
-        check_mesh_case(&mesh, RTA_MOTION_STATIC, RTA_BUILD_DEFAULT, &placements, &rays, seed);
-    }
-
-    // BUG: see `GEN`: random rays with tnear < 0; flat triangles behind the origin are missed,
-    // and tnear = -inf gives RTA_ERROR_INTERNAL.
-    #[test]
-    fn bug_random_rays_with_negative_tnear(
-        mesh in mesh_case(GEN),
-        placements in instancing(),
-        rays in vec(ray_case(Gen { negative_tnear: true, ..GEN }), 1..160),
-        seed in any::<u64>(),
-    ) {
-        check_mesh_case(&mesh, RTA_MOTION_STATIC, RTA_BUILD_DEFAULT, &placements, &rays, seed);
     }
 }
 
