@@ -344,7 +344,9 @@ enum Class {
     /// Aimed exactly at a mesh vertex or edge: compared one by one.
     Exact,
     /// Some triangle meets the ray within rounding of `tnear` or `tfar` (an origin exactly on a
-    /// surface, say), or its closest distance is ill-conditioned (see [`imprecise`]): rounding
+    /// surface, say), its closest distance is ill-conditioned (see [`imprecise`]), or a
+    /// triangle near it is so ill-conditioned that `compare`'s capped tolerance does not cover
+    /// it (`beyond_tolerance_cap`: the soups a few ulps of the coordinates across): rounding
     /// decides, in the library as in the reference, so only well-formedness is checked.
     Boundary,
 }
@@ -412,7 +414,7 @@ fn classify(tris: &[RefTri], rays: &[RtaRay], exact_edge: &[bool]) -> Vec<Class>
     rays.iter()
         .enumerate()
         .map(|(i, r)| {
-            if at_interval_end(tris, r) || imprecise(tris, r) {
+            if at_interval_end(tris, r) || imprecise(tris, r) || beyond_tolerance_cap(tris, r) {
                 Class::Boundary
             } else if exact_edge.get(i).copied().unwrap_or(false) {
                 Class::Exact

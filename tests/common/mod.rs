@@ -341,14 +341,17 @@ const PRECISION_FACTOR: f64 = 8.0;
 pub fn conditioning(tri: [[f64; 3]; 3], r: &RtaRay) -> f64 {
     let (h, n) = height_and_normal(tri);
     let d = [r.dir_x as f64, r.dir_y as f64, r.dir_z as f64];
-    let o = [r.org_x as f64, r.org_y as f64, r.org_z as f64];
     let cos = (n[0] * d[0] + n[1] * d[1] + n[2] * d[2]).abs() / (len(n) * len(d));
-    let s = tri
-        .iter()
+    f32::EPSILON as f64 * magnitude(tri, r) / (h * cos)
+}
+
+/// The largest coordinate in play: of the ray origin and the triangle's vertices.
+fn magnitude(tri: [[f64; 3]; 3], r: &RtaRay) -> f64 {
+    let o = [r.org_x as f64, r.org_y as f64, r.org_z as f64];
+    tri.iter()
         .chain([&o])
         .flatten()
-        .fold(0.0f64, |m, c| m.max(c.abs()));
-    f32::EPSILON as f64 * s / (h * cos)
+        .fold(0.0f64, |m, c| m.max(c.abs()))
 }
 
 /// Smallest height of a triangle (twice its area over its longest edge) and its normal.
@@ -371,15 +374,49 @@ fn len(a: [f64; 3]) -> f64 {
     (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
 }
 
-/// Barycentric tolerance at an edge of `tri`: `EDGE`, or more for ill-conditioned cases.
+/// The most `edge_tolerance` allows, whatever the conditioning: a quarter of the triangle's
+/// height. Uncapped, a grazing ray or a sliver (conditioning without bound) would let
+/// `compare` accept any answer: a miss of a ray through the middle of the triangle, a hit
+/// anywhere in its plane, any barycentrics. Below a third (the margin of the centroid) a miss
+/// of the middle third still fails. Rays whose tolerance this caps (`beyond_tolerance_cap`)
+/// may be decided by rounding beyond what `compare` accepts: a test that traces such rays
+/// leaves them out of the comparison explicitly.
+pub const MAX_EDGE_TOLERANCE: f64 = 0.25;
+
+/// The most `compare` lets a hit's `t` be off beyond its relative 1e-4, as a distance along
+/// the ray: this fraction of the largest coordinate in play.
+pub const MAX_T_SHIFT: f64 = 1e-3;
+
+/// Barycentric tolerance at an edge of `tri`: `EDGE`, or more for ill-conditioned cases, up to
+/// `MAX_EDGE_TOLERANCE`.
 pub fn edge_tolerance(tri: [[f64; 3]; 3], r: &RtaRay) -> f64 {
-    EDGE.max(PRECISION_FACTOR * conditioning(tri, r))
+    EDGE.max((PRECISION_FACTOR * conditioning(tri, r)).min(MAX_EDGE_TOLERANCE))
+}
+
+/// Whether `r` meets a triangle of `tris` within its interval, or passes within that
+/// triangle's conditioning-based tolerance of it, where that tolerance exceeds
+/// `MAX_EDGE_TOLERANCE`: rounding may then decide beyond what `compare` accepts (a triangle a
+/// few ulps of the coordinates across, met through a single-precision instance transform, say).
+pub fn beyond_tolerance_cap(tris: &[RefTri], r: &RtaRay) -> bool {
+    let o = [r.org_x as f64, r.org_y as f64, r.org_z as f64];
+    let d = [r.dir_x as f64, r.dir_y as f64, r.dir_z as f64];
+    tris.iter().any(|(tri, _, _)| {
+        let tol = PRECISION_FACTOR * conditioning(*tri, r);
+        tol > MAX_EDGE_TOLERANCE
+            && mt(o, d, *tri).is_some_and(|(t, _, _, margin)| {
+                t > r.tnear as f64 && t < r.tfar as f64 && margin > -tol
+            })
+    })
 }
 
 /// Compares `hits` with the brute force over `tris`: same primitive (then also the same `t`,
 /// barycentrics and normal), or the same `t` to 1e-4 relative where triangles tie. Any other
-/// disagreement must sit within `EDGE` of a triangle edge, where single and double precision
-/// may decide differently, and such cases may not exceed 0.1% of the rays.
+/// disagreement must sit within `edge_tolerance` of a triangle edge (`EDGE`, more for
+/// ill-conditioned rays, never more than `MAX_EDGE_TOLERANCE`), where single and double
+/// precision may decide differently, and such cases may not exceed 0.1% of the rays. On the
+/// same primitive, barycentrics may be off by that tolerance (at least 1e-3), and `t` by 1e-4
+/// relative or by the tolerance's distance in the plane, taken along the ray, up to
+/// `MAX_T_SHIFT` of the coordinates.
 pub fn compare(label: &str, tris: &[RefTri], rays: &[RtaRay], hits: &[RtaHit]) -> Agreement {
     let mut a = Agreement {
         rays: rays.len(),
@@ -419,12 +456,13 @@ pub fn compare(label: &str, tris: &[RefTri], rays: &[RtaRay], hits: &[RtaHit]) -
                 let wtri = tri_of(w.prim, wi).expect("reference triangle");
                 let tol = edge_tolerance(wtri, r);
                 if w.prim == g.prim_id && wi == g.instance_id {
-                    // In t, the in-plane error over the distance travelled along the ray.
-                    // (barycentric error x height = distance in the plane).
+                    // In t: 1e-4 relative, or the in-plane error (barycentric error x height)
+                    // as a distance along the ray, up to `MAX_T_SHIFT` of the coordinates.
                     let d = len([r.dir_x as f64, r.dir_y as f64, r.dir_z as f64]);
-                    let h_over = tol * height_and_normal(wtri).0 / (w.t.abs() * d).max(1e-30);
+                    let shift =
+                        (tol * height_and_normal(wtri).0).min(MAX_T_SHIFT * magnitude(wtri, r));
                     assert!(
-                        rel <= 1e-4f64.max(h_over),
+                        (w.t - g.t as f64).abs() <= (1e-4 * w.t.abs()).max(shift / d),
                         "{label}: ray {i} same prim but t {} vs reference {}",
                         g.t,
                         w.t
