@@ -692,9 +692,8 @@ fn scaled(s: f32) -> (Scene, Vec<RtaRay>, Results) {
 }
 
 /// Every scale, inside the measured domain (docs/BAD_INPUT.md, "Precision") and outside it,
-/// where hits may be missed (the band from about 2e12 to 5e18 in which the single-precision
-/// distance numerator overflows) or distances are coarse (subnormal coordinates): the answers
-/// are well formed, which is all this test asserts. It prints what the library returns against
+/// where distances are coarse (subnormal coordinates) or beyond `f32::MAX`: the answers are
+/// well formed, which is all this test asserts. It prints what the library returns against
 /// the reference (run with `--nocapture`).
 #[test]
 fn huge_and_tiny_scenes_build_and_trace_cleanly() {
@@ -904,15 +903,14 @@ fn subnormal_scenes_find_their_hits_with_distances_to_a_few_subnormal_ulps() {
     }
 }
 
-/// The large end: the single-precision test finds a triangle while its distance numerator
-/// stays finite: the determinant of the sheared test (twice the triangle's area projected
-/// along the ray) times the distance of the hit from the ray origin along the direction's
-/// dominant axis, below `f32::MAX`. Beyond, the numerator overflows and the triangle is
-/// missed by every call alike, whatever the direction's length. Here the determinant is
-/// 2^82 (a triangle 2^41 across), so the limit lies between the planes 1.9 * 2^45 and 2^46
-/// below the origin.
+/// The large end. The single-precision distance's numerator is an edge function (about a
+/// triangle's area) times a distance: it overflows for triangles about 1e13 across at their own
+/// distance, whatever the direction's length, and such triangles take the double-precision
+/// test, as do those whose edge functions' error bound overflows (sheared coordinates summing
+/// to 2^64). Here the determinant is 2^82 (a triangle 2^41 across) and the numerator
+/// overflows between the planes 1.9 * 2^45 and 2^46 below the origin: both sides agree.
 #[test]
-fn large_triangles_are_hit_while_the_distance_numerator_stays_finite() {
+fn large_triangles_are_hit_on_both_sides_of_the_numerator_overflow() {
     let l = pow2(40);
     let o = [0.125 * l, -0.25 * l, 0.0];
     let dirs = [
@@ -921,12 +919,7 @@ fn large_triangles_are_hit_while_the_distance_numerator_stays_finite() {
         [0.001, 0.002, -1.0],
         [0.001 * l, 0.002 * l, -l],
     ];
-    for (z, found) in [
-        (-pow2(40), true),
-        (-1.9 * pow2(45), true),
-        (-pow2(46), false),
-        (-1.5 * pow2(46), false),
-    ] {
+    for z in [-pow2(40), -1.9 * pow2(45), -pow2(46), -1.5 * pow2(46)] {
         let tri = mesh(vec![[-l, -l, z], [l, -l, z], [0.0, l, z]], vec![[0, 1, 2]]);
         let sc = one(&tri);
         let rays: Vec<RtaRay> = dirs
@@ -936,29 +929,26 @@ fn large_triangles_are_hit_while_the_distance_numerator_stays_finite() {
         let label = format!("plane {z:e}");
         let res = trace_every_way(&sc.ctx, &rays);
         assert_clean(&label, &sc, &rays, &res);
-        if found {
-            assert_matches_reference(&label, &sc, &rays, &res);
-            assert_eq!(hits(&res), rays.len(), "{label}: {:?}", res.single);
-        } else {
-            let all = std::iter::once(&res.single).chain(&res.packets);
-            for (i, h) in all.flatten().enumerate() {
-                assert_eq!(h.instance_id, RTA_INVALID_ID, "{label}: answer {i}: {h:?}");
-            }
-            let occ = std::iter::once(&res.occ).chain(&res.occ_packets);
-            assert!(occ.flatten().all(|&o| o == 0), "{label}");
-        }
+        assert_matches_reference(&label, &sc, &rays, &res);
+        assert_eq!(hits(&res), rays.len(), "{label}: {:?}", res.single);
     }
-    // The scaled scene's triangles (up to 5 s across, 1.5 s to 3.5 s below the origins)
-    // stay inside up to s = 2^40.
-    assert_scale_agrees(pow2(40));
 }
 
-/// Beyond the overflow band: once the vertices' sheared coordinates sum to 2^64 (about 1.8e19)
-/// the edge functions' error bound overflows, every triangle takes the double-precision test,
-/// and scenes agree with the reference again, up to 2^125 (4.3e37).
+/// Scenes agree with the reference at every scale up to 2^125 (4.3e37): in single precision
+/// while it holds the test, in double precision past it (above).
 #[test]
-fn huge_scenes_agree_with_the_reference_in_double_precision() {
-    for s in [pow2(64), 1e25, 1e30, pow2(125)] {
+fn large_and_huge_scenes_agree_with_the_reference() {
+    for s in [
+        pow2(40),
+        pow2(44),
+        pow2(48),
+        pow2(56),
+        pow2(63),
+        pow2(64),
+        1e25,
+        1e30,
+        pow2(125),
+    ] {
         assert_scale_agrees(s);
     }
 }

@@ -63,12 +63,15 @@ pub fn intersect_triangle(
         return None;
     }
     let det = u + v + w;
-    if !det.is_finite() {
-        return None;
+    let num = u * a[kz] + v * b[kz] + w * c[kz];
+    // Past single precision's range (the numerator is an area times a distance: triangles
+    // about 1e13 across and larger), the exact test decides; `!(x < inf)` is true for NaN.
+    if !(det.abs() < f32::INFINITY && num.abs() < f32::INFINITY) {
+        return intersect_exact(r, v0, v1, v2, tnear, tfar);
     }
     let inv_det = 1.0 / det;
     // The shear's scale `sz` last: `u a_z sz` can overflow where `t` does not.
-    let t = (u * a[kz] + v * b[kz] + w * c[kz]) * inv_det * sz;
+    let t = num * inv_det * sz;
     if !(t > tnear && t < tfar) {
         return None;
     }

@@ -146,23 +146,26 @@ pub(crate) unsafe fn block_rays8<const ANY: bool, const CO: bool>(
             continue;
         }
         let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
-        let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
+        let sign = _mm256_set1_ps(-0.0);
+        let inf = _mm256_set1_ps(f32::INFINITY);
         let det_ok = _mm256_and_ps(
             _mm256_cmp_ps::<_CMP_NEQ_OQ>(det, zero),
-            _mm256_cmp_ps::<_CMP_LT_OQ>(abs, _mm256_set1_ps(f32::INFINITY)),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, det), inf),
         );
+        let num = _mm256_add_ps(
+            _mm256_add_ps(_mm256_mul_ps(u, az), _mm256_mul_ps(v, bz)),
+            _mm256_mul_ps(w, cz),
+        );
+        // Rays past single precision's range (as the scalar test): the exact test, below.
+        let in_range_num = _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, det), inf),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, num), inf),
+        );
+        let too_big =
+            _mm256_movemask_ps(_mm256_andnot_ps(in_range_num, inside)) as u32 & !near_edge_rays;
         let inv = _mm256_div_ps(_mm256_set1_ps(1.0), det);
         // The shear's scale last: `u az sz` can overflow where `t` does not (tiny directions).
-        let tt = _mm256_mul_ps(
-            _mm256_mul_ps(
-                _mm256_add_ps(
-                    _mm256_add_ps(_mm256_mul_ps(u, az), _mm256_mul_ps(v, bz)),
-                    _mm256_mul_ps(w, cz),
-                ),
-                inv,
-            ),
-            sz,
-        );
+        let tt = _mm256_mul_ps(_mm256_mul_ps(num, inv), sz);
         let in_range = _mm256_and_ps(
             _mm256_cmp_ps::<_CMP_GT_OQ>(tt, tn),
             _mm256_cmp_ps::<_CMP_LT_OQ>(tt, t),
@@ -174,7 +177,24 @@ pub(crate) unsafe fn block_rays8<const ANY: bool, const CO: bool>(
                 live,
             ),
         );
-        let m = _mm256_movemask_ps(ok) as u32;
+        if too_big != 0 {
+            // After `ok`, before the blend: only these rays' registers change.
+            let tri = b.triangle(l);
+            if ANY {
+                any_hit |= exact_any(q, g, too_big, tri);
+            } else {
+                exact_closest(
+                    q,
+                    g,
+                    too_big,
+                    tri,
+                    b.prim[l],
+                    [&mut t, &mut u_out, &mut v_out],
+                    &mut prim,
+                );
+            }
+        }
+        let m = _mm256_movemask_ps(ok) as u32 & !too_big;
         if m == 0 {
             continue;
         }

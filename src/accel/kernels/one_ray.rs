@@ -204,23 +204,25 @@ mod x86 {
             return l;
         }
         let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
-        let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
+        let sign = _mm256_set1_ps(-0.0);
+        let inf = _mm256_set1_ps(f32::INFINITY);
         let det_ok = _mm256_and_ps(
             _mm256_cmp_ps::<_CMP_NEQ_OQ>(det, zero),
-            _mm256_cmp_ps::<_CMP_LT_OQ>(abs, _mm256_set1_ps(f32::INFINITY)),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, det), inf),
         );
+        let num = _mm256_add_ps(
+            _mm256_add_ps(_mm256_mul_ps(u, az), _mm256_mul_ps(v, bz)),
+            _mm256_mul_ps(w, cz),
+        );
+        // Lanes past single precision's range (as the scalar test): the exact test.
+        let in_range_num = _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, det), inf),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, num), inf),
+        );
+        let too_big = inside & !uncertain & !(_mm256_movemask_ps(in_range_num) as u32);
         let inv = _mm256_div_ps(_mm256_set1_ps(1.0), det);
         // The shear's scale last: `u az sz` can overflow where `t` does not (tiny directions).
-        let t = _mm256_mul_ps(
-            _mm256_mul_ps(
-                _mm256_add_ps(
-                    _mm256_add_ps(_mm256_mul_ps(u, az), _mm256_mul_ps(v, bz)),
-                    _mm256_mul_ps(w, cz),
-                ),
-                inv,
-            ),
-            sz,
-        );
+        let t = _mm256_mul_ps(_mm256_mul_ps(num, inv), sz);
         let in_range = _mm256_and_ps(
             _mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(tnear)),
             _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(tfar)),
@@ -229,12 +231,12 @@ mod x86 {
             _mm256_and_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), det_ok), in_range),
             live,
         );
-        l.mask = _mm256_movemask_ps(ok) as u32 & !uncertain;
+        l.mask = _mm256_movemask_ps(ok) as u32 & !uncertain & !too_big;
         _mm256_storeu_ps(l.t.as_mut_ptr(), t);
         _mm256_storeu_ps(l.u.as_mut_ptr(), _mm256_mul_ps(v, inv));
         _mm256_storeu_ps(l.v.as_mut_ptr(), _mm256_mul_ps(w, inv));
-        if uncertain != 0 {
-            exact_lanes(&mut l, uncertain, b, r, tnear, tfar);
+        if uncertain | too_big != 0 {
+            exact_lanes(&mut l, uncertain | too_big, b, r, tnear, tfar);
         }
         l
     }
