@@ -7,6 +7,8 @@
 
 pub mod accel;
 mod error;
+#[doc(hidden)]
+pub mod fault;
 pub mod ffi;
 pub mod geometry;
 pub mod io;

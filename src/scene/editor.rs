@@ -14,6 +14,7 @@ use super::object::{NewVersion, ObjectGeom, ObjectSlot};
 use crate::accel::engine::engine;
 use crate::accel::{BuildCtx, PacketCounters, PacketStats};
 use crate::error::{try_vec, Error, Result};
+use crate::fault;
 use crate::geometry::TriangleMesh;
 use crate::types::{AccelKind, BuildKind, InstanceId, Motion, ObjectId, UpdateKind, INVALID_ID};
 
@@ -237,7 +238,15 @@ impl Scene {
             pool: &self.pool,
             build: open.build,
         };
-        let accel = match engine.build(&mesh, &ctx) {
+        // A build that panics fails like one out of memory: the triangles go back either way.
+        let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            fault::reach("end_object:build")?;
+            let accel = engine.build(&mesh, &ctx)?;
+            fault::reach("end_object:store")?;
+            Ok(accel)
+        }))
+        .unwrap_or_else(|p| Err(Error::from_panic("the object's build", p)));
+        let accel = match built {
             Ok(a) => a,
             Err(e) => {
                 open.vertices = mesh.vertices;
@@ -430,10 +439,19 @@ impl Scene {
         );
         let pool = &self.pool;
         let mut results: Vec<Result<(usize, NewVersion)>> = try_vec(pending.len())?;
+        fault::reach("end_frame:versions")?;
+        // Read here, reached on the pool's threads.
+        let armed = fault::armed().filter(|a| a.0 == "end_frame:version");
+        if armed.is_some() {
+            fault::disarm();
+        }
         pool.install(|| {
             pending
                 .par_iter()
-                .map(|&(i, o)| o.next_version(pool).map(|v| (i, v)))
+                .map(|&(i, o)| {
+                    fault::reach_with(armed, "end_frame:version")?;
+                    o.next_version(pool).map(|v| (i, v))
+                })
                 .collect_into_vec(&mut results)
         });
         let mut updated: Vec<(usize, NewVersion)> = try_vec(results.len())?;
@@ -451,6 +469,7 @@ impl Scene {
                     .clone(),
             }
         };
+        fault::reach("end_frame:instances")?;
         let live = self.instances.iter().flatten().count();
         let mut instances: Vec<FrameInstance> = try_vec(live)?;
         instances.extend(
@@ -478,7 +497,10 @@ impl Scene {
         }
         let number = self.committed + 1;
         let stats = self.packet_stats.clone();
+        fault::reach("end_frame:top_level")?;
         let frame = self.pool.install(|| Frame::new(number, instances, stats))?;
+        // The last step that may fail: from here on, nothing does.
+        fault::reach("end_frame:publish")?;
         self.frames.publish(frame);
         self.committed = number;
         for (i, v) in updated {
