@@ -6,7 +6,7 @@
 //!   clear of the open findings below, which have their own tests);
 //! - the decoder reads back what the encoder wrote, and takes any bytes;
 //! - every fuzzer finding is replayed from its (minimized) crash input, plus a hand-made input
-//!   for the same call sequence. Tests marked `// BUG:` fail until the library is fixed.
+//!   for the same call sequence.
 //!
 //! `RTANIM_BLESS=1 cargo test --test fuzz_regressions` rewrites the seed files from the recipes.
 //! `RTANIM_FUZZ_LOG=1` prints every call a replay makes.
@@ -704,10 +704,9 @@ fn normal_of_huge_and_tiny_triangles_is_unit() {
     );
 }
 
-// Finding 2. BUG: rta_object_stats reports sah_cost = NaN and sah_cost_at_build = NaN for an object
-// whose bounding box's surface area overflows `float` (coordinates beyond ~5e18), where the
-// cost model divides an infinite area by an infinite area. Expected: finite figures (say, the
-// cost computed in double precision or relative to the root box without overflow).
+// Finding 2: rta_object_stats reports finite SAH figures for an object whose bounding box's
+// surface area overflows `float` (coordinates beyond ~5e18): the areas are taken in double
+// precision (they divided an infinite area by an infinite area, giving NaN).
 // Sequence: rta_begin_object(ctx, RTA_ACCEL_BVH, RTA_MOTION_STATIC, &id);
 // rta_push_triangles(ctx, {-1e19,-1e19,0, 1e19,-1e19,0, 0,1e19,1e19}, 3, {0,1,2}, 1);
 // rta_end_object(ctx); rta_object_stats(ctx, id, &stats) -> RTA_OK with stats.sah_cost NaN.
@@ -867,11 +866,11 @@ fn hits_behind_the_origin_are_found_by_hand() {
     );
 }
 
-// Finding 6. BUG: a hit on an instance whose (accepted) transform scales one axis far more than
-// the others gets the normal (0, 0, 0). The world normal is the object normal times the inverse
-// transpose, normalised in single precision: with a scale of 1e-20 on x the inverse holds 1e20,
-// the squared length overflows `float`, and normalize_or_zero gives zero (src/scene/frame.rs,
-// make_hit). Expected: the unit normal of the world triangle, here (-1, 0, 0) or (1, 0, 0).
+// Finding 6: a hit on an instance whose (accepted) transform scales one axis far more than the
+// others gets the unit normal of the world triangle, here (-1, 0, 0) or (1, 0, 0). The world
+// normal is the object normal times the inverse transpose; with a scale of 1e-20 on x the
+// inverse holds 1e20, whose square overflows `float`, so it is normalised in double precision
+// (in single precision it came out (0, 0, 0)).
 // Sequence: rta_scale(ctx, 1e-20, 1, 1) -> RTA_OK; rta_begin_object(ctx, RTA_ACCEL_BVH,
 // RTA_MOTION_STATIC, &id); rta_push_triangles(ctx, {0,-1,-1, 0,1,-1, 0,0,1}, 3, {0,1,2}, 1);
 // rta_end_object(ctx); rta_instantiate(ctx, id, &inst); rta_end_frame(ctx);
