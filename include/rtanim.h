@@ -244,7 +244,11 @@ const char *rta_last_error(const RtaContext *ctx);
 
 /*
  Commits the edits made since the last frame: applies vertex updates, builds the top level
- and makes the new frame the one tracing calls see. Frames being traced stay valid.
+ and makes the new frame the one tracing calls see. Frames being traced stay valid. A failure
+ changes nothing: the committed frame and the pending edits stay as they were, and the call
+ can be retried. A commit that succeeds though an object's asynchronous rebuild had failed in
+ the background (the object keeps refitting its previous tree, and a new rebuild starts)
+ returns `RTA_OK` and leaves a description in `rta_last_error`.
 
  # Safety
  `ctx` is a live context.

@@ -24,6 +24,7 @@ pub const STEPS: &[&str] = &[
     "end_frame:instances",
     "end_frame:top_level",
     "end_frame:publish",
+    "async_rebuild",
 ];
 
 thread_local! {
@@ -31,7 +32,8 @@ thread_local! {
 }
 
 /// Arms `step` (one of [`STEPS`]) on this thread: the next time this thread reaches it, it
-/// fails with `fault`, and the step disarms itself.
+/// fails with `fault`, and the step disarms itself. (`async_rebuild` fails the next background
+/// rebuild this thread's `rta_end_frame` starts, on the background thread.)
 pub fn arm(step: &'static str, fault: Fault) {
     assert!(STEPS.contains(&step), "unknown step {step}");
     ARMED.with(|a| a.set(Some((step, fault))));

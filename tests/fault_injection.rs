@@ -177,3 +177,66 @@ fn an_object_failing_to_build_stays_open_with_its_triangles() {
         }
     }
 }
+
+/// The closest-hit distances of the probe rays, bit for bit (which triangle wins an exact tie
+/// depends on the tree; the distance does not).
+fn distances(c: &Ctx) -> Vec<u32> {
+    let rays = camera_rays([-4.0, -4.0, -2.0], [4.0, 4.0, 2.0], 24, 24);
+    c.trace(&rays).iter().map(|h| h.t.to_bits()).collect()
+}
+
+#[test]
+fn a_failed_background_rebuild_is_reported_and_the_object_keeps_refitting() {
+    let t = torus(24, 12, 1.0, 0.3);
+    for f in [Fault::OutOfMemory, Fault::Panic] {
+        let c = Ctx::new(1);
+        let id = c.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_DEFORMABLE, &t);
+        unsafe {
+            let s = rta_object_set_update(c.0, id, RTA_UPDATE_ASYNC_REBUILD);
+            c.ok(s, "set_update");
+        }
+        c.instantiate(id, &IDENTITY);
+        c.end_frame();
+        let update = |dz: f32| {
+            let v = moved(&t, dz);
+            let s =
+                unsafe { rta_update_vertices(c.0, id, v.as_ptr() as *const f32, v.len() as u32) };
+            c.ok(s, "update_vertices");
+        };
+        // This commit starts the background rebuild, which fails on its thread.
+        update(0.125);
+        fault::arm("async_rebuild", f);
+        c.end_frame();
+        assert!(!fault::disarm(), "{f:?}: no rebuild started");
+        // A later commit finds the failure: it succeeds, and says so.
+        let mut dz = 0.125;
+        let msg = loop {
+            dz += 0.125;
+            update(dz);
+            c.end_frame();
+            let msg = last_error(c.0);
+            if !msg.is_empty() {
+                break msg;
+            }
+            assert!(dz < 500.0, "{f:?}: the failure was never reported");
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        };
+        assert!(
+            msg.contains("asynchronous rebuild of object") && msg.contains("async_rebuild"),
+            "{f:?}: {msg}"
+        );
+        // The object went on refitting: it traces as a fresh object with those vertices.
+        let twin = Ctx::new(1);
+        let m = MeshData {
+            vertices: moved(&t, dz),
+            triangles: t.triangles.clone(),
+        };
+        let tid = twin.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_STATIC, &m);
+        twin.instantiate(tid, &IDENTITY);
+        twin.end_frame();
+        assert!(
+            distances(&c) == distances(&twin),
+            "{f:?}: wrong hits after the failure"
+        );
+    }
+}

@@ -12,17 +12,28 @@ use super::types::{
     RtaHit, RtaPacket, RtaPacketHit, RtaRay, RTA_PACKET_COMMON_ORIGIN, RTA_PACKET_MAX,
     RTA_TRACE_COHERENT,
 };
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, Status};
 use crate::{PacketHits, PacketRays, Ray};
 
 /// Commits the edits made since the last frame: applies vertex updates, builds the top level
-/// and makes the new frame the one tracing calls see. Frames being traced stay valid.
+/// and makes the new frame the one tracing calls see. Frames being traced stay valid. A failure
+/// changes nothing: the committed frame and the pending edits stay as they were, and the call
+/// can be retried. A commit that succeeds though an object's asynchronous rebuild had failed in
+/// the background (the object keeps refitting its previous tree, and a new rebuild starts)
+/// returns `RTA_OK` and leaves a description in `rta_last_error`.
 ///
 /// # Safety
 /// `ctx` is a live context.
 #[no_mangle]
 pub unsafe extern "C" fn rta_end_frame(ctx: *mut RtaContext) -> RtaStatus {
-    with_context(ctx, |c| c.scene().end_frame().map(|_| ()))
+    with_context(ctx, |c| {
+        let mut scene = c.scene();
+        scene.end_frame()?;
+        if let Some(w) = scene.commit_warning() {
+            c.set_error(&Error::new(Status::Internal, w));
+        }
+        Ok(())
+    })
 }
 
 fn check_flags(flags: u32, known: u32, what: &str) -> Result<()> {

@@ -38,6 +38,8 @@ pub struct ObjectStats {
     pub sah_cost_at_build: f32,
     /// Heap bytes of the structure and the mesh.
     pub memory_bytes: u64,
+    /// Background (asynchronous) rebuilds of the object that failed; it kept its tree each time.
+    pub background_failures: u64,
 }
 
 struct InstanceSlot {
@@ -70,6 +72,8 @@ pub struct Scene {
     /// Packet traversal statistics, when asked for (`set_packet_stats`): frames committed
     /// while they are on sum into them.
     packet_stats: Option<Arc<PacketCounters>>,
+    /// What the last commit had to report though it succeeded (a failed background rebuild).
+    commit_warning: Option<String>,
 }
 
 fn check_finite(xyz: &[[f32; 3]], what: &str) -> Result<()> {
@@ -106,6 +110,7 @@ impl Scene {
             frames: FrameSource::new(),
             committed: 0,
             packet_stats: None,
+            commit_warning: None,
         })
     }
 
@@ -132,6 +137,12 @@ impl Scene {
         self.packet_stats
             .as_ref()
             .map_or_else(PacketStats::default, |c| c.take())
+    }
+
+    /// What the last successful `end_frame` had to report though it succeeded: a background
+    /// rebuild that failed (the object went on refitting its previous tree). `None` otherwise.
+    pub fn commit_warning(&self) -> Option<&str> {
+        self.commit_warning.as_deref()
     }
 
     pub fn build_threads(&self) -> usize {
@@ -327,6 +338,7 @@ impl Scene {
             sah_cost: a.sah_cost(),
             sah_cost_at_build: o.sah_at_build,
             memory_bytes: (a.memory_bytes() + o.geom.mesh.memory_bytes()) as u64,
+            background_failures: o.background_failures,
         })
     }
 
@@ -495,6 +507,15 @@ impl Scene {
                 })?;
             self.background = Some(Arc::new(pool));
         }
+        // Made before publication, like everything that may allocate.
+        let warning = updated
+            .iter()
+            .find_map(|(i, v)| Some((i, v.job_failure.as_ref()?)))
+            .map(|(i, m)| {
+                format!(
+                    "the asynchronous rebuild of object {i} failed ({m}); it keeps refitting its previous tree, and another rebuild has started"
+                )
+            });
         let number = self.committed + 1;
         let stats = self.packet_stats.clone();
         fault::reach("end_frame:top_level")?;
@@ -503,6 +524,7 @@ impl Scene {
         fault::reach("end_frame:publish")?;
         self.frames.publish(frame);
         self.committed = number;
+        self.commit_warning = warning;
         for (i, v) in updated {
             // (Every index is a live object's: `updated` was made from them above.)
             if let Some(slot) = self.objects[i].as_mut() {

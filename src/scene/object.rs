@@ -7,6 +7,7 @@ use std::time::Instant;
 use crate::accel::engine::Engine;
 use crate::accel::{Accel, BuildCtx};
 use crate::error::{try_copy, Error, Result};
+use crate::fault;
 use crate::geometry::TriangleMesh;
 use crate::math::Vec3;
 use crate::types::{BuildKind, Motion, UpdateKind};
@@ -46,6 +47,9 @@ pub(crate) struct ObjectSlot {
     pub sah_at_build: f32,
     pub last_update_ms: f64,
     pub job: Option<AsyncJob>,
+    /// Background rebuilds that failed (out of memory or a panic), counted when a frame
+    /// consumed them.
+    pub background_failures: u64,
     /// The version before `geom`, kept for refits to reuse once no frame holds it (double
     /// buffering; see `Accel::refit_into`). Only for objects that refit.
     spare: Mutex<Option<Arc<ObjectGeom>>>,
@@ -60,6 +64,8 @@ pub(crate) struct NewVersion {
     pub start_job: bool,
     /// The finished background job was consumed.
     pub job_taken: bool,
+    /// It had failed (its message): the object kept its own tree and starts another job.
+    pub job_failure: Option<String>,
 }
 
 impl ObjectSlot {
@@ -83,6 +89,7 @@ impl ObjectSlot {
             sah_at_build,
             last_update_ms: ms,
             job: None,
+            background_failures: 0,
             spare: Mutex::new(None),
         }
     }
@@ -139,6 +146,7 @@ impl ObjectSlot {
             ms: 0.0,
             start_job: false,
             job_taken: false,
+            job_failure: None,
         };
         let geom = if self.rebuild_requested || self.pending.is_none() {
             out.rebuilt = true;
@@ -167,6 +175,9 @@ impl ObjectSlot {
                     let result = done.as_ref().and_then(|d| d.as_ref());
                     out.job_taken = result.is_some();
                     out.start_job = self.job.is_none() || out.job_taken;
+                    if let Some(Err(e)) = result {
+                        out.job_failure = Some(e.message.clone());
+                    }
                     match result.and_then(|r| r.as_ref().ok()) {
                         Some(fresh) => {
                             out.rebuilt = true;
@@ -204,6 +215,7 @@ impl ObjectSlot {
         if v.job_taken {
             self.job = None;
         }
+        self.background_failures += v.job_failure.is_some() as u64;
         if let Some(pool) = background.filter(|_| v.start_job && self.job.is_none()) {
             let done = Arc::new(Mutex::new(None));
             // The job shares this version's mesh rather than copying it (no allocation here,
@@ -211,11 +223,16 @@ impl ObjectSlot {
             let (slot, geom, engine, build) =
                 (done.clone(), self.geom.clone(), self.engine, self.build);
             let p = pool.clone();
+            let armed = fault::armed().filter(|a| a.0 == "async_rebuild");
+            if armed.is_some() {
+                fault::disarm();
+            }
             pool.spawn(move || {
                 let ctx = BuildCtx { pool: &p, build };
                 // A panic must not reach rayon, which would abort the host: it becomes the
                 // job's error, and the object keeps refitting its current tree.
                 let a = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    fault::reach_with(armed, "async_rebuild")?;
                     engine.build(&geom.mesh, &ctx)
                 }))
                 .unwrap_or_else(|p| Err(Error::from_panic("asynchronous rebuild", p)));
