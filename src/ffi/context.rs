@@ -113,7 +113,11 @@ pub extern "C" fn rta_context_new(build_threads: u32) -> *mut RtaContext {
     .unwrap_or(std::ptr::null_mut())
 }
 
-/// Frees a context and everything in it. NULL is a no-op. No call may use `ctx` during or after.
+/// Frees a context and everything in it. NULL is a no-op. No call may use `ctx` during or after,
+/// and none may still be running on another thread when it starts: tracing calls included
+/// (stop and join the threads that trace first; the library cannot detect a race with this
+/// call). Every committed frame goes with the context. An asynchronous rebuild still running
+/// on the context's background thread finishes there and its result is dropped.
 ///
 /// # Safety
 /// `ctx` is NULL or came from `rta_context_new` and was not freed yet.
