@@ -216,37 +216,6 @@ extern "C" {
 #endif // __cplusplus
 
 /*
- Creates a context whose builds run on `build_threads` threads of its own (0: one per core).
- Returns NULL on failure; `rta_last_error(NULL)` then says why.
- */
-RtaContext *rta_context_new(uint32_t build_threads);
-
-/*
- Frees a context and everything in it. NULL is a no-op. No call may use `ctx` during or after,
- and none may still be running on another thread when it starts: tracing calls included
- (stop and join the threads that trace first; the library cannot detect a race with this
- call). Every committed frame goes with the context. An asynchronous rebuild still running
- on the context's background thread finishes there and its result is dropped.
-
- # Safety
- `ctx` is NULL or came from `rta_context_new` and was not freed yet.
- */
-void rta_context_free(RtaContext *ctx);
-
-/*
- Message of the last failed call made on this thread through `ctx` (with `ctx` NULL: of the
- last failed call on this thread that had no context). Never NULL; "" when there was none.
- Valid until the next failing call on this thread through the same context (with `ctx`
- NULL: the next failing call on this thread without a context), the thread's exit, or the
- context's free. A context keeps one message per thread that failed through it and drops it
- when that thread exits, so threads that come and go leave nothing behind.
-
- # Safety
- `ctx` is NULL or a live context.
- */
-const char *rta_last_error(const RtaContext *ctx);
-
-/*
  Commits the edits made since the last frame: applies vertex updates, builds the top level
  and makes the new frame the one tracing calls see. Frames being traced stay valid. A failure
  changes nothing: the committed frame and the pending edits stay as they were, and the call
@@ -298,6 +267,37 @@ RtaStatus rta_trace_packet(const RtaContext *ctx, const RtaPacket *packet, RtaPa
  `ctx` is a live context; `packet` is readable and `occluded` holds `RTA_PACKET_MAX` bytes.
  */
 RtaStatus rta_occluded_packet(const RtaContext *ctx, const RtaPacket *packet, uint8_t *occluded);
+
+/*
+ Creates a context whose builds run on `build_threads` threads of its own (0: one per core).
+ Returns NULL on failure; `rta_last_error(NULL)` then says why.
+ */
+RtaContext *rta_context_new(uint32_t build_threads);
+
+/*
+ Frees a context and everything in it. NULL is a no-op. No call may use `ctx` during or after,
+ and none may still be running on another thread when it starts: tracing calls included
+ (stop and join the threads that trace first; the library cannot detect a race with this
+ call). Every committed frame goes with the context. An asynchronous rebuild still running
+ on the context's background thread finishes there and its result is dropped.
+
+ # Safety
+ `ctx` is NULL or came from `rta_context_new` and was not freed yet.
+ */
+void rta_context_free(RtaContext *ctx);
+
+/*
+ Message of the last failed call made on this thread through `ctx` (with `ctx` NULL: of the
+ last failed call on this thread that had no context). Never NULL; "" when there was none.
+ Valid until the next failing call on this thread through the same context (with `ctx`
+ NULL: the next failing call on this thread without a context), the thread's exit, or the
+ context's free. A context keeps one message per thread that failed through it and drops it
+ when that thread exits, so threads that come and go leave nothing behind.
+
+ # Safety
+ `ctx` is NULL or a live context.
+ */
+const char *rta_last_error(const RtaContext *ctx);
 
 /*
  Opens a new object using the given structure and motion; its id is written to `out_object`.

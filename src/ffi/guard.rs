@@ -1,10 +1,9 @@
 //! The panic boundary and error reporting shared by every entry point.
 
-use std::cell::RefCell;
-use std::ffi::CString;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use super::context::RtaContext;
+use super::messages::set_contextless_error;
 use crate::error::{Error, Result, Status};
 
 /// Outcome of a C API call.
@@ -30,26 +29,6 @@ impl From<Status> for RtaStatus {
             Status::Internal => RtaStatus::RTA_ERROR_INTERNAL,
         }
     }
-}
-
-thread_local! {
-    /// Last failure of a call made without a usable context, per thread (like errno).
-    static CONTEXTLESS_ERROR: RefCell<CString> = RefCell::new(CString::default());
-}
-
-pub(crate) fn to_cstring(msg: &str) -> CString {
-    CString::new(msg.replace('\0', " ")).unwrap_or_default()
-}
-
-/// Records `e` for `rta_last_error(NULL)` on this thread.
-pub(crate) fn set_contextless_error(e: &Error) {
-    CONTEXTLESS_ERROR.with(|c| *c.borrow_mut() = to_cstring(&e.message));
-}
-
-/// Pointer to this thread's last context-less message; valid until the next such failure on
-/// this thread.
-pub(crate) fn contextless_error_ptr() -> *const std::ffi::c_char {
-    CONTEXTLESS_ERROR.with(|c| c.borrow().as_ptr())
 }
 
 fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {

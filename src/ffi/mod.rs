@@ -5,6 +5,8 @@
 mod context;
 mod frame;
 mod guard;
+mod lifecycle;
+mod messages;
 mod objects;
 mod transforms;
 mod types;
@@ -13,6 +15,7 @@ mod version;
 pub use context::*;
 pub use frame::*;
 pub use guard::RtaStatus;
+pub use lifecycle::*;
 pub use objects::*;
 pub use transforms::*;
 pub use types::*;
