@@ -2,14 +2,7 @@
 //! builders (e.g. under `valgrind --tool=callgrind` with `THREADS=1`).
 //! `cargo run --release --example build_profile -- MESH [binned|sweep|median|morton] [REPS]`
 
-use std::sync::Arc;
-use std::time::Instant;
-
-use rtanim::accel::bvh::Bvh;
-use rtanim::accel::{Accel, BuildCtx};
-use rtanim::geometry::TriangleMesh;
-use rtanim::math::Vec3;
-use rtanim::BuildKind;
+use rtanim::{AccelKind, BuildKind, Motion, Scene};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -28,25 +21,28 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(2);
     let data = rtanim::io::load_mesh(path).expect("mesh");
-    let verts = data.vertices.iter().map(|&v| Vec3::from(v)).collect();
-    let mesh = TriangleMesh::new(verts, Arc::new(data.triangles));
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("pool");
-    let ctx = BuildCtx { pool: &pool, build };
+    let mut scene = Scene::new(threads).expect("scene");
     let mut times = Vec::new();
     let mut sah = 0.0;
     for _ in 0..reps {
-        let t0 = Instant::now();
-        let b = Bvh::build(&mesh, &ctx).expect("build");
-        times.push(t0.elapsed().as_secs_f64() * 1e3);
-        sah = b.sah_cost();
+        let id = scene
+            .begin_object(AccelKind::Bvh, Motion::Static)
+            .expect("begin");
+        scene.set_build(id, build).expect("builder");
+        scene
+            .push_triangles(&data.vertices, &data.triangles)
+            .expect("triangles");
+        scene.end_object().expect("build");
+        // The build's own time, as the object records it (the copy of the triangles aside).
+        let stats = scene.object_stats(id).expect("stats");
+        times.push(stats.last_update_ms);
+        sah = stats.sah_cost;
+        scene.delete_object(id).expect("delete");
     }
     times.sort_by(f64::total_cmp);
     println!(
         "{} tris, {:?}: median {:.2} ms, min {:.2} ms, SAH {:.4}",
-        mesh.len(),
+        data.triangles.len(),
         build,
         times[times.len() / 2],
         times[0],

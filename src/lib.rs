@@ -5,7 +5,7 @@
 //! instances, immutable frames with a top-level BVH) and `ffi` (the C ABI, a thin validating
 //! layer over the safe API re-exported here).
 
-pub mod accel;
+pub(crate) mod accel;
 mod error;
 #[doc(hidden)]
 pub mod fault;

@@ -27,6 +27,7 @@ impl Isa {
     }
 
     /// Every instruction set this CPU can run, narrowest first.
+    #[cfg(test)]
     pub fn all_supported() -> Vec<Isa> {
         let best = best_supported();
         [Isa::Scalar, Isa::Sse2, Isa::Avx2]

@@ -14,11 +14,10 @@ pub(crate) mod widen;
 pub(crate) use bvh::InstanceTree;
 pub use hit::ObjHit;
 pub(crate) use hit::NO_PRIM;
-pub use isa::Isa;
 pub use packet::{PacketQuery, PooledPacket, PACKET_MAX};
 pub(crate) use packet_stats::PacketCounters;
 pub use packet_stats::PacketStats;
-pub use sah::{SahCosts, SAH, SAH_INSTANCES};
+pub use sah::{SahCosts, SAH};
 
 use crate::error::Result;
 use crate::geometry::TriangleMesh;

@@ -6,10 +6,10 @@ mod frame;
 mod matrix_stack;
 mod object;
 
+pub use crate::accel::PacketStats;
 pub use editor::{ObjectStats, Scene};
 pub use frame::{Frame, FrameSource};
 pub use matrix_stack::MatrixStack;
-pub use object::ObjectGeom;
 
 // Frames are traced from any number of threads while the editing thread commits the next
 // (`FrameSource`), and a scene moves to whichever thread edits it (the C API keeps it behind a

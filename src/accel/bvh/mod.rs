@@ -17,7 +17,6 @@ pub(crate) mod traverse;
 pub(crate) mod traverse_wide;
 pub(crate) mod wide;
 
-pub use build_binned::build;
 pub use built::Built;
 #[cfg(test)]
 use built::MAX_LEAF;
@@ -89,6 +88,7 @@ impl Bvh {
     }
 
     /// Forces the single-ray box-test instruction set (it must be supported; for tests).
+    #[cfg(test)]
     pub fn set_isa(&mut self, isa: Isa) {
         assert!(Isa::all_supported().contains(&isa));
         self.isa = isa;
@@ -134,6 +134,7 @@ impl Bvh {
     }
 
     /// Depth of the deepest leaf (root = 1).
+    #[cfg(test)]
     pub fn depth(&self) -> usize {
         fn rec(nodes: &[Node], i: usize) -> usize {
             let n = &nodes[i];

@@ -224,7 +224,7 @@ fn every_instruction_set_gives_bit_identical_results() {
             })
             .collect::<Vec<_>>()
     };
-    let isas = crate::accel::Isa::all_supported();
+    let isas = crate::accel::isa::Isa::all_supported();
     let reference = answers(isas[0]);
     assert!(reference.iter().filter(|a| a.0).count() > 100);
     for &isa in &isas[1..] {
