@@ -31,15 +31,6 @@ impl From<Status> for RtaStatus {
     }
 }
 
-fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
-    let what = p
-        .downcast_ref::<&str>()
-        .map(|s| s.to_string())
-        .or_else(|| p.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "unknown panic".into());
-    format!("internal error (please report): {what}")
-}
-
 /// Runs an entry point's body: resolves `ctx` (NULL is an error), catches panics, and records
 /// the message of any failure where `rta_last_error` finds it.
 pub(crate) fn with_context(
@@ -53,7 +44,7 @@ pub(crate) fn with_context(
         return RtaStatus::RTA_ERROR_INVALID_ARGUMENT;
     };
     let outcome = catch_unwind(AssertUnwindSafe(|| body(c)))
-        .unwrap_or_else(|p| Err(Error::new(Status::Internal, panic_message(p))));
+        .unwrap_or_else(|p| Err(Error::from_panic("the call", p)));
     match outcome {
         Ok(()) => RtaStatus::RTA_OK,
         Err(e) => {
@@ -66,7 +57,7 @@ pub(crate) fn with_context(
 /// Runs a body that has no context (context creation), with the same panic boundary.
 pub(crate) fn without_context<T>(body: impl FnOnce() -> Result<T>) -> Option<T> {
     let outcome = catch_unwind(AssertUnwindSafe(body))
-        .unwrap_or_else(|p| Err(Error::new(Status::Internal, panic_message(p))));
+        .unwrap_or_else(|p| Err(Error::from_panic("the call", p)));
     outcome.map_err(|e| set_contextless_error(&e)).ok()
 }
 
