@@ -48,7 +48,9 @@ pub(crate) fn with_context(
     match outcome {
         Ok(()) => RtaStatus::RTA_OK,
         Err(e) => {
-            c.set_error(&e);
+            // Inside the boundary too: recording the message touches thread-locals, which a
+            // call made during the thread's teardown may find gone.
+            let _ = catch_unwind(AssertUnwindSafe(|| c.set_error(&e)));
             e.status.into()
         }
     }

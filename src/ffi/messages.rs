@@ -15,13 +15,16 @@ pub(crate) fn to_cstring(msg: &str) -> CString {
     CString::new(msg.replace('\0', " ")).unwrap_or_default()
 }
 
-/// Records `e` for `rta_last_error(NULL)` on this thread.
+/// Records `e` for `rta_last_error(NULL)` on this thread (nothing during the thread's
+/// teardown, once the storage is gone: never a panic).
 pub(crate) fn set_contextless_error(e: &Error) {
-    CONTEXTLESS_ERROR.with(|c| *c.borrow_mut() = to_cstring(&e.message));
+    let _ = CONTEXTLESS_ERROR.try_with(|c| *c.borrow_mut() = to_cstring(&e.message));
 }
 
 /// Pointer to this thread's last context-less message; valid until the next such failure on
-/// this thread.
+/// this thread ("" during the thread's teardown).
 pub(crate) fn contextless_error_ptr() -> *const std::ffi::c_char {
-    CONTEXTLESS_ERROR.with(|c| c.borrow().as_ptr())
+    CONTEXTLESS_ERROR
+        .try_with(|c| c.borrow().as_ptr())
+        .unwrap_or(c"".as_ptr())
 }
