@@ -390,6 +390,17 @@ RtaStatus rta_object_set_rebuild_threshold(RtaContext *ctx, RtaObjectId object, 
 RtaStatus rta_object_stats(const RtaContext *ctx, RtaObjectId object, RtaObjectStats *out);
 
 /*
+ How many of a built object's asynchronous rebuilds failed in the background (out of memory,
+ or an internal error) since it was built, counted by the commits that found them (each also
+ returned `RTA_OK` with a description in `rta_last_error`). The object kept refitting its
+ previous tree each time. `RtaObjectStats` cannot hold this without changing its size.
+
+ # Safety
+ `ctx` is a live context; `out` is writable.
+ */
+RtaStatus rta_object_background_failures(const RtaContext *ctx, RtaObjectId object, uint64_t *out);
+
+/*
  Sets the current matrix to the identity.
 
  # Safety

@@ -109,6 +109,7 @@ const JUNK_HIT: RtaHit = RtaHit {
 };
 const JUNK_BYTE: u8 = 0xa5;
 const JUNK_ID: u32 = 0x1234_5678;
+const JUNK_COUNT: u64 = 0xa5a5_a5a5_a5a5_a5a5;
 
 fn hit_bits(h: &RtaHit) -> [u32; 9] {
     [
@@ -819,6 +820,8 @@ fn null_context_every_entry_point() {
     let mut out_id = JUNK_ID;
     let mut stats = junk_stats();
     let stats_out = &mut stats as *mut RtaObjectStats;
+    let mut count = JUNK_COUNT;
+    let count_out = &mut count as *mut u64;
     let (h, o, po, oid) = (
         hits.as_mut_ptr(),
         occ.as_mut_ptr(),
@@ -910,9 +913,13 @@ fn null_context_every_entry_point() {
                 "rta_object_stats",
                 Box::new(move || rta_object_stats(n, 0, stats_out)),
             ),
+            (
+                "rta_object_background_failures",
+                Box::new(move || rta_object_background_failures(n, 0, count_out)),
+            ),
         ]
     };
-    assert_eq!(calls.len(), 25, "every entry point that takes a context");
+    assert_eq!(calls.len(), 26, "every entry point that takes a context");
     for (name, call) in &calls {
         expect_fail_null(&format!("{name}(NULL, ...)"), call);
     }
@@ -1893,6 +1900,14 @@ fn expect_unknown_object(fx: &Fixture, id: RtaObjectId, what: &str) {
         || unsafe { rta_object_stats(c, id, &mut stats) },
     );
     assert!(is_junk_stats(&stats), "stats written by a failed call");
+    let mut count = JUNK_COUNT;
+    expect_unknown(
+        c,
+        id,
+        &format!("rta_object_background_failures({what} {id})"),
+        || unsafe { rta_object_background_failures(c, id, &mut count) },
+    );
+    assert_eq!(count, JUNK_COUNT, "count written by a failed call");
 }
 
 fn junk_stats() -> RtaObjectStats {
@@ -4146,6 +4161,14 @@ fn object_settings_of_the_open_object() {
             || unsafe { rta_object_stats(c, id, &mut stats) },
         );
         assert!(is_junk_stats(&stats), "stats written by a failed call");
+        let mut count = JUNK_COUNT;
+        expect_fail(
+            c,
+            RTA_ERROR_INVALID_OPERATION,
+            "rta_object_background_failures(open object)",
+            || unsafe { rta_object_background_failures(c, id, &mut count) },
+        );
+        assert_eq!(count, JUNK_COUNT, "count written by a failed call");
     });
 }
 
@@ -4192,12 +4215,18 @@ fn null_out_stats() {
                 "rta_object_stats(obj, NULL)",
                 || unsafe { rta_object_stats(fx.ctx, obj, null_mut()) },
             );
+            expect_fail_null_ptr(
+                fx.ctx,
+                RTA_ERROR_INVALID_ARGUMENT,
+                "rta_object_background_failures(obj, NULL)",
+                || unsafe { rta_object_background_failures(fx.ctx, obj, null_mut()) },
+            );
         }
     });
 }
 
-/// Settings that make no sense for a static object are accepted and change nothing: it is
-/// never updated, and its statistics keep `RTA_UPDATE_DEFAULT`.
+/// Update strategies make no sense for a static object, which is never updated: all but the
+/// default are refused, and nothing changes.
 #[test]
 fn update_strategy_of_a_static_object_is_refused() {
     check_no_effect(false, |fx| {

@@ -191,6 +191,10 @@ fn a_failed_background_rebuild_is_reported_and_the_object_keeps_refitting() {
     for f in [Fault::OutOfMemory, Fault::Panic] {
         let c = Ctx::new(1);
         let id = c.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_DEFORMABLE, &t);
+        let mut failures = u64::MAX;
+        let s = unsafe { rta_object_background_failures(c.0, id, &mut failures) };
+        c.ok(s, "background_failures");
+        assert_eq!(failures, 0, "{f:?}: a fresh object");
         unsafe {
             let s = rta_object_set_update(c.0, id, RTA_UPDATE_ASYNC_REBUILD);
             c.ok(s, "set_update");
@@ -225,6 +229,10 @@ fn a_failed_background_rebuild_is_reported_and_the_object_keeps_refitting() {
             msg.contains("asynchronous rebuild of object") && msg.contains("async_rebuild"),
             "{f:?}: {msg}"
         );
+        let mut failures = u64::MAX;
+        let s = unsafe { rta_object_background_failures(c.0, id, &mut failures) };
+        c.ok(s, "background_failures");
+        assert_eq!(failures, 1, "{f:?}");
         // The object went on refitting: it traces as a fresh object with those vertices.
         let twin = Ctx::new(1);
         let m = MeshData {

@@ -180,3 +180,25 @@ pub unsafe extern "C" fn rta_object_stats(
         Ok(())
     })
 }
+
+/// How many of a built object's asynchronous rebuilds failed in the background (out of memory,
+/// or an internal error) since it was built, counted by the commits that found them (each also
+/// returned `RTA_OK` with a description in `rta_last_error`). The object kept refitting its
+/// previous tree each time. `RtaObjectStats` cannot hold this without changing its size.
+///
+/// # Safety
+/// `ctx` is a live context; `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn rta_object_background_failures(
+    ctx: *const RtaContext,
+    object: RtaObjectId,
+    out: *mut u64,
+) -> RtaStatus {
+    with_context(ctx, |c| {
+        non_null(out, "out")?;
+        let n = c.scene().object_stats(object)?.background_failures;
+        // SAFETY: checked non-null; writable per the contract.
+        unsafe { out.write_unaligned(n) };
+        Ok(())
+    })
+}
