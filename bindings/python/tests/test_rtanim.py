@@ -319,6 +319,7 @@ _C_TYPES = {
     "void": None,
     "RtaStatus": ctypes.c_int,
     "uint32_t": ctypes.c_uint32,
+    "uint64_t": ctypes.c_uint64,
     "uint8_t": ctypes.c_uint8,
     "RtaAccel": ctypes.c_uint32,
     "RtaMotion": ctypes.c_uint32,
