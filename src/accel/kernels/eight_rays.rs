@@ -142,7 +142,8 @@ pub(crate) unsafe fn block_rays8<const ANY: bool, const CO: bool>(
         // Most triangles of a leaf lie outside a coherent group's footprint: skip the
         // division and the distance for them (`ok` below would be empty).
         let inside = _mm256_andnot_ps(_mm256_and_ps(neg, pos), live);
-        if _mm256_movemask_ps(inside) as u32 & !near_edge_rays == 0 {
+        let inside_rays = _mm256_movemask_ps(inside) as u32 & !near_edge_rays;
+        if inside_rays == 0 {
             continue;
         }
         let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
@@ -156,13 +157,6 @@ pub(crate) unsafe fn block_rays8<const ANY: bool, const CO: bool>(
             _mm256_add_ps(_mm256_mul_ps(u, az), _mm256_mul_ps(v, bz)),
             _mm256_mul_ps(w, cz),
         );
-        // Rays past single precision's range (as the scalar test): the exact test, below.
-        let in_range_num = _mm256_and_ps(
-            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, det), inf),
-            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, num), inf),
-        );
-        let too_big =
-            _mm256_movemask_ps(_mm256_andnot_ps(in_range_num, inside)) as u32 & !near_edge_rays;
         let inv = _mm256_div_ps(_mm256_set1_ps(1.0), det);
         // The shear's scale last: `u az sz` can overflow where `t` does not (tiny directions).
         let tt = _mm256_mul_ps(_mm256_mul_ps(num, inv), sz);
@@ -177,8 +171,22 @@ pub(crate) unsafe fn block_rays8<const ANY: bool, const CO: bool>(
                 live,
             ),
         );
+        let m = _mm256_movemask_ps(ok) as u32;
+        // Rays inside but not accepted: those whose determinant or distance numerator is
+        // beyond single precision (never accepted: their distance is not finite) take the
+        // exact test, as in the scalar test. After `ok`, before the blend: only these rays'
+        // registers change.
+        let rejected = inside_rays & !m;
+        let too_big = if rejected == 0 {
+            0
+        } else {
+            let finite = _mm256_and_ps(
+                det_ok,
+                _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, num), inf),
+            );
+            rejected & !(_mm256_movemask_ps(finite) as u32)
+        };
         if too_big != 0 {
-            // After `ok`, before the blend: only these rays' registers change.
             let tri = b.triangle(l);
             if ANY {
                 any_hit |= exact_any(q, g, too_big, tri);
@@ -194,7 +202,6 @@ pub(crate) unsafe fn block_rays8<const ANY: bool, const CO: bool>(
                 );
             }
         }
-        let m = _mm256_movemask_ps(ok) as u32 & !too_big;
         if m == 0 {
             continue;
         }

@@ -214,12 +214,6 @@ mod x86 {
             _mm256_add_ps(_mm256_mul_ps(u, az), _mm256_mul_ps(v, bz)),
             _mm256_mul_ps(w, cz),
         );
-        // Lanes past single precision's range (as the scalar test): the exact test.
-        let in_range_num = _mm256_and_ps(
-            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, det), inf),
-            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, num), inf),
-        );
-        let too_big = inside & !uncertain & !(_mm256_movemask_ps(in_range_num) as u32);
         let inv = _mm256_div_ps(_mm256_set1_ps(1.0), det);
         // The shear's scale last: `u az sz` can overflow where `t` does not (tiny directions).
         let t = _mm256_mul_ps(_mm256_mul_ps(num, inv), sz);
@@ -231,7 +225,20 @@ mod x86 {
             _mm256_and_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), det_ok), in_range),
             live,
         );
-        l.mask = _mm256_movemask_ps(ok) as u32 & !uncertain & !too_big;
+        l.mask = _mm256_movemask_ps(ok) as u32 & !uncertain;
+        // Lanes inside but not accepted: those whose determinant or distance numerator is
+        // beyond single precision (never accepted: their distance is not finite) take the
+        // exact test, as in the scalar test.
+        let rejected = inside & !uncertain & !l.mask;
+        let too_big = if rejected == 0 {
+            0
+        } else {
+            let finite = _mm256_and_ps(
+                det_ok,
+                _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, num), inf),
+            );
+            rejected & !(_mm256_movemask_ps(finite) as u32)
+        };
         _mm256_storeu_ps(l.t.as_mut_ptr(), t);
         _mm256_storeu_ps(l.u.as_mut_ptr(), _mm256_mul_ps(v, inv));
         _mm256_storeu_ps(l.v.as_mut_ptr(), _mm256_mul_ps(w, inv));
