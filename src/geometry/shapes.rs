@@ -2,7 +2,7 @@
 
 use std::f32::consts::TAU;
 
-use crate::io::MeshData;
+use super::MeshData;
 
 /// A closed torus around the y axis: `n` segments around, `m` around the tube (2nm triangles).
 pub fn torus(n: usize, m: usize, big: f32, small: f32) -> MeshData {

@@ -22,12 +22,8 @@ pub use obj::{load_obj, parse_obj};
 pub use off::{load_off, parse_off};
 pub use ply::{load_ply, parse_ply};
 
-/// A loaded triangle mesh.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct MeshData {
-    pub vertices: Vec<[f32; 3]>,
-    pub triangles: Vec<[u32; 3]>,
-}
+/// What a loader returns: the geometry layer's plain mesh.
+pub use crate::geometry::MeshData;
 
 /// Where in a file a problem was found.
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -16,6 +16,13 @@ pub(crate) const MAX_SPLIT_DEPTH: usize = 64;
 /// index of at most 2^32 primitives (32 levels), then the leaf.
 pub(crate) const MAX_DEPTH: usize = MAX_SPLIT_DEPTH + 33;
 
+/// Stack entries a binary traversal needs: one pop and two pushes per level.
+pub(crate) const BINARY_STACK: usize = MAX_DEPTH + 1;
+
+/// Stack entries a traversal of the 8-wide collapse needs: each wide level spans at least one
+/// binary level and pushes at most seven entries.
+pub(crate) const WIDE_STACK: usize = 7 * MAX_DEPTH + 1;
+
 /// Output of a build: nodes (root at 0, children adjacent and after their parent) and the
 /// primitive indices in leaf order.
 pub struct Built {

@@ -5,7 +5,7 @@
 
 use std::mem::MaybeUninit;
 
-use super::built::MAX_DEPTH;
+use super::built::BINARY_STACK;
 use super::node::Node;
 use crate::accel::PacketQuery;
 use crate::math::RayPre;
@@ -31,7 +31,7 @@ pub fn closest(
     mut leaf: impl FnMut(u32, u32, &mut f32),
 ) {
     // Not zero-filled (see `traverse_wide`): only entries below `sp` are read.
-    let mut stack = [MaybeUninit::<u32>::uninit(); MAX_DEPTH + 1];
+    let mut stack = [MaybeUninit::<u32>::uninit(); BINARY_STACK];
     stack[0].write(0);
     let mut sp = 1;
     while sp > 0 {
@@ -62,7 +62,7 @@ pub fn any(
     mut leaf: impl FnMut(u32, u32) -> bool,
 ) -> bool {
     // Not zero-filled (see `traverse_wide`): only entries below `sp` are read.
-    let mut stack = [MaybeUninit::<u32>::uninit(); MAX_DEPTH + 1];
+    let mut stack = [MaybeUninit::<u32>::uninit(); BINARY_STACK];
     stack[0].write(0);
     let mut sp = 1;
     while sp > 0 {
@@ -97,7 +97,7 @@ pub fn packet(
     any_hit: bool,
     mut leaf: impl FnMut(&mut PacketQuery, u32, u32, usize),
 ) {
-    let mut stack = [(0u32, 0u32); MAX_DEPTH + 1];
+    let mut stack = [(0u32, 0u32); BINARY_STACK];
     stack[0] = (0, first as u32);
     let mut sp = 1;
     while sp > 0 {

@@ -5,17 +5,13 @@
 
 use std::mem::MaybeUninit;
 
-use super::built::MAX_DEPTH;
+use super::built::WIDE_STACK;
 use super::wide::{is_leaf, leaf_range, WideBvh, WideNode, EMPTY, WIDTH};
 use crate::accel::hit::ObjHit;
 use crate::accel::isa::Isa;
 use crate::accel::kernels::{one_ray, TriBlock};
 use crate::accel::widen::{widen_exit, widen_t};
 use crate::math::RayPre;
-
-/// Deep enough for any tree the builders make (`built::MAX_DEPTH` binary levels, each wide
-/// level at least one of them) with up to seven entries pushed per wide level.
-const STACK: usize = 7 * MAX_DEPTH + 1;
 
 /// Per-ray values for the box test, splatted once.
 pub(crate) struct BoxRay {
@@ -372,7 +368,7 @@ fn closest_with<B: BoxTest, const PAR: bool>(
     let br = box_ray(r);
     // Not zero-filled: a few kilobytes per ray would cost more than the traversal of a small
     // mesh. Only entries below `sp` are ever read.
-    let mut stack = [MaybeUninit::<(u32, f32)>::uninit(); STACK];
+    let mut stack = [MaybeUninit::<(u32, f32)>::uninit(); WIDE_STACK];
     let mut sp = 0;
     let mut found = false;
     let mut t = [0f32; WIDTH];
@@ -418,7 +414,7 @@ fn any_with<B: BoxTest, const PAR: bool>(w: &WideBvh, r: &RayPre, tnear: f32, tf
     }
     let br = box_ray(r);
     let (near, far) = (tnear.max(-f32::MAX), widen_t(tfar).min(f32::MAX));
-    let mut stack = [MaybeUninit::<(u32, f32)>::uninit(); STACK];
+    let mut stack = [MaybeUninit::<(u32, f32)>::uninit(); WIDE_STACK];
     let mut sp = 0;
     let mut t = [0f32; WIDTH];
     let mut node = w.root;

@@ -4,7 +4,7 @@
 
 use super::boxes::{box8, find_first, find_last, frustum_misses};
 use super::rays::{active, range_ia, Rays};
-use crate::accel::bvh::built::MAX_DEPTH;
+use crate::accel::bvh::built::WIDE_STACK;
 use crate::accel::bvh::traverse_wide::{box_ray_of, Avx2, BoxTest};
 use crate::accel::bvh::wide::{is_leaf, leaf_range, WideBvh, EMPTY, WIDTH};
 use crate::accel::kernels::eight_rays::{block_rays8, translate, Translated};
@@ -12,9 +12,6 @@ use crate::accel::kernels::simd::L8;
 use crate::accel::packet::PacketQuery;
 use crate::accel::packet_stats::PacketStats;
 use crate::accel::widen::widen_t;
-
-/// As the single-ray traversal: seven entries per wide level, at most `MAX_DEPTH` levels.
-const STACK: usize = 7 * MAX_DEPTH + 1;
 
 #[derive(Clone, Copy)]
 pub(super) struct Entry {
@@ -61,7 +58,7 @@ pub(super) unsafe fn traverse<const ANY: bool, const PAR: bool, const CO: bool>(
     stats: &mut PacketStats,
 ) {
     // Not zero-filled (11 KB per packet); only entries below `sp` are read.
-    let mut stack = [std::mem::MaybeUninit::<Entry>::uninit(); STACK];
+    let mut stack = [std::mem::MaybeUninit::<Entry>::uninit(); WIDE_STACK];
     stack[0].write(Entry {
         node: w.root,
         first: first as u16,
