@@ -19,6 +19,7 @@ pub(crate) struct TriBlock {
 }
 
 /// Whether a triangle has exactly zero area in double precision.
+#[inline]
 pub(crate) fn is_degenerate(t: &[Vec3; 3]) -> bool {
     let [a, b, c] = t.map(|p| p.as_dvec3());
     (b - a).cross(c - a) == glam::DVec3::ZERO
