@@ -13,8 +13,10 @@ test:
 header:
 	RTANIM_BLESS=1 cargo test --test header
 
-# Install the libraries, headers (C and C++), pkg-config file and CMake package into PREFIX.
+# Install the libraries, headers (C and C++), pkg-config file and CMake package into PREFIX
+# (libraries into LIBDIR, PREFIX/lib by default; DESTDIR stages the install).
 PREFIX ?= /usr/local
+LIBDIR ?= lib
 .PHONY: install
 install:
-	scripts/install.sh "$(PREFIX)"
+	LIBDIR="$(LIBDIR)" DESTDIR="$(DESTDIR)" scripts/install.sh "$(PREFIX)"

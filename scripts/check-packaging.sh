@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # CI check of the packaging: installs rtanim into a temporary prefix with scripts/install.sh,
-# then, against that prefix only:
+# checks the versioned names, the SONAME and the absence of debug information, then, against
+# that prefix only:
 #   1. pkg-config: builds and runs c_examples/minimal.c with `cc $(pkg-config --cflags --libs
 #      rtanim)` (shared), and again against librtanim.a with `pkg-config --static` (Libs.private);
 #   2. CMake: configures, builds and runs bindings/cpp/cmake_example (find_package(rtanim),
 #      rtanim::rtanim and rtanim::rtanim_static);
-#   3. the C++ wrapper tests bindings/cpp/test_rtanim.cpp, built with
+#   3. a staged install (DESTDIR) with LIBDIR=lib64: the files, rtanim.pc, and the CMake package
+#      found from the staged tree;
+#   4. the C++ wrapper tests bindings/cpp/test_rtanim.cpp, built with
 #      g++ -std=c++17 -Wall -Wextra -Werror, which need bunny.off ($RTANIM_SCENES, else found or
 #      fetched by scripts/scenes.sh, as `make test` does).
 # Installs pkg-config, cmake and g++ from Debian if missing (needs root for that).
@@ -38,28 +41,44 @@ prefix="$tmp/prefix"
 
 step "install into $prefix (scripts/install.sh)"
 scripts/install.sh "$prefix"
-for f in lib/librtanim.so lib/librtanim.a include/rtanim.h include/rtanim.hpp lib/pkgconfig/rtanim.pc \
-         lib/cmake/rtanim/rtanimConfig.cmake lib/cmake/rtanim/rtanimConfigVersion.cmake; do
+cargo_version=$(awk '/^\[/{p=($0 ~ /^\[package\]/)} p && /^version *=/{gsub(/.*= *"|".*/,""); print; exit}' Cargo.toml)
+major=${cargo_version%%.*}
+for f in "lib/librtanim.so.$cargo_version" lib/librtanim.a include/rtanim.h include/rtanim.hpp \
+         lib/pkgconfig/rtanim.pc lib/cmake/rtanim/rtanimConfig.cmake lib/cmake/rtanim/rtanimConfigVersion.cmake; do
     [ -f "$prefix/$f" ] || die "install did not create $f"
 done
+# Versioned names: the SONAME, and the links to the library.
+[ "$(readlink "$prefix/lib/librtanim.so.$major")" = "librtanim.so.$cargo_version" ] ||
+    die "lib/librtanim.so.$major is not a link to librtanim.so.$cargo_version"
+[ "$(readlink "$prefix/lib/librtanim.so")" = "librtanim.so.$major" ] ||
+    die "lib/librtanim.so is not a link to librtanim.so.$major"
+readelf -d "$prefix/lib/librtanim.so.$cargo_version" | grep -qF "Library soname: [librtanim.so.$major]" ||
+    die "the installed library's SONAME is not librtanim.so.$major"
+# No debug information unless asked for (RTANIM_INSTALL_DEBUG=1).
+for f in "lib/librtanim.so.$cargo_version" lib/librtanim.a; do
+    if readelf -S "$prefix/$f" 2>/dev/null | grep -q '\.debug_info'; then
+        die "$f was installed with debug information"
+    fi
+done
+echo "installed: $(du -k "$prefix/lib/librtanim.so.$cargo_version" | cut -f1) KiB shared, $(du -k "$prefix/lib/librtanim.a" | cut -f1) KiB static"
 cmp -s include/rtanim.h "$prefix/include/rtanim.h" || die "installed rtanim.h differs from include/rtanim.h"
 cmp -s bindings/cpp/rtanim.hpp "$prefix/include/rtanim.hpp" || die "installed rtanim.hpp differs"
 
 step "pkg-config"
 export PKG_CONFIG_PATH="$prefix/lib/pkgconfig"
-cargo_version=$(awk '/^\[/{p=($0 ~ /^\[package\]/)} p && /^version *=/{gsub(/.*= *"|".*/,""); print; exit}' Cargo.toml)
 pc_version=$(pkg-config --modversion rtanim)
 echo "rtanim.pc: version $pc_version; cflags: $(pkg-config --cflags rtanim); libs: $(pkg-config --libs rtanim)"
 [ "$pc_version" = "$cargo_version" ] || die "rtanim.pc version $pc_version, Cargo.toml $cargo_version"
 [ "$(pkg-config --variable=prefix rtanim)" = "$prefix" ] || die "rtanim.pc prefix is not $prefix"
 pkg-config --exists "rtanim >= $cargo_version" || die "pkg-config --exists 'rtanim >= $cargo_version' fails"
 
-# Shared: the linker prefers librtanim.so; run through LD_LIBRARY_PATH.
+# Shared: the linker prefers librtanim.so; the program records its SONAME and loads it through
+# LD_LIBRARY_PATH.
 # shellcheck disable=SC2046  # word splitting of pkg-config output is intended
 cc -std=c99 -Wall -Wextra -Werror -O2 c_examples/minimal.c $(pkg-config --cflags --libs rtanim) -o "$tmp/minimal"
 deps=$(LD_LIBRARY_PATH="$prefix/lib" ldd "$tmp/minimal")
-grep -qF "librtanim.so => $prefix/lib/librtanim.so" <<<"$deps" ||
-    die "minimal does not load librtanim.so from the prefix: $deps"
+grep -qF "librtanim.so.$major => $prefix/lib/librtanim.so.$major" <<<"$deps" ||
+    die "minimal does not load librtanim.so.$major from the prefix: $deps"
 LD_LIBRARY_PATH="$prefix/lib" "$tmp/minimal"
 
 # Static: librtanim.a plus Libs.private from pkg-config --static.
@@ -83,6 +102,24 @@ if readelf -d "$tmp/cmake-build/rtanim_example_static" | grep 'librtanim' >/dev/
     die "rtanim_example_static depends on a shared librtanim"
 fi
 "$tmp/cmake-build/rtanim_example_static"
+
+step "staged install with a custom libdir (DESTDIR, LIBDIR=lib64)"
+stage="$tmp/stage"
+prefix2="$tmp/prefix2"
+DESTDIR="$stage" LIBDIR=lib64 scripts/install.sh "$prefix2"
+for f in "lib64/librtanim.so.$cargo_version" lib64/librtanim.so lib64/librtanim.a include/rtanim.h \
+         lib64/pkgconfig/rtanim.pc lib64/cmake/rtanim/rtanimConfig.cmake; do
+    [ -e "$stage$prefix2/$f" ] || die "the staged install did not create $f"
+done
+[ ! -e "$prefix2" ] || die "the staged install wrote outside DESTDIR"
+grep -qx "libdir=$prefix2/lib64" "$stage$prefix2/lib64/pkgconfig/rtanim.pc" ||
+    die "rtanim.pc of the staged install does not name libdir $prefix2/lib64"
+# The CMake package is relocatable: used from the staged tree itself (named with rtanim_DIR:
+# Debian's CMake does not search lib64).
+cmake -S bindings/cpp/cmake_example -B "$tmp/cmake-build2" \
+    -Drtanim_DIR="$stage$prefix2/lib64/cmake/rtanim" -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build "$tmp/cmake-build2" --parallel 2 >/dev/null
+env -u LD_LIBRARY_PATH "$tmp/cmake-build2/rtanim_example"
 
 step "C++ wrapper tests (bindings/cpp/test_rtanim.cpp)"
 if [ -z "${RTANIM_SCENES+set}" ]; then

@@ -1,20 +1,22 @@
 #!/usr/bin/env bash
-# Install librtanim into PREFIX:
+# Install librtanim into PREFIX (LIBDIR is PREFIX/lib unless set):
 #
-#   PREFIX/lib/librtanim.so            shared library
-#   PREFIX/lib/librtanim.a             static library (link with -lpthread -ldl -lm)
+#   LIBDIR/librtanim.so.X.Y.Z          shared library (SONAME librtanim.so.X), with the links
+#   LIBDIR/librtanim.so.X              librtanim.so.X -> .so.X.Y.Z (what programs load) and
+#   LIBDIR/librtanim.so                librtanim.so -> .so.X (what -lrtanim finds)
+#   LIBDIR/librtanim.a                 static library (link with -lpthread -ldl -lm)
 #   PREFIX/include/rtanim.h            C header
 #   PREFIX/include/rtanim.hpp          header-only C++17 wrapper (bindings/cpp)
-#   PREFIX/lib/pkgconfig/rtanim.pc     pkg-config file
-#   PREFIX/lib/cmake/rtanim/           CMake package: rtanim::rtanim, rtanim::rtanim_static
+#   LIBDIR/pkgconfig/rtanim.pc         pkg-config file
+#   LIBDIR/cmake/rtanim/               CMake package: rtanim::rtanim, rtanim::rtanim_static
 #
-# Usage: scripts/install.sh PREFIX      (or: make install PREFIX=...)
+# Usage: scripts/install.sh PREFIX      (or: make install PREFIX=... [LIBDIR=...] [DESTDIR=...])
 #
 # Builds the release library first (cargo build --release --lib; a no-op when it is up to
 # date). Without cargo, installs existing target/release artifacts. $DESTDIR, if set, is
-# prepended to every installed path (staged installs) but not to the prefix written into
-# rtanim.pc. The .so is installed unversioned: the library carries no SONAME, so a
-# librtanim.so.0 symlink scheme would not be honoured by the linker.
+# prepended to every installed path (staged installs) but not to the paths written into
+# rtanim.pc. $LIBDIR is absolute, or relative to PREFIX (lib64, lib/x86_64-linux-gnu). The
+# libraries are installed without debug information unless RTANIM_INSTALL_DEBUG=1.
 set -euo pipefail
 
 die() { printf 'install.sh: error: %s\n' "$*" >&2; exit 1; }
@@ -59,16 +61,37 @@ for f in "$release/librtanim.so" "$release/librtanim.a" include/rtanim.h binding
     [[ -f "$f" ]] || die "missing $f"
 done
 
+# The library directory as installed (without DESTDIR): absolute, or relative to the prefix.
+lib_rel=${LIBDIR:-lib}
+case "$lib_rel" in
+    /*) lib_abs=${lib_rel%/} ;;
+    *) lib_abs="${prefix%/}/${lib_rel%/}" ;;
+esac
+case "$lib_abs" in
+    *[[:space:]]*) die "LIBDIR must not contain whitespace: '$lib_abs'" ;;
+esac
+
 dest="${DESTDIR:-}$prefix"
 [[ "$dest" == / ]] && dest=""
-libdir="$dest/lib"
+libdir="${DESTDIR:-}$lib_abs"
 incdir="$dest/include"
 pcdir="$libdir/pkgconfig"
 cmakedir="$libdir/cmake/rtanim"
 
+so_full="librtanim.so.$version"
+so_major="librtanim.so.$major"
 install -d "$libdir" "$incdir" "$pcdir" "$cmakedir"
-install -m 0755 "$release/librtanim.so" "$libdir/librtanim.so"
+install -m 0755 "$release/librtanim.so" "$libdir/$so_full"
 install -m 0644 "$release/librtanim.a" "$libdir/librtanim.a"
+if [[ "${RTANIM_INSTALL_DEBUG:-0}" != 1 ]]; then
+    if command -v strip >/dev/null; then
+        strip --strip-debug "$libdir/$so_full" "$libdir/librtanim.a"
+    else
+        log "strip not found: the libraries keep their debug information"
+    fi
+fi
+ln -sfn "$so_full" "$libdir/$so_major"
+ln -sfn "$so_major" "$libdir/librtanim.so"
 install -m 0644 include/rtanim.h "$incdir/rtanim.h"
 install -m 0644 bindings/cpp/rtanim.hpp "$incdir/rtanim.hpp"
 
@@ -77,7 +100,7 @@ pc_tmp=$(mktemp "$pcdir/.rtanim.pc.XXXXXX")
 cat >"$pc_tmp" <<EOF
 prefix=$prefix
 exec_prefix=\${prefix}
-libdir=\${exec_prefix}/lib
+libdir=$lib_abs
 includedir=\${prefix}/include
 
 Name: rtanim
@@ -92,6 +115,20 @@ mv -f "$pc_tmp" "$pcdir/rtanim.pc"
 
 # CMake package config. Paths are computed from the config file's own location, so the
 # installed tree can be moved.
+# From the config file's folder (LIBDIR/cmake/rtanim) to the prefix: relative when LIBDIR lies
+# under the prefix (the tree can then be moved), else absolute.
+case "$lib_abs" in
+    "${prefix%/}"/*)
+        up="../.."
+        rest=${lib_abs#"${prefix%/}"/}
+        while [[ -n "$rest" ]]; do
+            up="$up/.."
+            if [[ "$rest" == */* ]]; then rest=${rest#*/}; else rest=""; fi
+        done
+        prefix_expr="\${CMAKE_CURRENT_LIST_DIR}/$up"
+        ;;
+    *) prefix_expr=$prefix ;;
+esac
 cat >"$cmakedir/rtanimConfig.cmake" <<'EOF'
 # CMake package configuration for rtanim (installed by scripts/install.sh).
 #
@@ -102,10 +139,11 @@ cat >"$cmakedir/rtanimConfig.cmake" <<'EOF'
 # Both targets carry the include directory (rtanim.h and the C++ wrapper rtanim.hpp).
 # Sets rtanim_VERSION, rtanim_INCLUDE_DIR, rtanim_LIBRARY, rtanim_STATIC_LIBRARY.
 
-get_filename_component(_rtanim_prefix "${CMAKE_CURRENT_LIST_DIR}/../../.." ABSOLUTE)
+get_filename_component(_rtanim_prefix "@PREFIX_EXPR@" ABSOLUTE)
+get_filename_component(_rtanim_libdir "${CMAKE_CURRENT_LIST_DIR}/../.." ABSOLUTE)
 set(rtanim_INCLUDE_DIR "${_rtanim_prefix}/include")
-set(rtanim_LIBRARY "${_rtanim_prefix}/lib/librtanim.so")
-set(rtanim_STATIC_LIBRARY "${_rtanim_prefix}/lib/librtanim.a")
+set(rtanim_LIBRARY "${_rtanim_libdir}/@SO_MAJOR@")
+set(rtanim_STATIC_LIBRARY "${_rtanim_libdir}/librtanim.a")
 
 foreach(_rtanim_file IN ITEMS "${rtanim_INCLUDE_DIR}/rtanim.h" "${rtanim_LIBRARY}" "${rtanim_STATIC_LIBRARY}")
   if(NOT EXISTS "${_rtanim_file}")
@@ -113,6 +151,7 @@ foreach(_rtanim_file IN ITEMS "${rtanim_INCLUDE_DIR}/rtanim.h" "${rtanim_LIBRARY
     set(rtanim_NOT_FOUND_MESSAGE "rtanim: ${_rtanim_file} is missing")
     unset(_rtanim_file)
     unset(_rtanim_prefix)
+    unset(_rtanim_libdir)
     return()
   endif()
 endforeach()
@@ -126,9 +165,8 @@ if(NOT TARGET rtanim::rtanim)
   add_library(rtanim::rtanim SHARED IMPORTED)
   set_target_properties(rtanim::rtanim PROPERTIES
     IMPORTED_LOCATION "${rtanim_LIBRARY}"
-    # The library has no SONAME: link it as -lrtanim so that executables record
-    # "librtanim.so", not this absolute path, and find it via rpath or LD_LIBRARY_PATH.
-    IMPORTED_NO_SONAME TRUE
+    # Executables record the SONAME and find it via rpath or LD_LIBRARY_PATH.
+    IMPORTED_SONAME "@SO_MAJOR@"
     INTERFACE_INCLUDE_DIRECTORIES "${rtanim_INCLUDE_DIR}")
 endif()
 
@@ -142,7 +180,9 @@ if(NOT TARGET rtanim::rtanim_static)
 endif()
 
 unset(_rtanim_prefix)
+unset(_rtanim_libdir)
 EOF
+sed -i -e "s|@PREFIX_EXPR@|$prefix_expr|g" -e "s|@SO_MAJOR@|$so_major|g" "$cmakedir/rtanimConfig.cmake"
 
 ptr_bytes=$(( $(getconf LONG_BIT) / 8 ))
 cat >"$cmakedir/rtanimConfigVersion.cmake" <<EOF
@@ -171,8 +211,9 @@ endif()
 EOF
 chmod 0644 "$cmakedir/rtanimConfig.cmake" "$cmakedir/rtanimConfigVersion.cmake"
 
-log "installed rtanim $version into ${dest:-/}"
-for f in lib/librtanim.so lib/librtanim.a include/rtanim.h include/rtanim.hpp lib/pkgconfig/rtanim.pc \
-         lib/cmake/rtanim/rtanimConfig.cmake lib/cmake/rtanim/rtanimConfigVersion.cmake; do
-    log "  $dest/$f"
+log "installed rtanim $version into ${dest:-/} (libraries in $libdir)"
+for f in "$libdir/$so_full" "$libdir/$so_major" "$libdir/librtanim.so" "$libdir/librtanim.a" \
+         "$incdir/rtanim.h" "$incdir/rtanim.hpp" "$pcdir/rtanim.pc" \
+         "$cmakedir/rtanimConfig.cmake" "$cmakedir/rtanimConfigVersion.cmake"; do
+    log "  $f"
 done
