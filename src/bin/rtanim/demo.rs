@@ -12,6 +12,13 @@ use rtanim::{AccelKind, Motion, ObjectId, Scene};
 
 use crate::render::{render, Camera, Image};
 
+pub const USAGE: &str = "\
+usage: rtanim demo [--frames N] [--size WxH] [--out FILE.gif] [--png DIR]
+  --frames N    animated frames (default 36)
+  --size WxH    image size (default 480x270)
+  --out FILE    the animated GIF (default out/demo.gif)
+  --png DIR     also each frame as a PNG in DIR";
+
 pub struct Options {
     frames: usize,
     width: usize,
@@ -42,6 +49,7 @@ impl Options {
                 }
                 "--out" => o.out = val()?.clone(),
                 "--png" => o.png_dir = Some(val()?.clone()),
+                "-h" | "--help" => return Err(String::new()),
                 _ => return Err(format!("unknown option {a}")),
             }
         }

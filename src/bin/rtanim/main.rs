@@ -13,10 +13,14 @@ mod render_cmd;
 
 use std::process::ExitCode;
 
+fn usage_text() -> &'static str {
+    "usage: rtanim demo [--frames N] [--size WxH] [--out FILE.gif] [--png DIR]   (rtanim demo --help)
+       rtanim bench [options]     (rtanim bench --help)
+       rtanim render FILE|SCENARIO [options]     (rtanim render --help)"
+}
+
 fn usage() -> ExitCode {
-    eprintln!("usage: rtanim demo [--frames N] [--size WxH] [--out FILE.gif] [--png DIR]");
-    eprintln!("       rtanim bench [options]     (rtanim bench --help)");
-    eprintln!("       rtanim render FILE|SCENARIO [options]     (rtanim render --help)");
+    eprintln!("{}", usage_text());
     ExitCode::from(2)
 }
 
@@ -43,19 +47,11 @@ fn finish(name: &str, usage: &str, parsed: Result<Result<(), String>, String>) -
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
-        Some("demo") => match demo::Options::parse(&args[1..]) {
-            Ok(o) => match demo::run(&o) {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(e) => {
-                    eprintln!("rtanim demo: {e}");
-                    ExitCode::FAILURE
-                }
-            },
-            Err(e) => {
-                eprintln!("rtanim demo: {e}");
-                usage()
-            }
-        },
+        Some("demo") => {
+            let parsed =
+                demo::Options::parse(&args[1..]).map(|o| demo::run(&o).map_err(|e| e.to_string()));
+            finish("demo", demo::USAGE, parsed)
+        }
         Some("bench") => {
             let parsed = bench::options::Options::parse(&args[1..]).map(bench::run);
             finish("bench", bench::options::USAGE, parsed)
@@ -63,6 +59,10 @@ fn main() -> ExitCode {
         Some("render") => {
             let parsed = render_cmd::parse(&args[1..]).map(render_cmd::run);
             finish("render", render_cmd::USAGE, parsed)
+        }
+        Some("-h" | "--help" | "help") => {
+            println!("{}", usage_text());
+            ExitCode::SUCCESS
         }
         _ => usage(),
     }
