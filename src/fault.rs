@@ -44,9 +44,18 @@ pub fn disarm() -> bool {
     ARMED.with(|a| a.take()).is_some()
 }
 
-/// What is armed on this thread, to hand to work on other threads ([`reach_with`]).
-pub(crate) fn armed() -> Option<(&'static str, Fault)> {
+fn armed() -> Option<(&'static str, Fault)> {
     ARMED.with(|a| a.get())
+}
+
+/// `step`'s fault if it is armed on this thread, disarmed here, to hand to work that runs on
+/// other threads ([`reach_with`]).
+pub(crate) fn take(step: &'static str) -> Option<(&'static str, Fault)> {
+    let armed = armed().filter(|a| a.0 == step);
+    if armed.is_some() {
+        disarm();
+    }
+    armed
 }
 
 /// Step `step`: fails as armed, if it is (then disarms it).
@@ -59,8 +68,7 @@ pub(crate) fn reach(step: &'static str) -> Result<()> {
     fire(armed)
 }
 
-/// `reach` on a thread other than the one that armed: `armed` was read there ([`armed`]).
-/// The caller disarms on its own thread.
+/// `reach` on a thread other than the one that armed: `armed` was taken there ([`take`]).
 #[inline]
 pub(crate) fn reach_with(armed: Option<(&'static str, Fault)>, step: &'static str) -> Result<()> {
     match armed {

@@ -452,11 +452,8 @@ impl Scene {
         let pool = &self.pool;
         let mut results: Vec<Result<(usize, NewVersion)>> = try_vec(pending.len())?;
         fault::reach("end_frame:versions")?;
-        // Read here, reached on the pool's threads.
-        let armed = fault::armed().filter(|a| a.0 == "end_frame:version");
-        if armed.is_some() {
-            fault::disarm();
-        }
+        // Taken here, reached on the pool's threads.
+        let armed = fault::take("end_frame:version");
         pool.install(|| {
             pending
                 .par_iter()

@@ -223,10 +223,7 @@ impl ObjectSlot {
             let (slot, geom, engine, build) =
                 (done.clone(), self.geom.clone(), self.engine, self.build);
             let p = pool.clone();
-            let armed = fault::armed().filter(|a| a.0 == "async_rebuild");
-            if armed.is_some() {
-                fault::disarm();
-            }
+            let armed = fault::take("async_rebuild");
             pool.spawn(move || {
                 let ctx = BuildCtx { pool: &p, build };
                 // A panic must not reach rayon, which would abort the host: it becomes the
