@@ -198,19 +198,9 @@ fn untraceable(pool: &[RtaRay]) -> Vec<RtaRay> {
         .collect()
 }
 
-fn fill_packet(p: &mut RtaPacket, rays: &[RtaRay], flags: u32) {
-    p.count = rays.len() as u32;
+fn fill_packet_with(p: &mut RtaPacket, rays: &[RtaRay], flags: u32) {
+    fill_packet(p, rays);
     p.flags = flags;
-    for (i, r) in rays.iter().enumerate() {
-        p.org_x[i] = r.org_x;
-        p.org_y[i] = r.org_y;
-        p.org_z[i] = r.org_z;
-        p.dir_x[i] = r.dir_x;
-        p.dir_y[i] = r.dir_y;
-        p.dir_z[i] = r.dir_z;
-        p.tnear[i] = r.tnear;
-        p.tfar[i] = r.tfar;
-    }
 }
 
 fn fill_soa(p: &mut PacketRays, rays: &[Ray]) {
@@ -281,7 +271,7 @@ fn trace_paths_allocate_nothing_after_the_first_call() {
                     flags
                 )));
             }
-            fill_packet(&mut packet, &rays[..RTA_PACKET_MAX], 0);
+            fill_packet_with(&mut packet, &rays[..RTA_PACKET_MAX], 0);
             assert!(ok(rta_trace_packet(ctx, &*packet, &mut *packet_hits)));
             assert!(ok(rta_occluded_packet(
                 ctx,
@@ -339,7 +329,7 @@ fn trace_paths_allocate_nothing_after_the_first_call() {
                         || format!("{scene}, {set}: 1000 x rta_trace_packet({n}{mode})"),
                         || {
                             (0..1000).all(|k| unsafe {
-                                fill_packet(&mut packet, window(pool, k, n), pf);
+                                fill_packet_with(&mut packet, window(pool, k, n), pf);
                                 ok(rta_trace_packet(ctx, &*packet, &mut *packet_hits))
                             })
                         },
@@ -348,7 +338,7 @@ fn trace_paths_allocate_nothing_after_the_first_call() {
                         || format!("{scene}, {set}: 1000 x rta_occluded_packet({n}{mode})"),
                         || {
                             (0..1000).all(|k| unsafe {
-                                fill_packet(&mut packet, window(pool, k, n), pf);
+                                fill_packet_with(&mut packet, window(pool, k, n), pf);
                                 ok(rta_occluded_packet(ctx, &*packet, packet_occ.as_mut_ptr()))
                             })
                         },
@@ -366,9 +356,9 @@ fn trace_paths_allocate_nothing_after_the_first_call() {
                 || format!("{scene}: 1000 x rta_trace_packet({n} untraceable rays)"),
                 || {
                     (0..1000).all(|k| unsafe {
-                        fill_packet(&mut packet, window(&sets[0].1, k, n), 0);
+                        fill_packet_with(&mut packet, window(&sets[0].1, k, n), 0);
                         let ordinary = ok(rta_trace_packet(ctx, &*packet, &mut *packet_hits));
-                        fill_packet(&mut packet, window(&dead, k, n), 0);
+                        fill_packet_with(&mut packet, window(&dead, k, n), 0);
                         ordinary && ok(rta_trace_packet(ctx, &*packet, &mut *packet_hits))
                     })
                 },
@@ -378,9 +368,9 @@ fn trace_paths_allocate_nothing_after_the_first_call() {
                 || {
                     (0..1000).all(|k| unsafe {
                         let out = packet_occ.as_mut_ptr();
-                        fill_packet(&mut packet, window(&sets[0].1, k, n), 0);
+                        fill_packet_with(&mut packet, window(&sets[0].1, k, n), 0);
                         let ordinary = ok(rta_occluded_packet(ctx, &*packet, out));
-                        fill_packet(&mut packet, window(&dead, k, n), 0);
+                        fill_packet_with(&mut packet, window(&dead, k, n), 0);
                         ordinary && ok(rta_occluded_packet(ctx, &*packet, out))
                     })
                 },

@@ -759,6 +759,12 @@ pub fn miss_hit() -> RtaHit {
 pub fn packet(rays: &[RtaRay]) -> Box<RtaPacket> {
     assert!(!rays.is_empty() && rays.len() <= RTA_PACKET_MAX);
     let mut p: Box<RtaPacket> = Box::new(unsafe { std::mem::zeroed() });
+    fill_packet(&mut p, rays);
+    p
+}
+
+/// Writes `rays` (at most `RTA_PACKET_MAX`) into `p` and sets its count; allocates nothing.
+pub fn fill_packet(p: &mut RtaPacket, rays: &[RtaRay]) {
     p.count = rays.len() as u32;
     for (i, r) in rays.iter().enumerate() {
         p.org_x[i] = r.org_x;
@@ -770,7 +776,6 @@ pub fn packet(rays: &[RtaRay]) -> Box<RtaPacket> {
         p.tnear[i] = r.tnear;
         p.tfar[i] = r.tfar;
     }
-    p
 }
 
 pub const IDENTITY: [f32; 12] = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0];
