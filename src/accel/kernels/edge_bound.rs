@@ -41,3 +41,27 @@ macro_rules! uncertain_avx2 {
     }};
 }
 pub(crate) use uncertain_avx2;
+
+/// Of `rejected` (lanes inside a triangle, certain, and not accepted), those whose determinant
+/// (`det_ok` is false) or distance numerator `num` lies beyond single precision: they take the
+/// exact test, as in the scalar test. An overflowing lane is never accepted (its distance is
+/// not finite), so only rejected lanes need the check.
+#[inline(always)]
+pub(crate) unsafe fn beyond_range(
+    rejected: u32,
+    det_ok: std::arch::x86_64::__m256,
+    num: std::arch::x86_64::__m256,
+) -> u32 {
+    use std::arch::x86_64::*;
+    if rejected == 0 {
+        return 0;
+    }
+    let finite = _mm256_and_ps(
+        det_ok,
+        _mm256_cmp_ps::<_CMP_LT_OQ>(
+            _mm256_andnot_ps(_mm256_set1_ps(-0.0), num),
+            _mm256_set1_ps(f32::INFINITY),
+        ),
+    );
+    rejected & !(_mm256_movemask_ps(finite) as u32)
+}

@@ -5,7 +5,7 @@
 
 use std::arch::x86_64::*;
 
-use super::edge_bound::uncertain_avx2;
+use super::edge_bound::{beyond_range, uncertain_avx2};
 use super::simd::{bits, lane8, L8};
 use super::TriBlock;
 use crate::accel::packet::PacketQuery;
@@ -172,20 +172,9 @@ pub(crate) unsafe fn block_rays8<const ANY: bool, const CO: bool>(
             ),
         );
         let m = _mm256_movemask_ps(ok) as u32;
-        // Rays inside but not accepted: those whose determinant or distance numerator is
-        // beyond single precision (never accepted: their distance is not finite) take the
-        // exact test, as in the scalar test. After `ok`, before the blend: only these rays'
-        // registers change.
-        let rejected = inside_rays & !m;
-        let too_big = if rejected == 0 {
-            0
-        } else {
-            let finite = _mm256_and_ps(
-                det_ok,
-                _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, num), inf),
-            );
-            rejected & !(_mm256_movemask_ps(finite) as u32)
-        };
+        // Rays beyond single precision's range take the exact test here, after `ok` and
+        // before the blend: only these rays' registers change.
+        let too_big = beyond_range(inside_rays & !m, det_ok, num);
         if too_big != 0 {
             let tri = b.triangle(l);
             if ANY {

@@ -52,7 +52,7 @@ pub(crate) use x86::{any_avx2, closest_avx2};
 mod x86 {
     use std::arch::x86_64::*;
 
-    use super::super::edge_bound::uncertain_avx2;
+    use super::super::edge_bound::{beyond_range, uncertain_avx2};
     use super::{TriBlock, LANES};
     use crate::accel::hit::ObjHit;
     use crate::geometry::intersect_exact;
@@ -226,19 +226,7 @@ mod x86 {
             live,
         );
         l.mask = _mm256_movemask_ps(ok) as u32 & !uncertain;
-        // Lanes inside but not accepted: those whose determinant or distance numerator is
-        // beyond single precision (never accepted: their distance is not finite) take the
-        // exact test, as in the scalar test.
-        let rejected = inside & !uncertain & !l.mask;
-        let too_big = if rejected == 0 {
-            0
-        } else {
-            let finite = _mm256_and_ps(
-                det_ok,
-                _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(sign, num), inf),
-            );
-            rejected & !(_mm256_movemask_ps(finite) as u32)
-        };
+        let too_big = beyond_range(inside & !uncertain & !l.mask, det_ok, num);
         _mm256_storeu_ps(l.t.as_mut_ptr(), t);
         _mm256_storeu_ps(l.u.as_mut_ptr(), _mm256_mul_ps(v, inv));
         _mm256_storeu_ps(l.v.as_mut_ptr(), _mm256_mul_ps(w, inv));
