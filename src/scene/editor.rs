@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use super::frame::{Frame, FrameInstance, FrameSource};
 use super::matrix_stack::{check_matrix, MatrixStack};
 use super::object::{NewVersion, ObjectGeom, ObjectSlot};
-use crate::accel::engine::engine;
+use crate::accel::engine::{engine, Engine};
 use crate::accel::{BuildCtx, PacketCounters, PacketStats};
 use crate::error::{try_vec, Error, Result};
 use crate::fault;
@@ -49,7 +49,8 @@ struct InstanceSlot {
 
 struct OpenObject {
     id: ObjectId,
-    kind: AccelKind,
+    /// The engine `begin_object`'s kind resolved to.
+    engine: &'static Engine,
     motion: Motion,
     build: BuildKind,
     vertices: Vec<Vec3>,
@@ -180,14 +181,14 @@ impl Scene {
                 o.id
             )));
         }
-        engine(kind)?;
+        let engine = engine(kind)?;
         let id = self.objects.len();
         if id >= INVALID_ID as usize {
             return Err(Error::out_of_memory("object ids are exhausted"));
         }
         self.open = Some(OpenObject {
             id: id as ObjectId,
-            kind,
+            engine,
             motion,
             build: BuildKind::Default,
             vertices: Vec::new(),
@@ -238,7 +239,7 @@ impl Scene {
         let Some(open) = self.open.as_mut() else {
             return Err(Error::invalid_operation("end_object without begin_object"));
         };
-        let engine = engine(open.kind)?;
+        let engine = open.engine;
         self.objects.try_reserve(1)?;
         let start = std::time::Instant::now();
         // The vertices and triangles move into the mesh (no copy, and the `Arc` is a small
@@ -284,7 +285,7 @@ impl Scene {
     /// at the next `end_frame` (which rebuilds it).
     pub fn set_build(&mut self, id: ObjectId, build: BuildKind) -> Result<()> {
         if let Some(o) = self.open.as_mut().filter(|o| o.id == id) {
-            engine(o.kind)?.check_build(build)?;
+            o.engine.check_build(build)?;
             o.build = build;
             return Ok(());
         }
