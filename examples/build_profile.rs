@@ -1,6 +1,7 @@
-//! Builds one mesh's BVH repeatedly and prints build time and SAH cost, for profiling
-//! builders (e.g. under `valgrind --tool=callgrind` with `THREADS=1`).
-//! `cargo run --release --example build_profile -- MESH [binned|sweep|median|morton] [REPS]`
+//! Builds one mesh's BVH or kd-tree repeatedly and prints build time and SAH cost, for
+//! profiling builders (e.g. under `valgrind --tool=callgrind` with `THREADS=1`).
+//! `cargo run --release --example build_profile -- MESH [binned|sweep|median|morton|kd-exact]
+//! [REPS]`
 
 use rtanim::{AccelKind, BuildKind, Motion, Scene};
 
@@ -13,7 +14,12 @@ fn main() {
         "sweep" => BuildKind::SweepSah,
         "median" => BuildKind::SpatialMedian,
         "morton" => BuildKind::Morton,
+        "kd-exact" => BuildKind::KdExactSah,
         _ => BuildKind::BinnedSah,
+    };
+    let accel = match build {
+        BuildKind::KdExactSah => AccelKind::KdTree,
+        _ => AccelKind::Bvh,
     };
     let reps: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
     let threads = std::env::var("THREADS")
@@ -25,9 +31,7 @@ fn main() {
     let mut times = Vec::new();
     let mut sah = 0.0;
     for _ in 0..reps {
-        let id = scene
-            .begin_object(AccelKind::Bvh, Motion::Static)
-            .expect("begin");
+        let id = scene.begin_object(accel, Motion::Static).expect("begin");
         scene.set_build(id, build).expect("builder");
         scene
             .push_triangles(&data.vertices, &data.triangles)

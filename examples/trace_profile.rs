@@ -1,7 +1,8 @@
 //! Traces one mesh's primary (or shadow) rays repeatedly on one thread and prints the rate,
 //! for profiling the traversal kernels (e.g. under `valgrind --tool=callgrind`, where the
 //! instruction counts per ray repeat exactly).
-//! `cargo run --release --example trace_profile -- MESH [MODE] [SIZE] [PACKET] [REPS]`, MODE one
+//! `cargo run --release --example trace_profile -- MESH [MODE] [SIZE] [PACKET] [REPS] [ENGINE]`
+//! (ENGINE `bvh` or `kdtree`), MODE one
 //! of `single`, `shadow`, `packet`, `shadow-packet` (arrays of rays), `packet-soa`,
 //! `shadow-packet-soa` (`PacketRays`, the C API's layout); `diffuse-MODE` traces random rays
 //! about the normals of the primary hits instead.
@@ -21,11 +22,13 @@ fn main() {
     let w: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(512);
     let packet: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(256);
     let reps: usize = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(1);
+    let accel = match args.get(6).map(String::as_str) {
+        Some("kdtree") => AccelKind::KdTree,
+        _ => AccelKind::Bvh,
+    };
     let data = rtanim::io::load_mesh(path).expect("mesh");
     let mut scene = Scene::new(1).expect("scene");
-    let id = scene
-        .begin_object(AccelKind::Bvh, Motion::Static)
-        .expect("object");
+    let id = scene.begin_object(accel, Motion::Static).expect("object");
     scene
         .push_triangles(&data.vertices, &data.triangles)
         .expect("triangles");

@@ -695,7 +695,11 @@ pub fn decode(data: &[u8]) -> Program {
             21 => ops.push(Op::NullContext(b.u8())),
             27 => ops.push(Op::SetBuild {
                 object: b.id(),
-                build: b.small_enum(6),
+                // 0..5 and the kd-tree's builder.
+                build: match b.small_enum(7) {
+                    6 => RTA_BUILD_KD_EXACT_SAH,
+                    v => v,
+                },
             }),
             28 => ops.push(Op::SetUpdate {
                 object: b.id(),
@@ -729,7 +733,12 @@ pub fn decode(data: &[u8]) -> Program {
                 vertices += xyz.len() / 3;
                 ops.extend([
                     Op::BeginObject {
-                        accel: RTA_ACCEL_BVH,
+                        // A third of the whole objects are kd-trees.
+                        accel: if seed % 3 == 2 {
+                            RTA_ACCEL_KDTREE
+                        } else {
+                            RTA_ACCEL_BVH
+                        },
                         motion,
                         out: Ptr::Valid,
                     },
@@ -816,6 +825,8 @@ enum ObjState {
 #[derive(Clone, Debug)]
 struct ObjModel {
     state: ObjState,
+    /// The engine in force (`RTA_ACCEL_AUTO` is the BVH).
+    kdtree: bool,
     motion: u32,
     build: u32,
     update: u32,
@@ -1589,10 +1600,7 @@ impl Exec {
         let mut e = Expect::default();
         e.problem(out == Ptr::Null, RTA_ERROR_INVALID_ARGUMENT)
             .problem(accel > RTA_ACCEL_GRID, RTA_ERROR_INVALID_ARGUMENT)
-            .problem(
-                accel == RTA_ACCEL_KDTREE || accel == RTA_ACCEL_GRID,
-                RTA_ERROR_INVALID_ARGUMENT,
-            )
+            .problem(accel == RTA_ACCEL_GRID, RTA_ERROR_INVALID_ARGUMENT)
             .problem(motion > RTA_MOTION_DYNAMIC, RTA_ERROR_INVALID_ARGUMENT)
             .problem(self.model.open.is_some(), RTA_ERROR_INVALID_OPERATION);
         let what = format!("rta_begin_object(ctx, {accel}, {motion}, {out:?})");
@@ -1624,6 +1632,7 @@ impl Exec {
             id,
             ObjModel {
                 state: ObjState::Open,
+                kdtree: accel == RTA_ACCEL_KDTREE,
                 motion,
                 build: RTA_BUILD_DEFAULT,
                 update: RTA_UPDATE_DEFAULT,
@@ -1793,7 +1802,15 @@ impl Exec {
         if self.model.objects.get(&id).map(|o| o.state) != Some(ObjState::Open) {
             self.object_problems(id, &mut e);
         }
-        e.problem(build > RTA_BUILD_MORTON, RTA_ERROR_INVALID_ARGUMENT);
+        // Each engine takes the default and its own builders.
+        let kdtree = self.model.objects.get(&id).is_some_and(|o| o.kdtree);
+        let supported = build == RTA_BUILD_DEFAULT
+            || if kdtree {
+                build == RTA_BUILD_KD_EXACT_SAH
+            } else {
+                build <= RTA_BUILD_MORTON
+            };
+        e.problem(!supported, RTA_ERROR_INVALID_ARGUMENT);
         let what = format!("rta_object_set_build(ctx, {id}, {build})");
         // SAFETY: live contexts.
         let s = unsafe { rta_object_set_build(self.main, id, build) };
@@ -1810,13 +1827,14 @@ impl Exec {
         let mut e = Expect::default();
         self.object_problems(id, &mut e);
         // A static object takes only the default (it is never updated).
-        let is_static = self
-            .model
-            .objects
-            .get(&id)
-            .is_some_and(|o| o.motion == RTA_MOTION_STATIC);
+        // kd-trees only rebuild.
+        let o = self.model.objects.get(&id);
+        let is_static = o.is_some_and(|o| o.motion == RTA_MOTION_STATIC);
+        let kdtree = o.is_some_and(|o| o.kdtree);
         e.problem(
-            update > RTA_UPDATE_ASYNC_REBUILD || (is_static && update != RTA_UPDATE_DEFAULT),
+            update > RTA_UPDATE_ASYNC_REBUILD
+                || (is_static && update != RTA_UPDATE_DEFAULT)
+                || (kdtree && update != RTA_UPDATE_DEFAULT && update != RTA_UPDATE_REBUILD),
             RTA_ERROR_INVALID_ARGUMENT,
         );
         let what = format!("rta_object_set_update(ctx, {id}, {update})");
@@ -1853,19 +1871,24 @@ impl Exec {
         }
         let st: RtaObjectStats = b.get(0);
         let o = &self.model.objects[&id];
+        let (want_accel, default_build, deformable_update) = if o.kdtree {
+            (RTA_ACCEL_KDTREE, RTA_BUILD_KD_EXACT_SAH, RTA_UPDATE_REBUILD)
+        } else {
+            (RTA_ACCEL_BVH, RTA_BUILD_BINNED_SAH, RTA_UPDATE_REFIT)
+        };
         let want_build = if o.build == RTA_BUILD_DEFAULT {
-            RTA_BUILD_BINNED_SAH
+            default_build
         } else {
             o.build
         };
         let want_update = match (o.motion, o.update) {
             (RTA_MOTION_STATIC, _) => RTA_UPDATE_DEFAULT,
-            (RTA_MOTION_DEFORMABLE, RTA_UPDATE_DEFAULT) => RTA_UPDATE_REFIT,
+            (RTA_MOTION_DEFORMABLE, RTA_UPDATE_DEFAULT) => deformable_update,
             (_, RTA_UPDATE_DEFAULT) => RTA_UPDATE_REBUILD,
             (_, u) => u,
         };
         let sane = |x: f64| (x.is_finite() && x >= 0.0) || self.ignored("finite-stats");
-        if st.accel != RTA_ACCEL_BVH
+        if st.accel != want_accel
             || st.build != want_build
             || st.update != want_update
             || st.triangles != o.triangles

@@ -139,8 +139,8 @@ typedef uint32_t RtaObjectId;
 
 /*
  How an object's structure is built (`RTA_BUILD_*`). Each engine supports its own builders
- (`rta_object_set_build` rejects the others): 1-15 are the BVH's, 16-31 are kept for the
- kd-tree's, 32-47 for the grid's.
+ (`rta_object_set_build` rejects the others): 1-15 are the BVH's, 16-31 the kd-tree's,
+ 32-47 are kept for the grid's.
  */
 typedef uint32_t RtaBuild;
 
@@ -200,6 +200,11 @@ typedef uint32_t RtaInstanceId;
 #define RTA_BUILD_SPATIAL_MEDIAN 3
 
 #define RTA_BUILD_MORTON 4
+
+/*
+ kd-tree: the exact SAH with perfect splits (Wald and Havran 2006), the kd-tree's default.
+ */
+#define RTA_BUILD_KD_EXACT_SAH 16
 
 #define RTA_UPDATE_DEFAULT 0
 

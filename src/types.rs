@@ -43,6 +43,9 @@ pub enum BuildKind {
     SpatialMedian = 3,
     /// Morton codes (LBVH): the fastest rebuild, for objects that change completely.
     Morton = 4,
+    /// kd-tree: the exact SAH in O(N log N) with perfect splits (Wald and Havran 2006): the
+    /// quality baseline.
+    KdExactSah = 16,
 }
 
 /// How an object's structure follows `update_vertices` (reference section 6.4.1).
@@ -84,6 +87,7 @@ impl BuildKind {
             BuildKind::BinnedSah => "RTA_BUILD_BINNED_SAH",
             BuildKind::SpatialMedian => "RTA_BUILD_SPATIAL_MEDIAN",
             BuildKind::Morton => "RTA_BUILD_MORTON",
+            BuildKind::KdExactSah => "RTA_BUILD_KD_EXACT_SAH",
         }
     }
 }

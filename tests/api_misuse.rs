@@ -1246,9 +1246,9 @@ fn bad_motion_enum_value() {
 }
 
 #[test]
-fn unimplemented_accel_kdtree_and_grid() {
+fn unimplemented_accel_grid() {
     check_no_effect(false, |fx| {
-        for accel in [RTA_ACCEL_KDTREE, RTA_ACCEL_GRID] {
+        for accel in [RTA_ACCEL_GRID] {
             for motion in [RTA_MOTION_STATIC, RTA_MOTION_DEFORMABLE, RTA_MOTION_DYNAMIC] {
                 let mut out = JUNK_ID;
                 expect_fail(

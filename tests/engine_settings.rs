@@ -124,9 +124,64 @@ fn every_bvh_builder_and_update_is_accepted() {
             "set_update",
         );
     }
-    // Values in the ranges kept for other engines' builders are not builders yet.
-    for build in [16, 32] {
+    // Another engine's builder, and a value in the range kept for the grid's.
+    for build in [RTA_BUILD_KD_EXACT_SAH, 32] {
         let s = unsafe { rta_object_set_build(c.0, id, build) };
         assert_eq!(s, RtaStatus::RTA_ERROR_INVALID_ARGUMENT, "build {build}");
     }
+    assert!(
+        last_error(c.0).contains("32 is not an RtaBuild value"),
+        "{}",
+        last_error(c.0)
+    );
+}
+
+/// kd-trees have no refit: their moving objects rebuild by default, and every update but
+/// rebuilding is refused by name, as are the BVH's builders.
+#[test]
+fn a_kd_tree_object_rebuilds_and_refuses_refits_and_bvh_builders() {
+    let c = Ctx::new(1);
+    let mesh = quad();
+    let kd_static = c.add_mesh(RTA_ACCEL_KDTREE, RTA_MOTION_STATIC, &mesh);
+    let kd_deformable = c.add_mesh(RTA_ACCEL_KDTREE, RTA_MOTION_DEFORMABLE, &mesh);
+    let kd_dynamic = c.add_mesh(RTA_ACCEL_KDTREE, RTA_MOTION_DYNAMIC, &mesh);
+    for (id, update) in [
+        (kd_static, RTA_UPDATE_DEFAULT),
+        (kd_deformable, RTA_UPDATE_REBUILD),
+        (kd_dynamic, RTA_UPDATE_REBUILD),
+    ] {
+        let s = stats(&c, id);
+        assert_eq!(
+            (s.accel, s.build, s.update),
+            (RTA_ACCEL_KDTREE, RTA_BUILD_KD_EXACT_SAH, update),
+            "object {id}"
+        );
+    }
+    for update in [
+        RTA_UPDATE_REFIT,
+        RTA_UPDATE_REFIT_OR_REBUILD,
+        RTA_UPDATE_ASYNC_REBUILD,
+    ] {
+        let s = unsafe { rta_object_set_update(c.0, kd_deformable, update) };
+        assert_eq!(s, RtaStatus::RTA_ERROR_INVALID_ARGUMENT, "update {update}");
+        let msg = last_error(c.0);
+        assert!(
+            msg.starts_with("RTA_ACCEL_KDTREE objects do not support RTA_UPDATE_")
+                && msg.ends_with("they support RTA_UPDATE_DEFAULT, RTA_UPDATE_REBUILD"),
+            "{msg}"
+        );
+    }
+    c.ok(
+        unsafe { rta_object_set_update(c.0, kd_deformable, RTA_UPDATE_REBUILD) },
+        "rebuild",
+    );
+    for build in [RTA_BUILD_SWEEP_SAH, RTA_BUILD_BINNED_SAH, RTA_BUILD_MORTON] {
+        let s = unsafe { rta_object_set_build(c.0, kd_static, build) };
+        assert_eq!(s, RtaStatus::RTA_ERROR_INVALID_ARGUMENT, "build {build}");
+        assert!(last_error(c.0).contains("RTA_BUILD_KD_EXACT_SAH"));
+    }
+    c.ok(
+        unsafe { rta_object_set_build(c.0, kd_static, RTA_BUILD_KD_EXACT_SAH) },
+        "kd builder",
+    );
 }

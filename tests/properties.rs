@@ -563,6 +563,8 @@ fn check_against_reference(
 #[derive(Clone, Debug)]
 struct MObj {
     motion: u32,
+    /// The engine is the kd-tree (else the BVH).
+    kdtree: bool,
     verts: Vec<[f32; 3]>,
     tris: Vec<[u32; 3]>,
 }
@@ -876,7 +878,7 @@ impl Harness {
                 if self.m.open.is_some() {
                     errs.push(RTA_ERROR_INVALID_OPERATION);
                 }
-                if *accel == RTA_ACCEL_KDTREE || *accel == RTA_ACCEL_GRID {
+                if *accel == RTA_ACCEL_GRID {
                     errs.push(RTA_ERROR_INVALID_ARGUMENT);
                 }
                 let mut id = JUNK;
@@ -889,6 +891,7 @@ impl Harness {
                         id,
                         MObj {
                             motion: *motion,
+                            kdtree: *accel == RTA_ACCEL_KDTREE,
                             verts: vec![],
                             tris: vec![],
                         },
@@ -1021,13 +1024,24 @@ impl Harness {
             Op::SetBuild { obj, build } => {
                 let id = self.obj_id(obj);
                 // The open object may be given a builder (it applies at rta_end_object).
-                let st = if self.m.open.as_ref().is_some_and(|o| o.0 == id) {
+                let open = self.m.open.as_ref().filter(|o| o.0 == id).map(|o| &o.1);
+                let st = if open.is_some() {
                     RTA_OK
                 } else {
                     self.obj_status(id)
                 };
                 let mut errs = if st == RTA_OK { vec![] } else { vec![st] };
-                if *build > RTA_BUILD_MORTON {
+                // Each engine takes the default and its own builders.
+                let kdtree = open
+                    .or_else(|| self.m.objects.get(&id))
+                    .is_some_and(|o| o.kdtree);
+                let supported = *build == RTA_BUILD_DEFAULT
+                    || if kdtree {
+                        *build == RTA_BUILD_KD_EXACT_SAH
+                    } else {
+                        *build <= RTA_BUILD_MORTON
+                    };
+                if !supported {
                     errs.push(RTA_ERROR_INVALID_ARGUMENT);
                 }
                 let s = unsafe { rta_object_set_build(c, id, *build) };
@@ -1039,8 +1053,11 @@ impl Harness {
                 let mut errs = if st == RTA_OK { vec![] } else { vec![st] };
                 // A static object takes only the default (it is never updated).
                 let is_static = st == RTA_OK && self.m.objects[&id].motion == RTA_MOTION_STATIC;
+                // kd-trees only rebuild.
+                let kdtree = st == RTA_OK && self.m.objects[&id].kdtree;
                 if *update > RTA_UPDATE_ASYNC_REBUILD
                     || (is_static && *update != RTA_UPDATE_DEFAULT)
+                    || (kdtree && *update != RTA_UPDATE_DEFAULT && *update != RTA_UPDATE_REBUILD)
                 {
                     errs.push(RTA_ERROR_INVALID_ARGUMENT);
                 }
@@ -1446,8 +1463,8 @@ fn sel() -> impl Strategy<Value = Sel> {
 
 fn accel() -> impl Strategy<Value = u32> {
     prop_oneof![
-        10 => prop_oneof![Just(RTA_ACCEL_AUTO), Just(RTA_ACCEL_BVH)],
-        1 => prop_oneof![Just(RTA_ACCEL_KDTREE), Just(RTA_ACCEL_GRID), Just(4u32), Just(u32::MAX)],
+        10 => prop_oneof![Just(RTA_ACCEL_AUTO), Just(RTA_ACCEL_BVH), Just(RTA_ACCEL_KDTREE)],
+        1 => prop_oneof![Just(RTA_ACCEL_GRID), Just(4u32), Just(u32::MAX)],
     ]
 }
 
@@ -1538,7 +1555,7 @@ fn op() -> impl Strategy<Value = Op> {
         8 => (accel(), 0u32..3, soup()).prop_map(|(accel, motion, soup)| Op::Build { accel, motion, soup }),
         4 => (sel(), upd()).prop_map(|(obj, upd)| Op::Update { obj, upd }),
         1 => sel().prop_map(|obj| Op::Delete { obj }),
-        2 => (sel(), prop_oneof![8 => 0u32..5, 1 => Just(5u32), 1 => Just(u32::MAX)])
+        2 => (sel(), prop_oneof![8 => 0u32..5, 2 => Just(RTA_BUILD_KD_EXACT_SAH), 1 => Just(5u32), 1 => Just(u32::MAX)])
             .prop_map(|(obj, build)| Op::SetBuild { obj, build }),
         2 => (sel(), prop_oneof![8 => 0u32..5, 1 => Just(5u32), 1 => Just(u32::MAX)])
             .prop_map(|(obj, update)| Op::SetUpdate { obj, update }),

@@ -1,6 +1,6 @@
 //! Reference tests: on the shared meshes and a procedural one, rays traced through the C ABI
 //! (single rays, packets, occlusion) agree with an independent brute force, for static,
-//! instanced (rotated, scaled), refitted and rebuilt objects.
+//! instanced (rotated, scaled), refitted and rebuilt objects, on the BVH and the kd-tree.
 
 mod common;
 
@@ -90,9 +90,9 @@ fn rays_for(
     rays
 }
 
-fn static_mesh(label: &str, mesh: &MeshData) {
+fn static_mesh(label: &str, mesh: &MeshData, accel: RtaAccel) {
     let ctx = Ctx::new(2);
-    let obj = ctx.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_STATIC, mesh);
+    let obj = ctx.add_mesh(accel, RTA_MOTION_STATIC, mesh);
     let inst = ctx.instantiate(obj, &IDENTITY);
     ctx.end_frame();
     let tris: Vec<RefTri> = world_triangles(mesh, &IDENTITY)
@@ -106,17 +106,69 @@ fn static_mesh(label: &str, mesh: &MeshData) {
 
 #[test]
 fn bunny_static() {
-    static_mesh("bunny", &load_mesh("bunny.off"));
+    static_mesh("bunny", &load_mesh("bunny.off"), RTA_ACCEL_BVH);
 }
 
 #[test]
 fn armadillo_static() {
-    static_mesh("armadillo", &load_mesh("armadillo.off"));
+    static_mesh("armadillo", &load_mesh("armadillo.off"), RTA_ACCEL_BVH);
 }
 
 #[test]
 fn procedural_torus_static() {
-    static_mesh("torus", &torus(120, 60, 2.0, 0.6));
+    static_mesh("torus", &torus(120, 60, 2.0, 0.6), RTA_ACCEL_BVH);
+}
+
+#[test]
+fn bunny_static_kdtree() {
+    static_mesh("bunny kd", &load_mesh("bunny.off"), RTA_ACCEL_KDTREE);
+}
+
+#[test]
+fn armadillo_and_camel_static_kdtree() {
+    static_mesh(
+        "armadillo kd",
+        &load_mesh("armadillo.off"),
+        RTA_ACCEL_KDTREE,
+    );
+    static_mesh("camel kd", &load_mesh("camel.off"), RTA_ACCEL_KDTREE);
+}
+
+#[test]
+fn procedural_torus_static_kdtree() {
+    static_mesh("torus kd", &torus(120, 60, 2.0, 0.6), RTA_ACCEL_KDTREE);
+}
+
+/// Both engines find the same closest distance for every ray, bit for bit: it is the
+/// minimum over the triangles the ray hits, and both use the same triangle test.
+#[test]
+fn kdtree_and_bvh_agree_bit_for_bit_on_the_bunny() {
+    let mesh = load_mesh("bunny.off");
+    let (lo, hi) = bounds(&mesh.vertices);
+    let rays = rays_for(lo, hi, 3000, 48, 23);
+    let hits: Vec<Vec<RtaHit>> = [RTA_ACCEL_BVH, RTA_ACCEL_KDTREE]
+        .into_iter()
+        .map(|accel| {
+            let ctx = Ctx::new(2);
+            let obj = ctx.add_mesh(accel, RTA_MOTION_STATIC, &mesh);
+            ctx.instantiate(obj, &IDENTITY);
+            ctx.end_frame();
+            ctx.trace(&rays)
+        })
+        .collect();
+    let mut hit = 0;
+    for (i, (b, k)) in hits[0].iter().zip(&hits[1]).enumerate() {
+        assert_eq!(
+            b.t.to_bits(),
+            k.t.to_bits(),
+            "ray {i}: bvh {} kd {}",
+            b.t,
+            k.t
+        );
+        assert!(b.prim_id == k.prim_id || b.t == k.t);
+        hit += b.t.is_finite() as usize;
+    }
+    assert!(hit > rays.len() / 10, "only {hit} hits");
 }
 
 /// A rotation of `deg` about a unit `axis`, scaled by `s` per axis, then translated: 3x4 rows.
@@ -153,9 +205,18 @@ fn placement(axis: [f32; 3], deg: f32, s: [f32; 3], t: [f32; 3]) -> [f32; 12] {
 
 #[test]
 fn bunny_instanced_rotated_scaled_and_mirrored() {
+    instanced_case("bunny x2 instanced", RTA_ACCEL_BVH);
+}
+
+#[test]
+fn bunny_instanced_rotated_scaled_and_mirrored_kdtree() {
+    instanced_case("bunny x2 instanced kd", RTA_ACCEL_KDTREE);
+}
+
+fn instanced_case(label: &str, accel: RtaAccel) {
     let mesh = load_mesh("bunny.off");
     let ctx = Ctx::new(2);
-    let obj = ctx.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_STATIC, &mesh);
+    let obj = ctx.add_mesh(accel, RTA_MOTION_STATIC, &mesh);
     let (lo, hi) = bounds(&mesh.vertices);
     let size = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f32, f32::max);
     let m0 = placement([1.0, 1.0, 0.0], 30.0, [1.5, 1.5, 1.5], [size, 0.0, 0.0]);
@@ -182,12 +243,7 @@ fn bunny_instanced_rotated_scaled_and_mirrored() {
         .flat_map(|t| t.0.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]))
         .collect();
     let (wlo, whi) = bounds(&wv);
-    check_all_paths(
-        "bunny x2 instanced",
-        &ctx,
-        &tris,
-        &rays_for(wlo, whi, 600, 16, 5),
-    );
+    check_all_paths(label, &ctx, &tris, &rays_for(wlo, whi, 600, 16, 5));
 }
 
 /// The armadillo deformed twice (each applied with a refit at `rta_end_frame`), and a torus
@@ -226,9 +282,9 @@ fn update(ctx: &Ctx, obj: RtaObjectId, m: &MeshData) {
     ctx.end_frame();
 }
 
-fn deformed_case(label: &str, mesh: &MeshData, motion: RtaMotion) {
+fn deformed_case(label: &str, mesh: &MeshData, motion: RtaMotion, accel: RtaAccel) {
     let ctx = Ctx::new(2);
-    let obj = ctx.add_mesh(RTA_ACCEL_BVH, motion, mesh);
+    let obj = ctx.add_mesh(accel, motion, mesh);
     let m = placement([0.0, 1.0, 0.0], 20.0, [1.0, 1.0, 1.0], [0.0; 3]);
     let inst = ctx.instantiate(obj, &m);
     ctx.end_frame();
@@ -292,6 +348,18 @@ fn armadillo_deformed_refit() {
         "armadillo refit",
         &load_mesh("armadillo.off"),
         RTA_MOTION_DEFORMABLE,
+        RTA_ACCEL_BVH,
+    );
+}
+
+/// A deformable kd-tree object is rebuilt at each frame its vertices changed.
+#[test]
+fn armadillo_deformed_kdtree_rebuilt() {
+    deformed_case(
+        "armadillo kd rebuild",
+        &load_mesh("armadillo.off"),
+        RTA_MOTION_DEFORMABLE,
+        RTA_ACCEL_KDTREE,
     );
 }
 
@@ -301,6 +369,17 @@ fn torus_dynamic_rebuild() {
         "torus rebuild",
         &torus(80, 40, 2.0, 0.6),
         RTA_MOTION_DYNAMIC,
+        RTA_ACCEL_BVH,
+    );
+}
+
+#[test]
+fn torus_dynamic_rebuild_kdtree() {
+    deformed_case(
+        "torus kd rebuild",
+        &torus(80, 40, 2.0, 0.6),
+        RTA_MOTION_DYNAMIC,
+        RTA_ACCEL_KDTREE,
     );
 }
 

@@ -30,7 +30,7 @@ namespace rtanim {
 enum class Accel : uint32_t {
     Auto = RTA_ACCEL_AUTO,
     Bvh = RTA_ACCEL_BVH,
-    KdTree = RTA_ACCEL_KDTREE,  // not available yet: begin_object throws
+    KdTree = RTA_ACCEL_KDTREE,
     Grid = RTA_ACCEL_GRID,      // not available yet: begin_object throws
 };
 

@@ -2,6 +2,7 @@
 //! the one place the scene asks about engines, so adding one touches nothing else.
 
 use super::bvh::Bvh;
+use super::kdtree::KdTree;
 use super::{Accel, BuildCtx};
 use crate::error::{Error, Result};
 use crate::geometry::TriangleMesh;
@@ -15,6 +16,8 @@ pub(crate) struct Engine {
     pub(crate) default_build: BuildKind,
     /// The updates it supports besides `UpdateKind::Default` (which follows the motion).
     pub(crate) updates: &'static [UpdateKind],
+    /// What `UpdateKind::Default` means for a deformable object.
+    pub(crate) deformable_update: UpdateKind,
     build: fn(&TriangleMesh, &BuildCtx) -> Result<Box<dyn Accel>>,
 }
 
@@ -33,16 +36,29 @@ const BVH: Engine = Engine {
         UpdateKind::RefitOrRebuild,
         UpdateKind::AsyncRebuild,
     ],
+    deformable_update: UpdateKind::Refit,
     build: |mesh, ctx| Ok(Box::new(Bvh::build(mesh, ctx)?)),
 };
 
-/// The engine behind `kind`; `Auto` is the BVH, the only engine so far. Other kinds fail with
-/// `InvalidArgument`, early (at `begin_object`).
+/// kd-trees have no refit (reference 5.1): a moving object is rebuilt whenever it changed.
+const KD_TREE: Engine = Engine {
+    kind: AccelKind::KdTree,
+    builds: &[BuildKind::KdExactSah],
+    default_build: BuildKind::KdExactSah,
+    updates: &[UpdateKind::Rebuild],
+    deformable_update: UpdateKind::Rebuild,
+    build: |mesh, ctx| Ok(Box::new(KdTree::build(mesh, ctx)?)),
+};
+
+/// The engine behind `kind`; `Auto` is the BVH until it chooses across engines. The grid
+/// fails with `InvalidArgument`, early (at `begin_object`).
 pub(crate) fn engine(kind: AccelKind) -> Result<&'static Engine> {
     match kind {
         AccelKind::Auto | AccelKind::Bvh => Ok(&BVH),
-        AccelKind::KdTree | AccelKind::Grid => Err(Error::invalid_argument(format!(
-            "{} is not available in this version (available: RTA_ACCEL_AUTO, RTA_ACCEL_BVH)",
+        AccelKind::KdTree => Ok(&KD_TREE),
+        AccelKind::Grid => Err(Error::invalid_argument(format!(
+            "{} is not available in this version (available: RTA_ACCEL_AUTO, RTA_ACCEL_BVH, \
+             RTA_ACCEL_KDTREE)",
             kind.c_name()
         ))),
     }
@@ -93,6 +109,15 @@ impl Engine {
             update.c_name(),
             list(self.updates, UpdateKind::c_name)
         )))
+    }
+
+    /// The update `update` stands for on an object of `motion` (`Default` resolved).
+    pub(crate) fn update_in_force(&self, motion: Motion, update: UpdateKind) -> UpdateKind {
+        match (update, motion) {
+            (UpdateKind::Default, Motion::Deformable) => self.deformable_update,
+            (UpdateKind::Default, Motion::Dynamic) => UpdateKind::Rebuild,
+            (u, _) => u,
+        }
     }
 
     /// The builder `build` stands for on this engine (`Default` resolved).
@@ -150,6 +175,22 @@ mod tests {
             .unwrap_err();
         assert!(e.message.contains("static"), "{}", e.message);
         assert_eq!(BVH.build_in_force(BuildKind::Default), BuildKind::BinnedSah);
+        assert_eq!(
+            BVH.update_in_force(Motion::Deformable, UpdateKind::Default),
+            UpdateKind::Refit
+        );
+        assert_eq!(
+            KD_TREE.update_in_force(Motion::Deformable, UpdateKind::Default),
+            UpdateKind::Rebuild
+        );
+        let e = KD_TREE
+            .check_update(Motion::Deformable, UpdateKind::Refit)
+            .unwrap_err();
+        assert_eq!(
+            e.message,
+            "RTA_ACCEL_KDTREE objects do not support RTA_UPDATE_REFIT; they support \
+             RTA_UPDATE_DEFAULT, RTA_UPDATE_REBUILD"
+        );
         assert_eq!(
             list(BVH.updates, UpdateKind::c_name).matches(", ").count(),
             2

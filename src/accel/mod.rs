@@ -5,10 +5,13 @@ pub mod bvh;
 pub(crate) mod engine;
 mod hit;
 pub mod isa;
+pub mod kdtree;
 pub(crate) mod kernels;
 mod packet;
 mod packet_stats;
 mod sah;
+#[cfg(test)]
+pub(crate) mod testing;
 pub(crate) mod widen;
 
 pub(crate) use bvh::InstanceTree;

@@ -39,14 +39,16 @@ pub const RTA_MOTION_DEFORMABLE: RtaMotion = 1;
 pub const RTA_MOTION_DYNAMIC: RtaMotion = 2;
 
 /// How an object's structure is built (`RTA_BUILD_*`). Each engine supports its own builders
-/// (`rta_object_set_build` rejects the others): 1-15 are the BVH's, 16-31 are kept for the
-/// kd-tree's, 32-47 for the grid's.
+/// (`rta_object_set_build` rejects the others): 1-15 are the BVH's, 16-31 the kd-tree's,
+/// 32-47 are kept for the grid's.
 pub type RtaBuild = u32;
 pub const RTA_BUILD_DEFAULT: RtaBuild = 0;
 pub const RTA_BUILD_SWEEP_SAH: RtaBuild = 1;
 pub const RTA_BUILD_BINNED_SAH: RtaBuild = 2;
 pub const RTA_BUILD_SPATIAL_MEDIAN: RtaBuild = 3;
 pub const RTA_BUILD_MORTON: RtaBuild = 4;
+/// kd-tree: the exact SAH with perfect splits (Wald and Havran 2006), the kd-tree's default.
+pub const RTA_BUILD_KD_EXACT_SAH: RtaBuild = 16;
 
 /// How an object's structure follows `rta_update_vertices` (`RTA_UPDATE_*`).
 pub type RtaUpdate = u32;
@@ -63,6 +65,7 @@ pub(crate) fn build_from_c(v: RtaBuild) -> Result<BuildKind> {
         RTA_BUILD_BINNED_SAH => Ok(BuildKind::BinnedSah),
         RTA_BUILD_SPATIAL_MEDIAN => Ok(BuildKind::SpatialMedian),
         RTA_BUILD_MORTON => Ok(BuildKind::Morton),
+        RTA_BUILD_KD_EXACT_SAH => Ok(BuildKind::KdExactSah),
         _ => Err(Error::invalid_argument(format!(
             "{v} is not an RtaBuild value"
         ))),

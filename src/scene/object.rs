@@ -96,11 +96,7 @@ impl ObjectSlot {
 
     /// The update strategy in force: `Default` resolved from the motion.
     pub fn effective_update(&self) -> UpdateKind {
-        match (self.update, self.motion) {
-            (UpdateKind::Default, Motion::Deformable) => UpdateKind::Refit,
-            (UpdateKind::Default, Motion::Dynamic) => UpdateKind::Rebuild,
-            (u, _) => u,
-        }
+        self.engine.update_in_force(self.motion, self.update)
     }
 
     pub fn needs_new_version(&self) -> bool {

@@ -1,6 +1,7 @@
 use super::*;
+pub(crate) use crate::accel::testing::{brute, pool, random_mesh, Rng};
 use crate::accel::BuildCtx;
-use crate::geometry::{intersect_triangle, TriangleMesh};
+use crate::geometry::TriangleMesh;
 use crate::math::Vec3;
 use crate::types::BuildKind;
 
@@ -11,42 +12,6 @@ pub(crate) const ALL_BUILDERS: [BuildKind; 4] = [
     BuildKind::SpatialMedian,
     BuildKind::Morton,
 ];
-
-/// Small deterministic generator (xorshift) so tests need no dependency and repeat exactly.
-pub(crate) struct Rng(pub(crate) u64);
-impl Rng {
-    pub fn next_f32(&mut self) -> f32 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 40) as f32 / (1u64 << 24) as f32
-    }
-    pub fn vec(&mut self) -> Vec3 {
-        Vec3::new(self.next_f32(), self.next_f32(), self.next_f32())
-    }
-}
-
-fn random_mesh(n: usize, seed: u64) -> TriangleMesh {
-    let mut rng = Rng(seed);
-    let mut v = Vec::new();
-    let mut t = Vec::new();
-    for i in 0..n {
-        let c = rng.vec() * 10.0;
-        for _ in 0..3 {
-            v.push(c + (rng.vec() - 0.5) * 0.8);
-        }
-        let b = 3 * i as u32;
-        t.push([b, b + 1, b + 2]);
-    }
-    TriangleMesh::new(v, t.into())
-}
-
-fn pool() -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .unwrap()
-}
 
 /// Every primitive referenced exactly once; children inside parents; leaves bound their
 /// triangles and respect the size limit; depth bounded.
@@ -77,18 +42,6 @@ fn check_invariants(bvh: &Bvh, mesh: &TriangleMesh) {
     }
     assert!(reached.iter().all(|&r| r), "no orphan nodes");
     assert!(bvh.depth() <= built::MAX_DEPTH);
-}
-
-fn brute(mesh: &TriangleMesh, r: &RayPre) -> Option<(f32, u32)> {
-    let mut best: Option<(f32, u32)> = None;
-    for p in 0..mesh.len() as u32 {
-        let [a, b, c] = mesh.triangle(p);
-        let tfar = best.map_or(f32::INFINITY, |b| b.0);
-        if let Some(h) = intersect_triangle(r, a, b, c, 0.0, tfar) {
-            best = Some((h.t, p));
-        }
-    }
-    best
 }
 
 #[test]

@@ -12,7 +12,6 @@ pub(crate) mod one_ray;
 pub(crate) mod simd;
 mod tri_block;
 
-#[cfg(test)]
 pub(crate) use tri_block::is_degenerate;
 pub(crate) use tri_block::TriBlock;
 

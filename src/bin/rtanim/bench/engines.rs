@@ -15,7 +15,7 @@ pub struct EngineSpec {
     pub updates: Option<&'static [UpdateKind]>,
 }
 
-use BuildKind::{BinnedSah, Morton, SpatialMedian, SweepSah};
+use BuildKind::{BinnedSah, KdExactSah, Morton, SpatialMedian, SweepSah};
 
 pub const ENGINES: &[EngineSpec] = &[
     EngineSpec {
@@ -27,7 +27,7 @@ pub const ENGINES: &[EngineSpec] = &[
     EngineSpec {
         name: "kdtree",
         kind: AccelKind::KdTree,
-        builds: &[SweepSah, BinnedSah, SpatialMedian, Morton],
+        builds: &[KdExactSah],
         updates: None,
     },
     EngineSpec {

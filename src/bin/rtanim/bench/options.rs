@@ -68,6 +68,7 @@ pub fn build_name(b: BuildKind) -> &'static str {
         BuildKind::BinnedSah => "binned",
         BuildKind::SpatialMedian => "median",
         BuildKind::Morton => "morton",
+        BuildKind::KdExactSah => "kd-exact",
     }
 }
 
@@ -88,6 +89,7 @@ fn parse_build(s: &str) -> Result<BuildKind, String> {
         BuildKind::BinnedSah,
         BuildKind::SpatialMedian,
         BuildKind::Morton,
+        BuildKind::KdExactSah,
     ]
     .into_iter()
     .find(|&b| build_name(b) == s)

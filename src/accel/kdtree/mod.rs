@@ -1,0 +1,169 @@
+//! The kd-tree engine (reference 5.1-5.2): axis-aligned split planes down to leaves of
+//! triangle blocks, with triangles clipped to their cells when built ("perfect splits"), and
+//! traversed front to back. kd-trees have no refit: a moving object is rebuilt.
+
+mod build_exact;
+mod clip;
+mod cost;
+mod events;
+mod layout;
+mod node;
+mod sides;
+#[cfg(test)]
+mod tests;
+mod traverse;
+mod tree;
+
+use super::isa::Isa;
+use super::kernels::{is_degenerate, TriBlock, LANES};
+use super::{Accel, BuildCtx, ObjHit, PacketQuery};
+use crate::error::{Error, Result};
+use crate::geometry::TriangleMesh;
+use crate::math::{Aabb, RayPre};
+use crate::types::BuildKind;
+use node::KdNode;
+
+/// Deepest tree the builders make and the traversal's stack holds.
+pub(crate) const MAX_DEPTH: usize = 64;
+
+/// A kd-tree over a mesh's triangles.
+#[derive(Debug)]
+pub struct KdTree {
+    nodes: Vec<KdNode>,
+    /// Leaves' triangles, copied into blocks; a triangle in several cells is in several.
+    blocks: Vec<TriBlock>,
+    bounds: Aabb,
+    sah: f32,
+    /// Triangle references in leaves (a triangle counts once per leaf holding it).
+    #[cfg_attr(not(test), allow(dead_code))]
+    references: usize,
+    isa: Isa,
+}
+
+impl KdTree {
+    /// Node `i`; traversal follows references the layout wrote, always in range.
+    #[inline(always)]
+    fn node(&self, i: usize) -> KdNode {
+        debug_assert!(i < self.nodes.len());
+        // SAFETY: `layout` writes only in-range child indices, and the fields are private.
+        unsafe { *self.nodes.get_unchecked(i) }
+    }
+
+    /// The blocks of leaf `n`.
+    #[inline(always)]
+    fn leaf_blocks(&self, n: KdNode) -> &[TriBlock] {
+        let first = n.first_block();
+        let count = n.triangles().div_ceil(LANES);
+        debug_assert!(first + count <= self.blocks.len());
+        // SAFETY: as for `node`: a leaf's blocks are in range.
+        unsafe { self.blocks.get_unchecked(first..first + count) }
+    }
+
+    #[cfg(test)]
+    fn node_count(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Triangle references in leaves: a triangle counts once per leaf holding it.
+    #[cfg(test)]
+    fn references(&self) -> usize {
+        self.references
+    }
+
+    #[cfg(test)]
+    fn set_isa(&mut self, isa: Isa) {
+        self.isa = isa;
+    }
+}
+
+impl Accel for KdTree {
+    fn build(mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Self> {
+        if mesh.len() >= events::MAX_TRIANGLES {
+            return Err(Error::out_of_memory(format!(
+                "a kd-tree object holds fewer than {} triangles",
+                events::MAX_TRIANGLES
+            )));
+        }
+        ctx.pool.install(|| {
+            use rayon::prelude::*;
+            // Zero-area triangles are never hit: they stay out of the tree.
+            let tris: Vec<u32> = (0..mesh.len() as u32)
+                .into_par_iter()
+                .filter(|&t| !is_degenerate(&mesh.triangle(t)))
+                .collect();
+            let bounds = tris
+                .par_iter()
+                .map(|&t| mesh.triangle_bounds(t))
+                .reduce(|| Aabb::EMPTY, |a, b| a.union(b));
+            let tree = match ctx.build {
+                BuildKind::Default | BuildKind::KdExactSah => {
+                    build_exact::build(mesh, &tris, bounds)?
+                }
+                other => {
+                    return Err(Error::invalid_argument(format!(
+                        "{} is not a kd-tree builder",
+                        other.c_name()
+                    )))
+                }
+            };
+            layout::lay_out(&tree, bounds, mesh)
+        })
+    }
+
+    /// kd-trees have no refit (the engine offers none): an update is a rebuild.
+    fn updated(
+        &self,
+        mesh: &TriangleMesh,
+        _fitted: Option<&TriangleMesh>,
+        ctx: &BuildCtx,
+    ) -> Result<Box<dyn Accel>> {
+        Ok(Box::new(Self::build(mesh, ctx)?))
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
+    }
+
+    fn bounds(&self) -> Aabb {
+        self.bounds
+    }
+
+    fn intersect(&self, _mesh: &TriangleMesh, ray: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+        traverse::closest(self, ray, tnear, hit)
+    }
+
+    fn occluded(&self, _mesh: &TriangleMesh, ray: &RayPre, tnear: f32, tfar: f32) -> bool {
+        traverse::any(self, ray, tnear, tfar)
+    }
+
+    /// Ray by ray for now (the packet traversal is still to come).
+    fn intersect_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
+        q.stats.fallback_packets += 1;
+        for i in first..q.len {
+            if q.active(i) {
+                let mut h = ObjHit::miss(q.t[i]);
+                if traverse::closest(self, &q.ray(i), q.tnear[i], &mut h) {
+                    q.record(i, h.t, h.u, h.v, h.prim);
+                }
+            }
+        }
+    }
+
+    fn occluded_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
+        q.stats.fallback_packets += 1;
+        for i in first..q.len {
+            if q.active(i) && traverse::any(self, &q.ray(i), q.tnear[i], q.t[i]) {
+                q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
+            }
+        }
+    }
+
+    fn sah_cost(&self) -> f32 {
+        self.sah
+    }
+
+    fn memory_bytes(&self) -> usize {
+        self.nodes.capacity() * std::mem::size_of::<KdNode>()
+            + self.blocks.capacity() * std::mem::size_of::<TriBlock>()
+    }
+}

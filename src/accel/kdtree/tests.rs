@@ -1,0 +1,202 @@
+use super::*;
+use crate::accel::isa::Isa;
+use crate::accel::testing::{brute, pool, random_mesh, Rng};
+use crate::math::Vec3;
+use glam::DVec3;
+
+fn build(mesh: &TriangleMesh, build: BuildKind) -> KdTree {
+    let pool = pool();
+    KdTree::build(mesh, &BuildCtx { pool: &pool, build }).unwrap()
+}
+
+/// Floors and walls of a room, as a grid of axis-aligned quads at integer positions: planar
+/// triangles lying exactly in split planes, and edges shared along them.
+fn room_mesh(n: usize) -> TriangleMesh {
+    let mut v = Vec::new();
+    let mut t = Vec::new();
+    let mut quad = |p: [Vec3; 4]| {
+        let b = v.len() as u32;
+        v.extend(p);
+        t.push([b, b + 1, b + 2]);
+        t.push([b, b + 2, b + 3]);
+    };
+    for i in 0..n {
+        for j in 0..n {
+            let (x, y) = (i as f32, j as f32);
+            for z in [0.0, n as f32 / 2.0] {
+                quad([
+                    Vec3::new(x, y, z),
+                    Vec3::new(x + 1.0, y, z),
+                    Vec3::new(x + 1.0, y + 1.0, z),
+                    Vec3::new(x, y + 1.0, z),
+                ]);
+            }
+            quad([
+                Vec3::new(0.0, x, y),
+                Vec3::new(0.0, x + 1.0, y),
+                Vec3::new(0.0, x + 1.0, y + 1.0),
+                Vec3::new(0.0, x, y + 1.0),
+            ]);
+        }
+    }
+    TriangleMesh::new(v, t.into())
+}
+
+/// Whether a triangle overlaps a closed box: the separating-axis test (Akenine-Möller 2001)
+/// in double precision, independent of the builder's clipping.
+fn overlaps(tri: &[Vec3; 3], lo: DVec3, hi: DVec3) -> bool {
+    let c = (lo + hi) * 0.5;
+    let h = (hi - lo) * 0.5;
+    let v = tri.map(|p| p.as_dvec3() - c);
+    let separated = |a: DVec3| {
+        let p = v.map(|q| q.dot(a));
+        let r = h.dot(a.abs());
+        p.iter().cloned().fold(f64::INFINITY, f64::min) > r
+            || p.iter().cloned().fold(f64::NEG_INFINITY, f64::max) < -r
+    };
+    let e = [v[1] - v[0], v[2] - v[1], v[0] - v[2]];
+    let axes = [DVec3::X, DVec3::Y, DVec3::Z];
+    if axes.iter().any(|&a| separated(a)) || separated(e[0].cross(e[1])) {
+        return false;
+    }
+    !e.iter()
+        .any(|&ei| axes.iter().any(|&a| separated(a.cross(ei))))
+}
+
+/// Every triangle lies in every leaf whose cell it overlaps, and only in leaves whose cell
+/// it nearly overlaps; the tree's references stay in range and its depth bounded.
+fn check_invariants(kd: &KdTree, mesh: &TriangleMesh) {
+    let diag = (kd.bounds.max - kd.bounds.min).as_dvec3().length();
+    let eps = DVec3::splat(1e-6 * diag);
+    let mut leaves = 0;
+    let mut stack = vec![(0usize, kd.bounds, 1usize)];
+    while let Some((i, cell, depth)) = stack.pop() {
+        assert!(depth <= MAX_DEPTH + 1);
+        let n = kd.nodes[i];
+        if !n.is_leaf() {
+            let (k, s) = (n.axis(), n.split());
+            assert!(
+                s >= cell.min[k] && s <= cell.max[k],
+                "split inside its cell"
+            );
+            assert!(n.below() > i && n.below() + 1 < kd.nodes.len());
+            let (mut below, mut above) = (cell, cell);
+            below.max[k] = s;
+            above.min[k] = s;
+            stack.push((n.below(), below, depth + 1));
+            stack.push((n.below() + 1, above, depth + 1));
+            continue;
+        }
+        leaves += 1;
+        let mut held = std::collections::HashSet::new();
+        let mut left = n.triangles();
+        for b in kd.leaf_blocks(n) {
+            for lane in 0..left.min(LANES) {
+                assert!(held.insert(b.prim[lane]), "a triangle twice in one leaf");
+                assert_eq!(b.triangle(lane), mesh.triangle(b.prim[lane]));
+            }
+            left = left.saturating_sub(LANES);
+        }
+        let (lo, hi) = (cell.min.as_dvec3(), cell.max.as_dvec3());
+        for p in 0..mesh.len() as u32 {
+            let tri = mesh.triangle(p);
+            if is_degenerate(&tri) {
+                assert!(!held.contains(&p), "zero-area triangles stay out");
+                continue;
+            }
+            if overlaps(&tri, lo + eps, hi - eps) {
+                assert!(held.contains(&p), "triangle {p} overlaps leaf {i} {cell:?}");
+            }
+            if held.contains(&p) {
+                assert!(
+                    overlaps(&tri, lo - eps, hi + eps),
+                    "triangle {p} in leaf {i} {cell:?} it does not touch"
+                );
+            }
+        }
+    }
+    assert_eq!(kd.nodes.len(), 2 * leaves - 1);
+}
+
+#[test]
+fn every_triangle_is_in_every_cell_it_overlaps() {
+    for (n, seed) in [(1, 1), (2, 2), (9, 3), (300, 4), (3000, 5)] {
+        let mesh = random_mesh(n, seed);
+        let kd = build(&mesh, BuildKind::KdExactSah);
+        check_invariants(&kd, &mesh);
+        assert!(kd.sah_cost() > 0.0);
+        assert!(kd.references() >= n, "every triangle is in some leaf");
+    }
+    let room = room_mesh(12);
+    let kd = build(&room, BuildKind::Default);
+    check_invariants(&kd, &room);
+    assert!(kd.node_count() > 1, "the room is split");
+}
+
+#[test]
+fn an_empty_or_degenerate_mesh_builds_a_tree_rays_miss() {
+    let flat = TriangleMesh::new(
+        vec![Vec3::ZERO, Vec3::X, Vec3::X * 2.0],
+        vec![[0, 1, 2]].into(),
+    );
+    for mesh in [TriangleMesh::new(vec![], vec![].into()), flat] {
+        let kd = build(&mesh, BuildKind::Default);
+        let r = RayPre::new(Vec3::new(0.5, -1.0, 0.0), Vec3::Y);
+        let mut h = ObjHit::miss(f32::INFINITY);
+        assert!(!kd.intersect(&mesh, &r, 0.0, &mut h));
+        assert!(!kd.occluded(&mesh, &r, 0.0, f32::INFINITY));
+        assert_eq!(kd.sah_cost(), 0.0);
+    }
+}
+
+/// Rays from everywhere, some with axis-parallel directions and some lying in the room's
+/// planes, against the brute force: the same closest distance bit for bit (one kernel),
+/// the same occlusion, on every instruction set.
+#[test]
+fn traversal_matches_brute_force_on_every_instruction_set() {
+    let mut rng = Rng(17);
+    for (label, mesh, scale) in [
+        ("random", random_mesh(3000, 42), 14.0),
+        ("room", room_mesh(10), 12.0),
+    ] {
+        let mut kd = build(&mesh, BuildKind::KdExactSah);
+        let rays: Vec<RayPre> = (0..1500)
+            .map(|i| {
+                let mut o = rng.vec() * scale - 1.0;
+                let mut d = rng.vec() - 0.5;
+                match i % 6 {
+                    0 => d.x = 0.0,
+                    1 => (d.y, d.z) = (0.0, 0.0),
+                    // In a floor, along a wall, through grid lines.
+                    2 => (o.z, d.z) = (0.0, 0.0),
+                    3 => (o.x, o.y) = (o.x.round(), o.y.round()),
+                    _ => {}
+                }
+                RayPre::new(o, d)
+            })
+            .collect();
+        let mut hits = 0;
+        for isa in Isa::all_supported() {
+            kd.set_isa(isa);
+            for (i, r) in rays.iter().enumerate() {
+                let mut h = ObjHit::miss(f32::INFINITY);
+                let found = kd.intersect(&mesh, r, 0.0, &mut h);
+                let b = brute(&mesh, r);
+                assert_eq!(found, b.is_some(), "{label} {isa:?} ray {i} {r:?}");
+                if let Some((t, _)) = b {
+                    assert_eq!(h.t.to_bits(), t.to_bits(), "{label} {isa:?} ray {i}");
+                    hits += 1;
+                    assert!(kd.occluded(&mesh, r, 0.0, t * 1.001));
+                    assert!(!kd.occluded(&mesh, r, 0.0, t * 0.999) || brute_before(&mesh, r, t));
+                }
+                assert_eq!(kd.occluded(&mesh, r, 0.0, f32::INFINITY), b.is_some());
+            }
+        }
+        assert!(hits > 300, "{label}: only {hits} hits");
+    }
+}
+
+/// Whether some triangle is hit before `t * 0.999` (a second hit can lie that close).
+fn brute_before(mesh: &TriangleMesh, r: &RayPre, t: f32) -> bool {
+    brute(mesh, r).is_some_and(|(tt, _)| tt < t * 0.999)
+}
