@@ -5,7 +5,7 @@
 
 use super::clip::clipped_bounds;
 use super::cost;
-use super::events::{self, merge, Event, END, PLANAR, START};
+use super::events::{self, distribute, Event, END, PLANAR, START};
 use super::sides::{classify, Side};
 use super::tree::Tree;
 use crate::error::{try_vec, Result};
@@ -103,7 +103,9 @@ impl Builder<'_> {
     ) -> Result<([[Vec<Event>; 3]; 2], [usize; 2])> {
         let mesh = self.mesh;
         classify(mesh.len(), |sides| -> Result<_> {
-            let mut straddling = Vec::new();
+            // Each triangle on one side is classified once: at its end (below), its start
+            // (above), or where it lies (planar).
+            let mut counts = [0usize; 2];
             for e in &ev[s.axis] {
                 let side = match e.kind() {
                     END if e.pos <= s.pos => Side::Below,
@@ -112,35 +114,19 @@ impl Builder<'_> {
                     PLANAR => Side::Above,
                     _ => continue,
                 };
+                counts[(side == Side::Above) as usize] += 1;
                 sides.set(e.tri(), side);
             }
+            let mut straddling = Vec::new();
             for e in &ev[s.axis] {
                 if e.kind() == START && sides.get(e.tri()) == Side::Both {
                     straddling.push(e.tri());
                 }
             }
-            let mut kept: [[Vec<Event>; 3]; 2] = Default::default();
-            for (k, evk) in ev.iter().enumerate() {
-                let [b, a] = &mut kept;
-                b[k] = try_vec(evk.len())?;
-                a[k] = try_vec(evk.len())?;
-                for &e in evk {
-                    match sides.get(e.tri()) {
-                        Side::Below => b[k].push(e),
-                        Side::Above => a[k].push(e),
-                        Side::Both => {}
-                    }
-                }
-            }
-            let mut counts = [0usize; 2];
-            for (c, kept) in counts.iter_mut().zip(&kept) {
-                *c = kept[0].iter().filter(|e| e.kind() != END).count();
-            }
-            drop(ev);
-            let mut out: [[Vec<Event>; 3]; 2] = Default::default();
+            let mut fresh: [[Vec<Event>; 3]; 2] = Default::default();
+            let one_side = counts;
             for (side, cell) in [below_cell, above_cell].into_iter().enumerate() {
-                let mut fresh: [Vec<Event>; 3] = Default::default();
-                for f in &mut fresh {
+                for f in &mut fresh[side] {
                     *f = try_vec(2 * straddling.len())?;
                 }
                 for &t in &straddling {
@@ -154,16 +140,24 @@ impl Builder<'_> {
                     });
                     if let Some(b) = b {
                         counts[side] += 1;
-                        for (k, f) in fresh.iter_mut().enumerate() {
+                        for (k, f) in fresh[side].iter_mut().enumerate() {
                             events::push(f, &b, k, t);
                         }
                     }
                 }
-                for k in 0..3 {
-                    fresh[k].sort_unstable_by_key(|e| e.key());
-                    out[side][k] = merge(&kept[side][k], &fresh[k])?;
+                for f in &mut fresh[side] {
+                    f.sort_unstable_by_key(|e| e.key());
                 }
-                kept[side] = Default::default();
+            }
+            let mut out: [[Vec<Event>; 3]; 2] = Default::default();
+            for k in 0..3 {
+                let [below, above] = distribute(
+                    &ev[k],
+                    |e| sides.get(e.tri()),
+                    one_side.map(|n| 2 * n),
+                    [&fresh[0][k], &fresh[1][k]],
+                )?;
+                (out[0][k], out[1][k]) = (below, above);
             }
             Ok((out, counts))
         })?
@@ -190,12 +184,11 @@ fn best_split(ev: &[Vec<Event>; 3], n: usize, cell: &Aabb) -> Option<Split> {
         let mut i = 0;
         while i < evk.len() {
             let p = evk[i].pos;
-            let mut count = [0usize; 3];
-            for kind in [END, PLANAR, START] {
-                while i < evk.len() && evk[i].pos == p && evk[i].kind() == kind {
-                    count[kind as usize] += 1;
-                    i += 1;
-                }
+            // The events at `p`, ends, planars and starts (their sort order), in one count.
+            let mut count = [0usize; 4];
+            while i < evk.len() && evk[i].pos == p {
+                count[evk[i].kind() as usize] += 1;
+                i += 1;
             }
             let planar = count[PLANAR as usize];
             above -= planar + count[END as usize];
@@ -203,11 +196,15 @@ fn best_split(ev: &[Vec<Event>; 3], n: usize, cell: &Aabb) -> Option<Split> {
                 let pl = rel_area(p as f64 - lo as f64);
                 let pr = rel_area(hi as f64 - p as f64);
                 let with_below = cost::split(pl, pr, below + planar, above);
-                let with_above = cost::split(pl, pr, below, above + planar);
-                let (c, planar_below) = if with_below <= with_above {
+                let (c, planar_below) = if planar == 0 {
                     (with_below, true)
                 } else {
-                    (with_above, false)
+                    let with_above = cost::split(pl, pr, below, above + planar);
+                    if with_below <= with_above {
+                        (with_below, true)
+                    } else {
+                        (with_above, false)
+                    }
                 };
                 if best.as_ref().is_none_or(|b| c < b.cost) {
                     best = Some(Split {

@@ -2,6 +2,7 @@
 //! where each triangle's (clipped) bounds start and end, or lie when they are flat. Kept
 //! sorted by position, then kind (ends first), then triangle.
 
+use super::sides::Side;
 use crate::error::{try_vec, Result};
 use crate::math::Aabb;
 
@@ -63,21 +64,35 @@ pub(super) fn push(out: &mut Vec<Event>, b: &Aabb, k: usize, tri: u32) {
     }
 }
 
-/// Merges two sorted lists into one.
-pub(super) fn merge(a: &[Event], b: &[Event]) -> Result<Vec<Event>> {
-    let mut out = try_vec(a.len() + b.len())?;
-    let (mut i, mut j) = (0, 0);
-    while i < a.len() && j < b.len() {
-        if a[i].key() <= b[j].key() {
-            out.push(a[i]);
-            i += 1;
-        } else {
-            out.push(b[j]);
-            j += 1;
+/// Splits the sorted `a` by side (`side`; `Both` drops an event) and merges each part with
+/// that side's sorted `fresh` events; `most` bounds how many of `a` go to each side.
+pub(super) fn distribute(
+    a: &[Event],
+    side: impl Fn(Event) -> Side,
+    most: [usize; 2],
+    fresh: [&[Event]; 2],
+) -> Result<[Vec<Event>; 2]> {
+    let mut out = [
+        try_vec(most[0].min(a.len()) + fresh[0].len())?,
+        try_vec(most[1].min(a.len()) + fresh[1].len())?,
+    ];
+    let mut next = [0usize; 2];
+    for &e in a {
+        let s = match side(e) {
+            Side::Below => 0,
+            Side::Above => 1,
+            Side::Both => continue,
+        };
+        let (f, j) = (fresh[s], &mut next[s]);
+        while *j < f.len() && f[*j].key() < e.key() {
+            out[s].push(f[*j]);
+            *j += 1;
         }
+        out[s].push(e);
     }
-    out.extend_from_slice(&a[i..]);
-    out.extend_from_slice(&b[j..]);
+    for s in 0..2 {
+        out[s].extend_from_slice(&fresh[s][next[s]..]);
+    }
     Ok(out)
 }
 
@@ -108,7 +123,16 @@ mod tests {
                 (0, START)
             ]
         );
-        let m = merge(&e[..3], &e[3..]).unwrap();
-        assert!(m.windows(2).all(|w| w[0].key() <= w[1].key()));
+        // Odd triangles below, 0 above, the rest dropped; each side merged with one event.
+        let side = |e: Event| match e.tri() {
+            t if t % 2 == 1 => Side::Below,
+            0 => Side::Above,
+            _ => Side::Both,
+        };
+        let fresh = [Event::new(0.5, END, 7), Event::new(9.0, START, 8)];
+        let [below, above] = distribute(&e, side, [3, 1], [&fresh[..1], &fresh[1..]]).unwrap();
+        let tris = |v: &[Event]| v.iter().map(|e| e.tri()).collect::<Vec<_>>();
+        assert_eq!(tris(&below), [1, 3, 7, 5]);
+        assert_eq!(tris(&above), [0, 8]);
     }
 }

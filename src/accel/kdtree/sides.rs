@@ -8,18 +8,22 @@ use crate::error::Result;
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 pub(super) enum Side {
-    Below,
-    Above,
+    Below = 0,
+    Above = 1,
     /// The triangle straddles the plane; it is clipped to both children.
     Both,
 }
 
 /// Entries are valid only under the current stamp: a node's classification starts without
-/// clearing the table (and a panic mid-build leaves nothing stale behind).
+/// clearing the table (and a panic mid-build leaves nothing stale behind). An entry is
+/// `stamp << 2 | side`, four bytes, so the table of a large mesh stays in cache.
 struct Table {
     stamp: u32,
-    entries: Vec<(u32, Side)>,
+    entries: Vec<u32>,
 }
+
+/// Stamps take 30 bits.
+const MAX_STAMP: u32 = (1 << 30) - 1;
 
 thread_local! {
     static TABLE: RefCell<Table> = const { RefCell::new(Table { stamp: 0, entries: Vec::new() }) };
@@ -33,11 +37,11 @@ pub(super) fn classify<R>(triangles: usize, f: impl FnOnce(&mut Sides) -> R) -> 
         if t.entries.len() < triangles {
             let more = triangles - t.entries.len();
             t.entries.try_reserve_exact(more)?;
-            t.entries.resize(triangles, (0, Side::Both));
+            t.entries.resize(triangles, 0);
         }
-        t.stamp = t.stamp.wrapping_add(1);
-        if t.stamp == 0 {
-            t.entries.fill((0, Side::Both));
+        t.stamp += 1;
+        if t.stamp > MAX_STAMP {
+            t.entries.fill(0);
             t.stamp = 1;
         }
         let stamp = t.stamp;
@@ -50,19 +54,21 @@ pub(super) fn classify<R>(triangles: usize, f: impl FnOnce(&mut Sides) -> R) -> 
 
 pub(super) struct Sides<'a> {
     stamp: u32,
-    entries: &'a mut [(u32, Side)],
+    entries: &'a mut [u32],
 }
 
 impl Sides<'_> {
     #[inline(always)]
     pub(super) fn set(&mut self, tri: u32, side: Side) {
-        self.entries[tri as usize] = (self.stamp, side);
+        self.entries[tri as usize] = self.stamp << 2 | side as u32;
     }
 
     #[inline(always)]
     pub(super) fn get(&self, tri: u32) -> Side {
-        match self.entries[tri as usize] {
-            (s, side) if s == self.stamp => side,
+        let e = self.entries[tri as usize];
+        match (e >> 2 == self.stamp, e & 3) {
+            (true, 0) => Side::Below,
+            (true, 1) => Side::Above,
             _ => Side::Both,
         }
     }
