@@ -1,6 +1,6 @@
 //! Builds one mesh's BVH or kd-tree repeatedly and prints build time and SAH cost, for
 //! profiling builders (e.g. under `valgrind --tool=callgrind` with `THREADS=1`).
-//! `cargo run --release --example build_profile -- MESH [binned|sweep|median|morton|kd-exact]
+//! `cargo run --release --example build_profile -- MESH [binned|sweep|median|morton|kd-exact|kd-binned]
 //! [REPS]`
 
 use rtanim::{AccelKind, BuildKind, Motion, Scene};
@@ -15,10 +15,11 @@ fn main() {
         "median" => BuildKind::SpatialMedian,
         "morton" => BuildKind::Morton,
         "kd-exact" => BuildKind::KdExactSah,
+        "kd-binned" => BuildKind::KdBinnedSah,
         _ => BuildKind::BinnedSah,
     };
     let accel = match build {
-        BuildKind::KdExactSah => AccelKind::KdTree,
+        BuildKind::KdExactSah | BuildKind::KdBinnedSah => AccelKind::KdTree,
         _ => AccelKind::Bvh,
     };
     let reps: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);

@@ -695,9 +695,10 @@ pub fn decode(data: &[u8]) -> Program {
             21 => ops.push(Op::NullContext(b.u8())),
             27 => ops.push(Op::SetBuild {
                 object: b.id(),
-                // 0..5 and the kd-tree's builder.
-                build: match b.small_enum(7) {
+                // 0..5 and the kd-tree's builders.
+                build: match b.small_enum(8) {
                     6 => RTA_BUILD_KD_EXACT_SAH,
+                    7 => RTA_BUILD_KD_BINNED_SAH,
                     v => v,
                 },
             }),
@@ -1806,7 +1807,7 @@ impl Exec {
         let kdtree = self.model.objects.get(&id).is_some_and(|o| o.kdtree);
         let supported = build == RTA_BUILD_DEFAULT
             || if kdtree {
-                build == RTA_BUILD_KD_EXACT_SAH
+                build == RTA_BUILD_KD_EXACT_SAH || build == RTA_BUILD_KD_BINNED_SAH
             } else {
                 build <= RTA_BUILD_MORTON
             };
@@ -1872,7 +1873,12 @@ impl Exec {
         let st: RtaObjectStats = b.get(0);
         let o = &self.model.objects[&id];
         let (want_accel, default_build, deformable_update) = if o.kdtree {
-            (RTA_ACCEL_KDTREE, RTA_BUILD_KD_EXACT_SAH, RTA_UPDATE_REBUILD)
+            let build = if o.motion == RTA_MOTION_STATIC {
+                RTA_BUILD_KD_EXACT_SAH
+            } else {
+                RTA_BUILD_KD_BINNED_SAH
+            };
+            (RTA_ACCEL_KDTREE, build, RTA_UPDATE_REBUILD)
         } else {
             (RTA_ACCEL_BVH, RTA_BUILD_BINNED_SAH, RTA_UPDATE_REFIT)
         };

@@ -202,9 +202,16 @@ typedef uint32_t RtaInstanceId;
 #define RTA_BUILD_MORTON 4
 
 /*
- kd-tree: the exact SAH with perfect splits (Wald and Havran 2006), the kd-tree's default.
+ kd-tree: the exact SAH with perfect splits (Wald and Havran 2006), the kd-tree's default
+ for static objects.
  */
 #define RTA_BUILD_KD_EXACT_SAH 16
+
+/*
+ kd-tree: binned SAH with perfect splits (Popov et al. 2006), the kd-tree's default for
+ deformable and dynamic objects, which it rebuilds whenever they change.
+ */
+#define RTA_BUILD_KD_BINNED_SAH 18
 
 #define RTA_UPDATE_DEFAULT 0
 

@@ -46,6 +46,9 @@ pub enum BuildKind {
     /// kd-tree: the exact SAH in O(N log N) with perfect splits (Wald and Havran 2006): the
     /// quality baseline.
     KdExactSah = 16,
+    /// kd-tree: binned SAH with perfect splits (Popov et al. 2006), small nodes swept exactly:
+    /// the fast rebuild, the kd-tree's default for moving objects.
+    KdBinnedSah = 18,
 }
 
 /// How an object's structure follows `update_vertices` (reference section 6.4.1).
@@ -88,6 +91,7 @@ impl BuildKind {
             BuildKind::SpatialMedian => "RTA_BUILD_SPATIAL_MEDIAN",
             BuildKind::Morton => "RTA_BUILD_MORTON",
             BuildKind::KdExactSah => "RTA_BUILD_KD_EXACT_SAH",
+            BuildKind::KdBinnedSah => "RTA_BUILD_KD_BINNED_SAH",
         }
     }
 }

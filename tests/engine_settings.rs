@@ -145,15 +145,17 @@ fn a_kd_tree_object_rebuilds_and_refuses_refits_and_bvh_builders() {
     let kd_static = c.add_mesh(RTA_ACCEL_KDTREE, RTA_MOTION_STATIC, &mesh);
     let kd_deformable = c.add_mesh(RTA_ACCEL_KDTREE, RTA_MOTION_DEFORMABLE, &mesh);
     let kd_dynamic = c.add_mesh(RTA_ACCEL_KDTREE, RTA_MOTION_DYNAMIC, &mesh);
-    for (id, update) in [
-        (kd_static, RTA_UPDATE_DEFAULT),
-        (kd_deformable, RTA_UPDATE_REBUILD),
-        (kd_dynamic, RTA_UPDATE_REBUILD),
+    // Static objects get the exact build; moving ones, rebuilt whenever they change, the
+    // fastest one.
+    for (id, build, update) in [
+        (kd_static, RTA_BUILD_KD_EXACT_SAH, RTA_UPDATE_DEFAULT),
+        (kd_deformable, RTA_BUILD_KD_BINNED_SAH, RTA_UPDATE_REBUILD),
+        (kd_dynamic, RTA_BUILD_KD_BINNED_SAH, RTA_UPDATE_REBUILD),
     ] {
         let s = stats(&c, id);
         assert_eq!(
             (s.accel, s.build, s.update),
-            (RTA_ACCEL_KDTREE, RTA_BUILD_KD_EXACT_SAH, update),
+            (RTA_ACCEL_KDTREE, build, update),
             "object {id}"
         );
     }
@@ -180,8 +182,10 @@ fn a_kd_tree_object_rebuilds_and_refuses_refits_and_bvh_builders() {
         assert_eq!(s, RtaStatus::RTA_ERROR_INVALID_ARGUMENT, "build {build}");
         assert!(last_error(c.0).contains("RTA_BUILD_KD_EXACT_SAH"));
     }
-    c.ok(
-        unsafe { rta_object_set_build(c.0, kd_static, RTA_BUILD_KD_EXACT_SAH) },
-        "kd builder",
-    );
+    for build in [RTA_BUILD_KD_BINNED_SAH, RTA_BUILD_KD_EXACT_SAH] {
+        c.ok(
+            unsafe { rta_object_set_build(c.0, kd_static, build) },
+            "kd builder",
+        );
+    }
 }

@@ -1037,7 +1037,7 @@ impl Harness {
                     .is_some_and(|o| o.kdtree);
                 let supported = *build == RTA_BUILD_DEFAULT
                     || if kdtree {
-                        *build == RTA_BUILD_KD_EXACT_SAH
+                        *build == RTA_BUILD_KD_EXACT_SAH || *build == RTA_BUILD_KD_BINNED_SAH
                     } else {
                         *build <= RTA_BUILD_MORTON
                     };
@@ -1555,7 +1555,7 @@ fn op() -> impl Strategy<Value = Op> {
         8 => (accel(), 0u32..3, soup()).prop_map(|(accel, motion, soup)| Op::Build { accel, motion, soup }),
         4 => (sel(), upd()).prop_map(|(obj, upd)| Op::Update { obj, upd }),
         1 => sel().prop_map(|obj| Op::Delete { obj }),
-        2 => (sel(), prop_oneof![8 => 0u32..5, 2 => Just(RTA_BUILD_KD_EXACT_SAH), 1 => Just(5u32), 1 => Just(u32::MAX)])
+        2 => (sel(), prop_oneof![8 => 0u32..5, 1 => Just(RTA_BUILD_KD_EXACT_SAH), 1 => Just(RTA_BUILD_KD_BINNED_SAH), 1 => Just(5u32), 1 => Just(u32::MAX)])
             .prop_map(|(obj, build)| Op::SetBuild { obj, build }),
         2 => (sel(), prop_oneof![8 => 0u32..5, 1 => Just(5u32), 1 => Just(u32::MAX)])
             .prop_map(|(obj, update)| Op::SetUpdate { obj, update }),

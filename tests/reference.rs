@@ -134,6 +134,34 @@ fn armadillo_and_camel_static_kdtree() {
     static_mesh("camel kd", &load_mesh("camel.off"), RTA_ACCEL_KDTREE);
 }
 
+/// The kd-tree's builders other than the default.
+#[test]
+fn bunny_static_kdtree_binned() {
+    let mesh = load_mesh("bunny.off");
+    let ctx = Ctx::new(2);
+    let obj = ctx.add_mesh_built(
+        RTA_ACCEL_KDTREE,
+        RTA_MOTION_STATIC,
+        RTA_BUILD_KD_BINNED_SAH,
+        &mesh,
+    );
+    assert_eq!(stats(&ctx, obj).build, RTA_BUILD_KD_BINNED_SAH);
+    let inst = ctx.instantiate(obj, &IDENTITY);
+    ctx.end_frame();
+    let tris: Vec<RefTri> = world_triangles(&mesh, &IDENTITY)
+        .into_iter()
+        .enumerate()
+        .map(|(p, t)| (t, p as u32, inst))
+        .collect();
+    let (lo, hi) = bounds(&mesh.vertices);
+    check_all_paths(
+        "bunny kd binned",
+        &ctx,
+        &tris,
+        &rays_for(lo, hi, 1200, 24, 12),
+    );
+}
+
 #[test]
 fn procedural_torus_static_kdtree() {
     static_mesh("torus kd", &torus(120, 60, 2.0, 0.6), RTA_ACCEL_KDTREE);

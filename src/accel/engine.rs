@@ -13,7 +13,10 @@ pub(crate) struct Engine {
     pub(crate) kind: AccelKind,
     /// The builders it supports besides `BuildKind::Default`, which means `default_build`.
     pub(crate) builds: &'static [BuildKind],
+    /// What `BuildKind::Default` means for a static object, and for a moving one (which may
+    /// be rebuilt every frame, so wants the fastest builder).
     pub(crate) default_build: BuildKind,
+    pub(crate) moving_default_build: BuildKind,
     /// The updates it supports besides `UpdateKind::Default` (which follows the motion).
     pub(crate) updates: &'static [UpdateKind],
     /// What `UpdateKind::Default` means for a deformable object.
@@ -30,6 +33,7 @@ const BVH: Engine = Engine {
         BuildKind::Morton,
     ],
     default_build: BuildKind::BinnedSah,
+    moving_default_build: BuildKind::BinnedSah,
     updates: &[
         UpdateKind::Refit,
         UpdateKind::Rebuild,
@@ -43,8 +47,9 @@ const BVH: Engine = Engine {
 /// kd-trees have no refit (reference 5.1): a moving object is rebuilt whenever it changed.
 const KD_TREE: Engine = Engine {
     kind: AccelKind::KdTree,
-    builds: &[BuildKind::KdExactSah],
+    builds: &[BuildKind::KdExactSah, BuildKind::KdBinnedSah],
     default_build: BuildKind::KdExactSah,
+    moving_default_build: BuildKind::KdBinnedSah,
     updates: &[UpdateKind::Rebuild],
     deformable_update: UpdateKind::Rebuild,
     build: |mesh, ctx| Ok(Box::new(KdTree::build(mesh, ctx)?)),
@@ -120,12 +125,12 @@ impl Engine {
         }
     }
 
-    /// The builder `build` stands for on this engine (`Default` resolved).
-    pub(crate) fn build_in_force(&self, build: BuildKind) -> BuildKind {
-        if build == BuildKind::Default {
-            self.default_build
-        } else {
-            build
+    /// The builder `build` stands for on an object of `motion` (`Default` resolved).
+    pub(crate) fn build_in_force(&self, motion: Motion, build: BuildKind) -> BuildKind {
+        match (build, motion) {
+            (BuildKind::Default, Motion::Static) => self.default_build,
+            (BuildKind::Default, _) => self.moving_default_build,
+            (b, _) => b,
         }
     }
 
@@ -174,7 +179,14 @@ mod tests {
             .check_update(Motion::Static, UpdateKind::Rebuild)
             .unwrap_err();
         assert!(e.message.contains("static"), "{}", e.message);
-        assert_eq!(BVH.build_in_force(BuildKind::Default), BuildKind::BinnedSah);
+        assert_eq!(
+            BVH.build_in_force(Motion::Static, BuildKind::Default),
+            BuildKind::BinnedSah
+        );
+        assert_eq!(
+            KD_TREE.build_in_force(Motion::Dynamic, BuildKind::Default),
+            BuildKind::KdBinnedSah
+        );
         assert_eq!(
             BVH.update_in_force(Motion::Deformable, UpdateKind::Default),
             UpdateKind::Refit

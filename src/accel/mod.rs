@@ -26,8 +26,9 @@ use crate::error::Result;
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre};
 
-/// How and where to build: the builder chosen for the object, and the context's thread pool
-/// (never the host's global one).
+/// How and where to build: the builder in force for the object (`BuildKind::Default` already
+/// resolved by the engine registry, except in engines' own tests), and the context's thread
+/// pool (never the host's global one).
 pub struct BuildCtx<'a> {
     pub pool: &'a rayon::ThreadPool,
     pub build: crate::types::BuildKind,

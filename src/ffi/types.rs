@@ -47,8 +47,12 @@ pub const RTA_BUILD_SWEEP_SAH: RtaBuild = 1;
 pub const RTA_BUILD_BINNED_SAH: RtaBuild = 2;
 pub const RTA_BUILD_SPATIAL_MEDIAN: RtaBuild = 3;
 pub const RTA_BUILD_MORTON: RtaBuild = 4;
-/// kd-tree: the exact SAH with perfect splits (Wald and Havran 2006), the kd-tree's default.
+/// kd-tree: the exact SAH with perfect splits (Wald and Havran 2006), the kd-tree's default
+/// for static objects.
 pub const RTA_BUILD_KD_EXACT_SAH: RtaBuild = 16;
+/// kd-tree: binned SAH with perfect splits (Popov et al. 2006), the kd-tree's default for
+/// deformable and dynamic objects, which it rebuilds whenever they change.
+pub const RTA_BUILD_KD_BINNED_SAH: RtaBuild = 18;
 
 /// How an object's structure follows `rta_update_vertices` (`RTA_UPDATE_*`).
 pub type RtaUpdate = u32;
@@ -66,6 +70,7 @@ pub(crate) fn build_from_c(v: RtaBuild) -> Result<BuildKind> {
         RTA_BUILD_SPATIAL_MEDIAN => Ok(BuildKind::SpatialMedian),
         RTA_BUILD_MORTON => Ok(BuildKind::Morton),
         RTA_BUILD_KD_EXACT_SAH => Ok(BuildKind::KdExactSah),
+        RTA_BUILD_KD_BINNED_SAH => Ok(BuildKind::KdBinnedSah),
         _ => Err(Error::invalid_argument(format!(
             "{v} is not an RtaBuild value"
         ))),

@@ -248,7 +248,7 @@ impl Scene {
         let mesh = TriangleMesh::new(std::mem::take(&mut open.vertices), triangles);
         let ctx = BuildCtx {
             pool: &self.pool,
-            build: open.build,
+            build: engine.build_in_force(open.motion, open.build),
         };
         // A build that panics fails like one out of memory: the triangles go back either way.
         let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -328,7 +328,7 @@ impl Scene {
         let a = &o.geom.accel;
         Ok(ObjectStats {
             accel: o.engine.kind,
-            build: o.engine.build_in_force(o.build),
+            build: o.engine.build_in_force(o.motion, o.build),
             update: if o.motion == Motion::Static {
                 UpdateKind::Default
             } else {

@@ -108,7 +108,7 @@ impl ObjectSlot {
         let start = Instant::now();
         let ctx = BuildCtx {
             pool,
-            build: self.build,
+            build: self.engine.build_in_force(self.motion, self.build),
         };
         // Copied, not taken: `pending` must survive a failure. The connectivity is shared.
         let vertices = self.pending.as_ref().unwrap_or(&self.geom.mesh.vertices);
@@ -216,8 +216,8 @@ impl ObjectSlot {
             let done = Arc::new(Mutex::new(None));
             // The job shares this version's mesh rather than copying it (no allocation here,
             // after the frame is published, that could fail).
-            let (slot, geom, engine, build) =
-                (done.clone(), self.geom.clone(), self.engine, self.build);
+            let (slot, geom, engine) = (done.clone(), self.geom.clone(), self.engine);
+            let build = engine.build_in_force(self.motion, self.build);
             let p = pool.clone();
             let armed = fault::take("async_rebuild");
             pool.spawn(move || {

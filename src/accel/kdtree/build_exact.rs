@@ -3,10 +3,11 @@
 //! sorted through every split; each node sweeps its candidates on all three axes and takes
 //! the cheapest split, or stays a leaf when no split beats it.
 
-use super::clip::clipped_bounds;
+use super::clip::part_in;
 use super::cost;
 use super::events::{self, distribute, Event, END, PLANAR, START};
 use super::sides::{classify, Side};
+use super::sweep::{best_split, Split};
 use super::tree::Tree;
 use crate::error::{try_vec, Result};
 use crate::geometry::TriangleMesh;
@@ -40,20 +41,6 @@ pub(super) fn build(mesh: &TriangleMesh, tris: &[u32], cell: Aabb) -> Result<Tre
 struct Builder<'a> {
     mesh: &'a TriangleMesh,
     max_depth: usize,
-}
-
-/// The cheapest split of a node.
-struct Split {
-    axis: usize,
-    pos: f32,
-    /// Triangles lying in the plane go below it (else above).
-    planar_below: bool,
-    cost: f64,
-}
-
-/// Surface area of a box with extents `e`, in double precision (huge boxes overflow f32).
-fn area(e: glam::DVec3) -> f64 {
-    2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
 }
 
 impl Builder<'_> {
@@ -130,15 +117,7 @@ impl Builder<'_> {
                     *f = try_vec(2 * straddling.len())?;
                 }
                 for &t in &straddling {
-                    let tri = mesh.triangle(t);
-                    // Double precision found nothing inside: keep the triangle's bounds in
-                    // the cell if they overlap it, so rounding never drops a touching one.
-                    let b = clipped_bounds(&tri, cell).or_else(|| {
-                        let b = mesh.triangle_bounds(t);
-                        let b = Aabb::new(b.min.max(cell.min), b.max.min(cell.max));
-                        (b.min.cmple(b.max).all()).then_some(b)
-                    });
-                    if let Some(b) = b {
+                    if let Some(b) = part_in(mesh, t, cell) {
                         counts[side] += 1;
                         for (k, f) in fresh[side].iter_mut().enumerate() {
                             events::push(f, &b, k, t);
@@ -162,61 +141,4 @@ impl Builder<'_> {
             Ok((out, counts))
         })?
     }
-}
-
-/// The cheapest split of a node's events, by a sweep over each axis' sorted candidates
-/// with the running counts of triangles below, in and above the plane.
-fn best_split(ev: &[Vec<Event>; 3], n: usize, cell: &Aabb) -> Option<Split> {
-    let ext = (cell.max - cell.min).as_dvec3();
-    let total = area(ext);
-    if !(total > 0.0 && total.is_finite()) {
-        return None;
-    }
-    let mut best: Option<Split> = None;
-    for (k, evk) in ev.iter().enumerate() {
-        let (cap, rim) = {
-            let (a, b) = (ext[(k + 1) % 3], ext[(k + 2) % 3]);
-            (a * b, a + b)
-        };
-        let rel_area = |d: f64| 2.0 * (cap + d * rim) / total;
-        let (lo, hi) = (cell.min[k], cell.max[k]);
-        let (mut below, mut above) = (0usize, n);
-        let mut i = 0;
-        while i < evk.len() {
-            let p = evk[i].pos;
-            // The events at `p`, ends, planars and starts (their sort order), in one count.
-            let mut count = [0usize; 4];
-            while i < evk.len() && evk[i].pos == p {
-                count[evk[i].kind() as usize] += 1;
-                i += 1;
-            }
-            let planar = count[PLANAR as usize];
-            above -= planar + count[END as usize];
-            if p > lo && p < hi {
-                let pl = rel_area(p as f64 - lo as f64);
-                let pr = rel_area(hi as f64 - p as f64);
-                let with_below = cost::split(pl, pr, below + planar, above);
-                let (c, planar_below) = if planar == 0 {
-                    (with_below, true)
-                } else {
-                    let with_above = cost::split(pl, pr, below, above + planar);
-                    if with_below <= with_above {
-                        (with_below, true)
-                    } else {
-                        (with_above, false)
-                    }
-                };
-                if best.as_ref().is_none_or(|b| c < b.cost) {
-                    best = Some(Split {
-                        axis: k,
-                        pos: p,
-                        planar_below,
-                        cost: c,
-                    });
-                }
-            }
-            below += planar + count[START as usize];
-        }
-    }
-    best
 }

@@ -2,6 +2,7 @@
 //! by Sutherland-Hodgman clipping against the cell's six planes. Computed in double precision
 //! and rounded outward, so a triangle is never left out of a cell it touches.
 
+use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, Vec3};
 use glam::DVec3;
 
@@ -24,9 +25,16 @@ pub(super) fn clipped_bounds(tri: &[Vec3; 3], cell: &Aabb) -> Option<Aabb> {
     for (i, v) in tri.iter().enumerate() {
         poly[i] = v.as_dvec3();
     }
+    // Only the planes that cut the triangle's bounds can cut it.
     for k in 0..3 {
-        n = clip(&poly[..n], &mut tmp, k, cell.min[k] as f64, false);
-        n = clip(&tmp[..n], &mut poly, k, cell.max[k] as f64, true);
+        if tb.min[k] < cell.min[k] {
+            n = clip(&poly[..n], &mut tmp, k, cell.min[k] as f64, false);
+            poly[..n].copy_from_slice(&tmp[..n]);
+        }
+        if tb.max[k] > cell.max[k] {
+            n = clip(&poly[..n], &mut tmp, k, cell.max[k] as f64, true);
+            poly[..n].copy_from_slice(&tmp[..n]);
+        }
         if n == 0 {
             return None;
         }
@@ -37,6 +45,17 @@ pub(super) fn clipped_bounds(tri: &[Vec3; 3], cell: &Aabb) -> Option<Aabb> {
     let lo = Vec3::new(down(lo.x), down(lo.y), down(lo.z)).max(cell.min);
     let hi = Vec3::new(up(hi.x), up(hi.y), up(hi.z)).min(cell.max);
     Some(Aabb::new(lo.max(tb.min), hi.min(tb.max)))
+}
+
+/// Bounds of the part of `mesh`'s triangle `t` inside `cell` (`clipped_bounds`); when double
+/// precision finds nothing inside, the triangle's bounds within the cell if they overlap it,
+/// so that rounding never drops a triangle that touches the cell.
+pub(super) fn part_in(mesh: &TriangleMesh, t: u32, cell: &Aabb) -> Option<Aabb> {
+    clipped_bounds(&mesh.triangle(t), cell).or_else(|| {
+        let b = mesh.triangle_bounds(t);
+        let b = Aabb::new(b.min.max(cell.min), b.max.min(cell.max));
+        b.min.cmple(b.max).all().then_some(b)
+    })
 }
 
 /// Clips the polygon `p` by the plane `x[k] = at`, keeping the side below it (`below`) or

@@ -2,6 +2,7 @@
 //! triangle blocks, with triangles clipped to their cells when built ("perfect splits"), and
 //! traversed front to back. kd-trees have no refit: a moving object is rebuilt.
 
+mod build_binned;
 mod build_exact;
 mod clip;
 mod cost;
@@ -9,6 +10,7 @@ mod events;
 mod layout;
 mod node;
 mod sides;
+mod sweep;
 #[cfg(test)]
 mod tests;
 mod traverse;
@@ -99,6 +101,7 @@ impl Accel for KdTree {
                 BuildKind::Default | BuildKind::KdExactSah => {
                     build_exact::build(mesh, &tris, bounds)?
                 }
+                BuildKind::KdBinnedSah => build_binned::build(mesh, &tris, bounds)?,
                 other => {
                     return Err(Error::invalid_argument(format!(
                         "{} is not a kd-tree builder",

@@ -4,6 +4,9 @@ use crate::accel::testing::{brute, pool, random_mesh, Rng};
 use crate::math::Vec3;
 use glam::DVec3;
 
+/// Every builder of the engine.
+const BUILDERS: [BuildKind; 2] = [BuildKind::KdExactSah, BuildKind::KdBinnedSah];
+
 fn build(mesh: &TriangleMesh, build: BuildKind) -> KdTree {
     let pool = pool();
     KdTree::build(mesh, &BuildCtx { pool: &pool, build }).unwrap()
@@ -120,17 +123,31 @@ fn check_invariants(kd: &KdTree, mesh: &TriangleMesh) {
 
 #[test]
 fn every_triangle_is_in_every_cell_it_overlaps() {
-    for (n, seed) in [(1, 1), (2, 2), (9, 3), (300, 4), (3000, 5)] {
-        let mesh = random_mesh(n, seed);
-        let kd = build(&mesh, BuildKind::KdExactSah);
-        check_invariants(&kd, &mesh);
-        assert!(kd.sah_cost() > 0.0);
-        assert!(kd.references() >= n, "every triangle is in some leaf");
+    for b in BUILDERS {
+        // Sizes straddle the exact evaluation of small nodes and the parallel paths.
+        for (n, seed) in [(1, 1), (2, 2), (9, 3), (300, 4), (3000, 5)] {
+            let mesh = random_mesh(n, seed);
+            let kd = build(&mesh, b);
+            check_invariants(&kd, &mesh);
+            assert!(kd.sah_cost() > 0.0);
+            assert!(kd.references() >= n, "every triangle is in some leaf");
+        }
+        let room = room_mesh(12);
+        let kd = build(&room, b);
+        check_invariants(&kd, &room);
+        assert!(kd.node_count() > 1, "the room is split");
     }
-    let room = room_mesh(12);
-    let kd = build(&room, BuildKind::Default);
-    check_invariants(&kd, &room);
-    assert!(kd.node_count() > 1, "the room is split");
+}
+
+/// The binned build approximates the exact one: its SAH cost is close, never far above.
+#[test]
+fn the_binned_build_costs_little_more_than_the_exact_one() {
+    for (n, seed) in [(3000, 8), (20000, 9)] {
+        let mesh = random_mesh(n, seed);
+        let exact = build(&mesh, BuildKind::KdExactSah).sah_cost();
+        let binned = build(&mesh, BuildKind::KdBinnedSah).sah_cost();
+        assert!(binned < exact * 1.15, "{n}: binned {binned} exact {exact}");
+    }
 }
 
 #[test]
@@ -159,40 +176,48 @@ fn traversal_matches_brute_force_on_every_instruction_set() {
         ("random", random_mesh(3000, 42), 14.0),
         ("room", room_mesh(10), 12.0),
     ] {
-        let mut kd = build(&mesh, BuildKind::KdExactSah);
-        let rays: Vec<RayPre> = (0..1500)
-            .map(|i| {
-                let mut o = rng.vec() * scale - 1.0;
-                let mut d = rng.vec() - 0.5;
-                match i % 6 {
-                    0 => d.x = 0.0,
-                    1 => (d.y, d.z) = (0.0, 0.0),
-                    // In a floor, along a wall, through grid lines.
-                    2 => (o.z, d.z) = (0.0, 0.0),
-                    3 => (o.x, o.y) = (o.x.round(), o.y.round()),
-                    _ => {}
+        for builder in BUILDERS {
+            let mut kd = build(&mesh, builder);
+            let rays: Vec<RayPre> = (0..1500)
+                .map(|i| {
+                    let mut o = rng.vec() * scale - 1.0;
+                    let mut d = rng.vec() - 0.5;
+                    match i % 6 {
+                        0 => d.x = 0.0,
+                        1 => (d.y, d.z) = (0.0, 0.0),
+                        // In a floor, along a wall, through grid lines.
+                        2 => (o.z, d.z) = (0.0, 0.0),
+                        3 => (o.x, o.y) = (o.x.round(), o.y.round()),
+                        _ => {}
+                    }
+                    RayPre::new(o, d)
+                })
+                .collect();
+            let mut hits = 0;
+            for isa in Isa::all_supported() {
+                kd.set_isa(isa);
+                for (i, r) in rays.iter().enumerate() {
+                    let mut h = ObjHit::miss(f32::INFINITY);
+                    let found = kd.intersect(&mesh, r, 0.0, &mut h);
+                    let b = brute(&mesh, r);
+                    assert_eq!(
+                        found,
+                        b.is_some(),
+                        "{label} {builder:?} {isa:?} ray {i} {r:?}"
+                    );
+                    if let Some((t, _)) = b {
+                        assert_eq!(h.t.to_bits(), t.to_bits(), "{label} {isa:?} ray {i}");
+                        hits += 1;
+                        assert!(kd.occluded(&mesh, r, 0.0, t * 1.001));
+                        assert!(
+                            !kd.occluded(&mesh, r, 0.0, t * 0.999) || brute_before(&mesh, r, t)
+                        );
+                    }
+                    assert_eq!(kd.occluded(&mesh, r, 0.0, f32::INFINITY), b.is_some());
                 }
-                RayPre::new(o, d)
-            })
-            .collect();
-        let mut hits = 0;
-        for isa in Isa::all_supported() {
-            kd.set_isa(isa);
-            for (i, r) in rays.iter().enumerate() {
-                let mut h = ObjHit::miss(f32::INFINITY);
-                let found = kd.intersect(&mesh, r, 0.0, &mut h);
-                let b = brute(&mesh, r);
-                assert_eq!(found, b.is_some(), "{label} {isa:?} ray {i} {r:?}");
-                if let Some((t, _)) = b {
-                    assert_eq!(h.t.to_bits(), t.to_bits(), "{label} {isa:?} ray {i}");
-                    hits += 1;
-                    assert!(kd.occluded(&mesh, r, 0.0, t * 1.001));
-                    assert!(!kd.occluded(&mesh, r, 0.0, t * 0.999) || brute_before(&mesh, r, t));
-                }
-                assert_eq!(kd.occluded(&mesh, r, 0.0, f32::INFINITY), b.is_some());
             }
+            assert!(hits > 300, "{label}: only {hits} hits");
         }
-        assert!(hits > 300, "{label}: only {hits} hits");
     }
 }
 

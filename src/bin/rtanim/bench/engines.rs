@@ -15,7 +15,7 @@ pub struct EngineSpec {
     pub updates: Option<&'static [UpdateKind]>,
 }
 
-use BuildKind::{BinnedSah, KdExactSah, Morton, SpatialMedian, SweepSah};
+use BuildKind::{BinnedSah, KdBinnedSah, KdExactSah, Morton, SpatialMedian, SweepSah};
 
 pub const ENGINES: &[EngineSpec] = &[
     EngineSpec {
@@ -27,7 +27,7 @@ pub const ENGINES: &[EngineSpec] = &[
     EngineSpec {
         name: "kdtree",
         kind: AccelKind::KdTree,
-        builds: &[KdExactSah],
+        builds: &[KdExactSah, KdBinnedSah],
         updates: None,
     },
     EngineSpec {

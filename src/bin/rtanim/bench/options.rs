@@ -69,6 +69,7 @@ pub fn build_name(b: BuildKind) -> &'static str {
         BuildKind::SpatialMedian => "median",
         BuildKind::Morton => "morton",
         BuildKind::KdExactSah => "kd-exact",
+        BuildKind::KdBinnedSah => "kd-binned",
     }
 }
 
@@ -90,6 +91,7 @@ fn parse_build(s: &str) -> Result<BuildKind, String> {
         BuildKind::SpatialMedian,
         BuildKind::Morton,
         BuildKind::KdExactSah,
+        BuildKind::KdBinnedSah,
     ]
     .into_iter()
     .find(|&b| build_name(b) == s)
