@@ -9,6 +9,8 @@ mod cost;
 mod events;
 mod layout;
 mod node;
+#[cfg(target_arch = "x86_64")]
+mod packet;
 mod sides;
 mod sweep;
 #[cfg(test)]
@@ -139,8 +141,14 @@ impl Accel for KdTree {
         traverse::any(self, ray, tnear, tfar)
     }
 
-    /// Ray by ray for now (the packet traversal is still to come).
+    /// Groups of eight rays with AVX2 (`packet`), else ray by ray.
     fn intersect_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Isa::Avx2` is only chosen when the CPU supports AVX2.
+        if self.isa == Isa::Avx2 {
+            unsafe { packet::closest(self, q, first) };
+            return;
+        }
         q.stats.fallback_packets += 1;
         for i in first..q.len {
             if q.active(i) {
@@ -153,6 +161,12 @@ impl Accel for KdTree {
     }
 
     fn occluded_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        if self.isa == Isa::Avx2 {
+            unsafe { packet::any(self, q, first) };
+            return;
+        }
         q.stats.fallback_packets += 1;
         for i in first..q.len {
             if q.active(i) && traverse::any(self, &q.ray(i), q.tnear[i], q.t[i]) {

@@ -5,9 +5,9 @@ use crate::math::Vec3;
 use glam::DVec3;
 
 /// Every builder of the engine.
-const BUILDERS: [BuildKind; 2] = [BuildKind::KdExactSah, BuildKind::KdBinnedSah];
+pub(super) const BUILDERS: [BuildKind; 2] = [BuildKind::KdExactSah, BuildKind::KdBinnedSah];
 
-fn build(mesh: &TriangleMesh, build: BuildKind) -> KdTree {
+pub(super) fn build(mesh: &TriangleMesh, build: BuildKind) -> KdTree {
     let pool = pool();
     KdTree::build(mesh, &BuildCtx { pool: &pool, build }).unwrap()
 }

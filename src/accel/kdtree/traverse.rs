@@ -161,7 +161,7 @@ impl KdRay {
 
 /// Relative margin of a split distance: above the error of its three roundings (`WIDEN`)
 /// and of the addition that applies it.
-const SPLIT_MARGIN: f32 = 1.0 / 1_048_576.0;
+pub(super) const SPLIT_MARGIN: f32 = 1.0 / 1_048_576.0;
 
 /// The ray's interval in the box `b` within `(tnear, tfar)`, widened at both ends.
 #[inline(always)]
