@@ -92,7 +92,9 @@ impl Layout<'_> {
                 let children = self.nodes.len();
                 self.nodes.push(KdNode::leaf(0, 0));
                 self.nodes.push(KdNode::leaf(0, 0));
-                self.nodes[at] = KdNode::inner(*axis, *split, children);
+                let empty = |t: &Tree| matches!(t, Tree::Leaf(v) if v.is_empty()) as u32;
+                let flags = empty(below) | empty(above) << 1;
+                self.nodes[at] = KdNode::inner(*axis, *split, children, flags);
                 self.sah += SAH.inner(rel) as f64;
                 let (mut below_cell, mut above_cell) = (cell, cell);
                 below_cell.max[*axis] = *split;

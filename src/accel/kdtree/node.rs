@@ -4,9 +4,11 @@
 /// An inner node (a split plane on one axis) or a leaf (a run of triangle blocks).
 ///
 /// `bits & 3` is the axis of an inner node, or 3 for a leaf. An inner node's children are a
-/// pair from `bits >> 2` on, the one below the plane first, so the nearer of the two is
-/// found by adding the direction's sign bit. A leaf's triangles are the blocks from
-/// `bits >> 2` on, and its `data` is their count.
+/// pair from `bits >> 4` on, the one below the plane first, so the nearer of the two is
+/// found by adding the direction's sign bit; bits 2 and 3 say which child is an empty leaf,
+/// so that traversal skips empty cells without visiting them (most cells a ray crosses are
+/// empty). A leaf's triangles are the blocks from `bits >> 2` on, and its `data` is their
+/// count.
 #[derive(Clone, Copy, Debug)]
 #[repr(C)]
 pub(crate) struct KdNode {
@@ -17,16 +19,31 @@ pub(crate) struct KdNode {
 
 const LEAF: u32 = 3;
 
-/// Largest index a node can reference (nodes or blocks): 30 bits.
-pub(crate) const MAX_INDEX: usize = (1 << 30) - 1;
+impl KdNode {
+    /// A leaf without triangles.
+    pub(crate) const EMPTY: KdNode = KdNode {
+        data: 0,
+        bits: LEAF,
+    };
+}
+
+/// Largest index a node can reference (nodes or blocks): 28 bits.
+pub(crate) const MAX_INDEX: usize = (1 << 28) - 1;
 
 impl KdNode {
-    pub(crate) fn inner(axis: usize, split: f32, children: usize) -> Self {
-        debug_assert!(axis < 3 && children < MAX_INDEX);
+    /// `empty`: bit 0 (1) when the child below (above) is an empty leaf.
+    pub(crate) fn inner(axis: usize, split: f32, children: usize, empty: u32) -> Self {
+        debug_assert!(axis < 3 && children < MAX_INDEX && empty < 3);
         Self {
             data: split.to_bits(),
-            bits: (children as u32) << 2 | axis as u32,
+            bits: (children as u32) << 4 | empty << 2 | axis as u32,
         }
+    }
+
+    /// Bit 0 (1): the child below (above) the plane is an empty leaf.
+    #[inline(always)]
+    pub(crate) fn empty_children(self) -> u32 {
+        (self.bits >> 2) & 3
     }
 
     pub(crate) fn leaf(first_block: usize, triangles: usize) -> Self {
@@ -56,7 +73,7 @@ impl KdNode {
     /// The child below the plane (inner node); the one above follows it.
     #[inline(always)]
     pub(crate) fn below(self) -> usize {
-        (self.bits >> 2) as usize
+        (self.bits >> 4) as usize
     }
 
     /// A leaf's first block.

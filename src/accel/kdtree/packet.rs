@@ -9,6 +9,7 @@
 use std::arch::x86_64::*;
 use std::mem::MaybeUninit;
 
+use super::node::KdNode;
 use super::traverse::{self, SPLIT_MARGIN};
 use super::{KdTree, MAX_DEPTH};
 use crate::accel::hit::ObjHit;
@@ -181,14 +182,23 @@ unsafe fn group<const ANY: bool>(
             };
             let ts = _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(n.split()), o), i);
             let (lo, hi) = widened(ts, margin);
-            // NaN distances (overflow) need both children, as in the single-ray descent.
-            let needs_near =
-                active & !(_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(tmin, hi)) as u32);
-            let needs_far =
-                active & !(_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(lo, tmax)) as u32);
+            // NaN distances (overflow) need both children, as in the single-ray descent;
+            // empty children are never needed.
             let side = ((signs >> a) & 1) as usize;
             let (near, far) = (n.below() + side, n.below() + 1 - side);
+            let empty = n.empty_children();
+            let full = |child: usize| 0u32.wrapping_sub(((empty >> child) & 1) ^ 1);
+            let needs_near = active
+                & full(side)
+                & !(_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(tmin, hi)) as u32);
+            let needs_far = active
+                & full(side ^ 1)
+                & !(_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(lo, tmax)) as u32);
             if needs_near == 0 {
+                if needs_far == 0 {
+                    n = KdNode::EMPTY;
+                    break;
+                }
                 node = far;
                 tmin = _mm256_max_ps(lo, tmin);
                 active = needs_far;

@@ -161,6 +161,9 @@ impl KdRay {
 
 /// Relative margin of a split distance: above the error of its three roundings (`WIDEN`)
 /// and of the addition that applies it.
+/// What `descend` returns when the ray's way down ends in empty cells.
+const EMPTY_LEAF: KdNode = KdNode::EMPTY;
+
 pub(super) const SPLIT_MARGIN: f32 = 1.0 / 1_048_576.0;
 
 /// The ray's interval in the box `b` within `(tnear, tfar)`, widened at both ends.
@@ -183,9 +186,10 @@ fn enter(b: &Aabb, r: &RayPre, tnear: f32, tfar: f32) -> Option<(f32, f32)> {
     (t0 <= t1).then_some((t0, t1))
 }
 
-/// Descends from `node` with the interval `[tmin, tmax]` to the nearest leaf the ray
-/// reaches, pushing the far cells it passes; returns the leaf. `PAR`: some axis of the ray
-/// is parallel (decided by the origin's side instead of a distance).
+/// Descends from `node` with the interval `[tmin, tmax]` to the nearest non-empty leaf the
+/// ray reaches, pushing the far cells it passes; returns the leaf, or an empty one when the
+/// ray's way down ends in empty cells. `PAR`: some axis of the ray is parallel (decided by
+/// the origin's side instead of a distance).
 #[inline(always)]
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(a > b)` is true for NaN, on purpose
 fn descend<const PAR: bool>(
@@ -221,11 +225,14 @@ fn descend<const PAR: bool>(
         let ts = (split - r.org[k]) * r.inv[k];
         let side = (r.negative >> k) as usize & 1;
         let (near, far) = (below + side, above - side);
+        let empty = n.empty_children();
+        let (near_empty, far_empty) = ((empty >> side) & 1 != 0, (empty >> (side ^ 1)) & 1 != 0);
         // An overflowed distance (NaN margins) visits both children with the interval as is.
         let e = ts.abs() * SPLIT_MARGIN;
         let (lo, hi) = (ts - e, ts + e);
-        if !(*tmin > hi) {
-            if !(lo > *tmax) {
+        let needs_far = !(lo > *tmax);
+        if !(*tmin > hi) && !near_empty {
+            if needs_far && !far_empty {
                 stack.push(far, if lo > *tmin { lo } else { *tmin }, *tmax);
             }
             node = near;
@@ -233,6 +240,11 @@ fn descend<const PAR: bool>(
                 *tmax = hi;
             }
         } else {
+            // Only the far child, or the near one is empty: on to the far one, if the ray
+            // reaches it and it holds anything.
+            if !needs_far || far_empty {
+                return EMPTY_LEAF;
+            }
             node = far;
             if lo > *tmin {
                 *tmin = lo;
