@@ -402,6 +402,34 @@ RtaStatus rta_object_set_rebuild_threshold(RtaContext *ctx, RtaObjectId object, 
 RtaStatus rta_object_stats(const RtaContext *ctx, RtaObjectId object, RtaObjectStats *out);
 
 /*
+ Builds an object lazily (`lazy` = 1) or at once (0, the default). A lazy kd-tree builds the
+ top of its tree when the object is built and the subtree of each of its cells (a few
+ hundred to a few thousand triangles) the first time a ray reaches that cell, on the
+ tracing thread; other rays reaching the cell meanwhile wait for that build only, and
+ results are those of an eager build. Engines that always build at once (the BVH) refuse
+ 1 with `RTA_ERROR_INVALID_ARGUMENT`. For an open object it applies at `rta_end_object`;
+ for a built one at the next `rta_end_frame`, which rebuilds it.
+
+ # Safety
+ `ctx` is a live context.
+ */
+RtaStatus rta_object_set_lazy_build(RtaContext *ctx, RtaObjectId object, uint32_t lazy);
+
+/*
+ How much of a built object's structure has been built so far: nodes, and triangle
+ references (a triangle counts once per leaf holding it). For a lazy build they grow as
+ rays reach new cells; otherwise they are fixed when the object is built. Both outputs
+ must be writable. `RtaObjectStats` cannot hold these without changing its size.
+
+ # Safety
+ `ctx` is a live context; `nodes` and `triangle_refs` are writable.
+ */
+RtaStatus rta_object_built_so_far(const RtaContext *ctx,
+                                  RtaObjectId object,
+                                  uint64_t *nodes,
+                                  uint64_t *triangle_refs);
+
+/*
  How many of a built object's asynchronous rebuilds failed in the background (out of memory,
  or an internal error) since it was built, counted by the commits that found them (each also
  returned `RTA_OK` with a description in `rta_last_error`). The object kept refitting its

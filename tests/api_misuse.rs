@@ -822,6 +822,8 @@ fn null_context_every_entry_point() {
     let stats_out = &mut stats as *mut RtaObjectStats;
     let mut count = JUNK_COUNT;
     let count_out = &mut count as *mut u64;
+    let mut built = [JUNK_COUNT; 2];
+    let (nodes_out, refs_out) = (&mut built[0] as *mut u64, &mut built[1] as *mut u64);
     let (h, o, po, oid) = (
         hits.as_mut_ptr(),
         occ.as_mut_ptr(),
@@ -917,14 +919,26 @@ fn null_context_every_entry_point() {
                 "rta_object_background_failures",
                 Box::new(move || rta_object_background_failures(n, 0, count_out)),
             ),
+            (
+                "rta_object_set_lazy_build",
+                Box::new(|| rta_object_set_lazy_build(n, fx.obj_b, 0)),
+            ),
+            (
+                "rta_object_built_so_far",
+                Box::new(move || rta_object_built_so_far(n, 0, nodes_out, refs_out)),
+            ),
         ]
     };
-    assert_eq!(calls.len(), 26, "every entry point that takes a context");
+    assert_eq!(calls.len(), 28, "every entry point that takes a context");
     for (name, call) in &calls {
         expect_fail_null(&format!("{name}(NULL, ...)"), call);
     }
     drop(calls);
     assert!(hits.iter().all(is_junk), "hits written with a NULL context");
+    assert_eq!(
+        built, [JUNK_COUNT; 2],
+        "built counts written with a NULL context"
+    );
     assert!(
         occ.iter().all(|&b| b == JUNK_BYTE),
         "occlusion written with a NULL context"
@@ -1908,6 +1922,21 @@ fn expect_unknown_object(fx: &Fixture, id: RtaObjectId, what: &str) {
         || unsafe { rta_object_background_failures(c, id, &mut count) },
     );
     assert_eq!(count, JUNK_COUNT, "count written by a failed call");
+    expect_unknown(
+        c,
+        id,
+        &format!("rta_object_set_lazy_build({what} {id}, 0)"),
+        || unsafe { rta_object_set_lazy_build(c, id, 0) },
+    );
+    let mut built = [JUNK_COUNT; 2];
+    let [nodes, refs] = &mut built;
+    expect_unknown(
+        c,
+        id,
+        &format!("rta_object_built_so_far({what} {id})"),
+        || unsafe { rta_object_built_so_far(c, id, nodes, refs) },
+    );
+    assert_eq!(built, [JUNK_COUNT; 2], "counts written by a failed call");
 }
 
 fn junk_stats() -> RtaObjectStats {
@@ -4169,6 +4198,15 @@ fn object_settings_of_the_open_object() {
             || unsafe { rta_object_background_failures(c, id, &mut count) },
         );
         assert_eq!(count, JUNK_COUNT, "count written by a failed call");
+        let mut built = [JUNK_COUNT; 2];
+        let [nodes, refs] = &mut built;
+        expect_fail(
+            c,
+            RTA_ERROR_INVALID_OPERATION,
+            "rta_object_built_so_far(open object)",
+            || unsafe { rta_object_built_so_far(c, id, nodes, refs) },
+        );
+        assert_eq!(built, [JUNK_COUNT; 2], "counts written by a failed call");
     });
 }
 
@@ -4221,6 +4259,41 @@ fn null_out_stats() {
                 "rta_object_background_failures(obj, NULL)",
                 || unsafe { rta_object_background_failures(fx.ctx, obj, null_mut()) },
             );
+            let mut n = JUNK_COUNT;
+            expect_fail_null_ptr(
+                fx.ctx,
+                RTA_ERROR_INVALID_ARGUMENT,
+                "rta_object_built_so_far(obj, &nodes, NULL)",
+                || unsafe { rta_object_built_so_far(fx.ctx, obj, &mut n, null_mut()) },
+            );
+            expect_fail_null_ptr(
+                fx.ctx,
+                RTA_ERROR_INVALID_ARGUMENT,
+                "rta_object_built_so_far(obj, NULL, &refs)",
+                || unsafe { rta_object_built_so_far(fx.ctx, obj, null_mut(), &mut n) },
+            );
+            assert_eq!(n, JUNK_COUNT, "a count written by a failed call");
+        }
+    });
+}
+
+/// Lazy builds are for engines that have them (the kd-tree), and take 0 or 1.
+#[test]
+fn lazy_build_of_an_engine_without_it_or_not_a_flag() {
+    check_no_effect(false, |fx| {
+        for obj in [fx.obj_a, fx.obj_b] {
+            let s = unsafe { rta_object_set_lazy_build(fx.ctx, obj, 1) };
+            assert_eq!(s, RTA_ERROR_INVALID_ARGUMENT);
+            let msg = last_error(fx.ctx);
+            assert!(msg.contains("RTA_ACCEL_KDTREE"), "{msg}");
+            for v in [2, 255, u32::MAX] {
+                expect_fail(
+                    fx.ctx,
+                    RTA_ERROR_INVALID_ARGUMENT,
+                    &format!("rta_object_set_lazy_build(obj, {v})"),
+                    || unsafe { rta_object_set_lazy_build(fx.ctx, obj, v) },
+                );
+            }
         }
     });
 }

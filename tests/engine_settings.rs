@@ -189,3 +189,63 @@ fn a_kd_tree_object_rebuilds_and_refuses_refits_and_bvh_builders() {
         );
     }
 }
+
+fn built_so_far(c: &Ctx, id: RtaObjectId) -> (u64, u64) {
+    let (mut nodes, mut refs) = (0u64, 0u64);
+    c.ok(
+        unsafe { rta_object_built_so_far(c.0, id, &mut nodes, &mut refs) },
+        "built_so_far",
+    );
+    (nodes, refs)
+}
+
+/// A lazy kd-tree object builds what rays reach, which `rta_object_built_so_far` shows
+/// growing; an eager one is built whole; the BVH refuses lazy builds by name.
+#[test]
+fn lazy_builds_grow_as_rays_reach_them() {
+    let c = Ctx::new(2);
+    let mesh = common::torus(200, 100, 2.0, 0.6);
+    let eager = c.add_mesh(RTA_ACCEL_KDTREE, RTA_MOTION_STATIC, &mesh);
+    let id = c.add_mesh_with(
+        RTA_ACCEL_KDTREE,
+        RTA_MOTION_STATIC,
+        RTA_BUILD_DEFAULT,
+        true,
+        &mesh,
+    );
+    let (_, eager_refs) = built_so_far(&c, eager);
+    assert!(eager_refs >= mesh.triangles.len() as u64);
+    let (_, refs0) = built_so_far(&c, id);
+    assert_eq!(
+        refs0, 0,
+        "nothing below the lazy top is built before a ray comes"
+    );
+    c.instantiate(id, &common::IDENTITY);
+    c.end_frame();
+    // One ray through the torus's tube builds the cells it crosses, not all of them.
+    let ray = common::ray([2.0, -5.0, 0.0], [0.0, 1.0, 0.0], 0.0, f32::INFINITY);
+    let hit = c.trace(&[ray]);
+    assert!(hit[0].t.is_finite());
+    let (nodes1, refs1) = built_so_far(&c, id);
+    assert!(
+        refs1 > 0 && refs1 < eager_refs / 2,
+        "{refs1} of {eager_refs}"
+    );
+    assert!(nodes1 > 0);
+    // A BVH object cannot be lazy; 0 is accepted by every engine.
+    let bvh = c.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_STATIC, &quad());
+    let s = unsafe { rta_object_set_lazy_build(c.0, bvh, 1) };
+    assert_eq!(s, RtaStatus::RTA_ERROR_INVALID_ARGUMENT);
+    assert!(last_error(c.0).contains("RTA_ACCEL_BVH objects are always built eagerly"));
+    c.ok(
+        unsafe { rta_object_set_lazy_build(c.0, bvh, 0) },
+        "eager bvh",
+    );
+    // Turning laziness off rebuilds the object whole at the next frame.
+    c.ok(
+        unsafe { rta_object_set_lazy_build(c.0, id, 0) },
+        "eager again",
+    );
+    c.end_frame();
+    assert!(built_so_far(&c, id).1 >= mesh.triangles.len() as u64);
+}

@@ -162,6 +162,29 @@ fn bunny_static_kdtree_binned() {
     );
 }
 
+/// Lazy kd-trees (cells built by the first ray to reach them, here often a packet's) trace
+/// as eager ones do, for both builders.
+#[test]
+fn bunny_static_kdtree_lazy() {
+    let mesh = load_mesh("bunny.off");
+    for (build, label) in [
+        (RTA_BUILD_KD_EXACT_SAH, "bunny kd lazy exact"),
+        (RTA_BUILD_KD_BINNED_SAH, "bunny kd lazy binned"),
+    ] {
+        let ctx = Ctx::new(2);
+        let obj = ctx.add_mesh_with(RTA_ACCEL_KDTREE, RTA_MOTION_STATIC, build, true, &mesh);
+        let inst = ctx.instantiate(obj, &IDENTITY);
+        ctx.end_frame();
+        let tris: Vec<RefTri> = world_triangles(&mesh, &IDENTITY)
+            .into_iter()
+            .enumerate()
+            .map(|(p, t)| (t, p as u32, inst))
+            .collect();
+        let (lo, hi) = bounds(&mesh.vertices);
+        check_all_paths(label, &ctx, &tris, &rays_for(lo, hi, 1200, 24, 13));
+    }
+}
+
 #[test]
 fn procedural_torus_static_kdtree() {
     static_mesh("torus kd", &torus(120, 60, 2.0, 0.6), RTA_ACCEL_KDTREE);

@@ -21,6 +21,8 @@ pub(crate) struct Engine {
     pub(crate) updates: &'static [UpdateKind],
     /// What `UpdateKind::Default` means for a deformable object.
     pub(crate) deformable_update: UpdateKind,
+    /// Whether it can build lazily (`BuildCtx::lazy`).
+    pub(crate) lazy: bool,
     build: fn(&TriangleMesh, &BuildCtx) -> Result<Box<dyn Accel>>,
 }
 
@@ -41,6 +43,7 @@ const BVH: Engine = Engine {
         UpdateKind::AsyncRebuild,
     ],
     deformable_update: UpdateKind::Refit,
+    lazy: false,
     build: |mesh, ctx| Ok(Box::new(Bvh::build(mesh, ctx)?)),
 };
 
@@ -52,6 +55,7 @@ const KD_TREE: Engine = Engine {
     moving_default_build: BuildKind::KdBinnedSah,
     updates: &[UpdateKind::Rebuild],
     deformable_update: UpdateKind::Rebuild,
+    lazy: true,
     build: |mesh, ctx| Ok(Box::new(KdTree::build(mesh, ctx)?)),
 };
 
@@ -113,6 +117,18 @@ impl Engine {
             self.kind.c_name(),
             update.c_name(),
             list(self.updates, UpdateKind::c_name)
+        )))
+    }
+
+    /// Whether objects of this engine can be built lazily as asked; the error says which
+    /// engines can.
+    pub(crate) fn check_lazy(&self, lazy: bool) -> Result<()> {
+        if !lazy || self.lazy {
+            return Ok(());
+        }
+        Err(Error::invalid_argument(format!(
+            "{} objects are always built eagerly; lazy builds are for RTA_ACCEL_KDTREE objects",
+            self.kind.c_name()
         )))
     }
 

@@ -32,6 +32,9 @@ use crate::math::{Aabb, RayPre};
 pub struct BuildCtx<'a> {
     pub pool: &'a rayon::ThreadPool,
     pub build: crate::types::BuildKind,
+    /// Build lazily where the engine can: parts of the structure only once a ray reaches
+    /// them (reference 5.2).
+    pub lazy: bool,
 }
 
 /// The internal engine interface. Engines are immutable once built: an update returns a new
@@ -92,4 +95,8 @@ pub trait Accel: Send + Sync {
 
     /// Heap bytes held by the structure (not counting the mesh).
     fn memory_bytes(&self) -> usize;
+
+    /// Nodes and triangle references (a triangle counts once per leaf holding it) built so
+    /// far: a lazy build grows them as rays reach new parts, an eager one has them all.
+    fn built_so_far(&self) -> (u64, u64);
 }

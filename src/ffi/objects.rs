@@ -6,7 +6,7 @@ use super::types::{
     accel_from_c, build_from_c, motion_from_c, update_from_c, RtaAccel, RtaBuild, RtaMotion,
     RtaObjectId, RtaObjectStats, RtaUpdate,
 };
-use crate::error::Result;
+use crate::error::{Error, Result};
 
 /// Vertices as `[f32; 3]` from a C array of `3 * vertex_count` floats.
 ///
@@ -177,6 +177,59 @@ pub unsafe extern "C" fn rta_object_stats(
         };
         // SAFETY: checked non-null; writable per the contract.
         unsafe { out.write_unaligned(stats) };
+        Ok(())
+    })
+}
+
+/// Builds an object lazily (`lazy` = 1) or at once (0, the default). A lazy kd-tree builds the
+/// top of its tree when the object is built and the subtree of each of its cells (a few
+/// hundred to a few thousand triangles) the first time a ray reaches that cell, on the
+/// tracing thread; other rays reaching the cell meanwhile wait for that build only, and
+/// results are those of an eager build. Engines that always build at once (the BVH) refuse
+/// 1 with `RTA_ERROR_INVALID_ARGUMENT`. For an open object it applies at `rta_end_object`;
+/// for a built one at the next `rta_end_frame`, which rebuilds it.
+///
+/// # Safety
+/// `ctx` is a live context.
+#[no_mangle]
+pub unsafe extern "C" fn rta_object_set_lazy_build(
+    ctx: *mut RtaContext,
+    object: RtaObjectId,
+    lazy: u32,
+) -> RtaStatus {
+    with_context(ctx, |c| {
+        if lazy > 1 {
+            return Err(Error::invalid_argument(format!(
+                "lazy is {lazy}; it must be 0 or 1"
+            )));
+        }
+        c.scene().set_lazy_build(object, lazy == 1)
+    })
+}
+
+/// How much of a built object's structure has been built so far: nodes, and triangle
+/// references (a triangle counts once per leaf holding it). For a lazy build they grow as
+/// rays reach new cells; otherwise they are fixed when the object is built. Both outputs
+/// must be writable. `RtaObjectStats` cannot hold these without changing its size.
+///
+/// # Safety
+/// `ctx` is a live context; `nodes` and `triangle_refs` are writable.
+#[no_mangle]
+pub unsafe extern "C" fn rta_object_built_so_far(
+    ctx: *const RtaContext,
+    object: RtaObjectId,
+    nodes: *mut u64,
+    triangle_refs: *mut u64,
+) -> RtaStatus {
+    with_context(ctx, |c| {
+        non_null(nodes, "nodes")?;
+        non_null(triangle_refs, "triangle_refs")?;
+        let s = c.scene().object_stats(object)?;
+        // SAFETY: checked non-null; writable per the contract.
+        unsafe {
+            nodes.write_unaligned(s.nodes_built);
+            triangle_refs.write_unaligned(s.triangle_refs_built);
+        }
         Ok(())
     })
 }

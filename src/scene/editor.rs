@@ -40,6 +40,12 @@ pub struct ObjectStats {
     pub memory_bytes: u64,
     /// Background (asynchronous) rebuilds of the object that failed; it kept its tree each time.
     pub background_failures: u64,
+    /// Whether the object is built lazily (`Scene::set_lazy_build`).
+    pub lazy: bool,
+    /// Nodes and triangle references (a triangle counts once per leaf holding it) built so
+    /// far: for a lazy build, what rays have reached in the frames traced up to now.
+    pub nodes_built: u64,
+    pub triangle_refs_built: u64,
 }
 
 struct InstanceSlot {
@@ -53,6 +59,7 @@ struct OpenObject {
     engine: &'static Engine,
     motion: Motion,
     build: BuildKind,
+    lazy: bool,
     vertices: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
 }
@@ -191,6 +198,7 @@ impl Scene {
             engine,
             motion,
             build: BuildKind::Default,
+            lazy: false,
             vertices: Vec::new(),
             triangles: Vec::new(),
         });
@@ -249,6 +257,7 @@ impl Scene {
         let ctx = BuildCtx {
             pool: &self.pool,
             build: engine.build_in_force(open.motion, open.build),
+            lazy: open.lazy,
         };
         // A build that panics fails like one out of memory: the triangles go back either way.
         let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -271,13 +280,9 @@ impl Scene {
         let open = self.open.take().expect("checked above");
         debug_assert_eq!(open.id as usize, self.objects.len());
         let geom = ObjectGeom { mesh, accel };
-        self.objects.push(Some(ObjectSlot::new(
-            engine,
-            open.motion,
-            open.build,
-            geom,
-            ms,
-        )));
+        let mut slot = ObjectSlot::new(engine, open.motion, open.build, geom, ms);
+        slot.lazy = open.lazy;
+        self.objects.push(Some(slot));
         Ok(open.id)
     }
 
@@ -293,6 +298,24 @@ impl Scene {
         let slot = self.objects[id as usize].as_mut().expect("checked");
         if slot.build != build {
             slot.build = build;
+            slot.rebuild_requested = true;
+        }
+        Ok(())
+    }
+
+    /// Builds an object lazily or not (reference 5.2): parts of its structure are built only
+    /// once a ray reaches them. For an open object at `end_object`, for a built one at the
+    /// next `end_frame` (which rebuilds it). Only engines that can (the kd-tree) accept it.
+    pub fn set_lazy_build(&mut self, id: ObjectId, lazy: bool) -> Result<()> {
+        if let Some(o) = self.open.as_mut().filter(|o| o.id == id) {
+            o.engine.check_lazy(lazy)?;
+            o.lazy = lazy;
+            return Ok(());
+        }
+        self.object(id)?.engine.check_lazy(lazy)?;
+        let slot = self.objects[id as usize].as_mut().expect("checked");
+        if slot.lazy != lazy {
+            slot.lazy = lazy;
             slot.rebuild_requested = true;
         }
         Ok(())
@@ -340,6 +363,9 @@ impl Scene {
             sah_cost_at_build: o.sah_at_build,
             memory_bytes: (a.memory_bytes() + o.geom.mesh.memory_bytes()) as u64,
             background_failures: o.background_failures,
+            lazy: o.lazy,
+            nodes_built: a.built_so_far().0,
+            triangle_refs_built: a.built_so_far().1,
         })
     }
 

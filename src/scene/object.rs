@@ -37,6 +37,8 @@ pub(crate) struct ObjectSlot {
     pub engine: &'static Engine,
     pub motion: Motion,
     pub build: BuildKind,
+    /// Build lazily (`Scene::set_lazy_build`).
+    pub lazy: bool,
     pub update: UpdateKind,
     pub rebuild_threshold: f32,
     pub geom: Arc<ObjectGeom>,
@@ -81,6 +83,7 @@ impl ObjectSlot {
             engine,
             motion,
             build,
+            lazy: false,
             update: UpdateKind::Default,
             rebuild_threshold: DEFAULT_REBUILD_THRESHOLD,
             geom: Arc::new(geom),
@@ -109,6 +112,7 @@ impl ObjectSlot {
         let ctx = BuildCtx {
             pool,
             build: self.engine.build_in_force(self.motion, self.build),
+            lazy: self.lazy,
         };
         // Copied, not taken: `pending` must survive a failure. The connectivity is shared.
         let vertices = self.pending.as_ref().unwrap_or(&self.geom.mesh.vertices);
@@ -218,10 +222,15 @@ impl ObjectSlot {
             // after the frame is published, that could fail).
             let (slot, geom, engine) = (done.clone(), self.geom.clone(), self.engine);
             let build = engine.build_in_force(self.motion, self.build);
+            let lazy = self.lazy;
             let p = pool.clone();
             let armed = fault::take("async_rebuild");
             pool.spawn(move || {
-                let ctx = BuildCtx { pool: &p, build };
+                let ctx = BuildCtx {
+                    pool: &p,
+                    build,
+                    lazy,
+                };
                 // A panic must not reach rayon, which would abort the host: it becomes the
                 // job's error, and the object keeps refitting its current tree.
                 let a = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {

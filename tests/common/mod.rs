@@ -632,6 +632,18 @@ impl Ctx {
         build: RtaBuild,
         mesh: &MeshData,
     ) -> RtaObjectId {
+        self.add_mesh_with(accel, motion, build, false, mesh)
+    }
+
+    /// As `add_mesh_built`, built lazily when `lazy`.
+    pub fn add_mesh_with(
+        &self,
+        accel: RtaAccel,
+        motion: RtaMotion,
+        build: RtaBuild,
+        lazy: bool,
+        mesh: &MeshData,
+    ) -> RtaObjectId {
         let mut id = RTA_INVALID_ID;
         unsafe {
             self.ok(
@@ -639,6 +651,10 @@ impl Ctx {
                 "begin_object",
             );
             self.ok(rta_object_set_build(self.0, id, build), "object_set_build");
+            self.ok(
+                rta_object_set_lazy_build(self.0, id, lazy as u32),
+                "object_set_lazy_build",
+            );
             self.ok(
                 rta_push_triangles(
                     self.0,

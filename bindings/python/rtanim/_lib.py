@@ -176,6 +176,11 @@ PROTOTYPES = {
     "rta_object_set_rebuild_threshold": (RtaStatus, [_ctx_p, RtaObjectId, c_float]),
     "rta_object_stats": (RtaStatus, [_ctx_p, RtaObjectId, POINTER(RtaObjectStats)]),
     "rta_object_background_failures": (RtaStatus, [_ctx_p, RtaObjectId, POINTER(ctypes.c_uint64)]),
+    "rta_object_set_lazy_build": (RtaStatus, [_ctx_p, RtaObjectId, c_uint32]),
+    "rta_object_built_so_far": (
+        RtaStatus,
+        [_ctx_p, RtaObjectId, POINTER(ctypes.c_uint64), POINTER(ctypes.c_uint64)],
+    ),
     "rta_load_identity": (RtaStatus, [_ctx_p]),
     "rta_load_matrix": (RtaStatus, [_ctx_p, _f32_p]),
     "rta_mult_matrix": (RtaStatus, [_ctx_p, _f32_p]),

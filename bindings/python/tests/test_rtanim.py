@@ -683,7 +683,7 @@ def test_push_outside_object_raises_invalid_operation(ctx):
         (lambda c: c.delete_object(12345), rtanim.UnknownId),
         (lambda c: c.remove_instance(999), rtanim.UnknownId),
         (lambda c: c.instantiate(77), rtanim.UnknownId),
-        (lambda c: c.begin_object(accel="kdtree"), rtanim.InvalidArgument),
+        (lambda c: c.begin_object(accel="grid"), rtanim.InvalidArgument),
         (lambda c: c.begin_object(accel=99), rtanim.InvalidArgument),
         (lambda c: c.begin_object(motion=7), rtanim.InvalidArgument),
         (lambda c: c.scale(1, 0, 1), rtanim.InvalidArgument),

@@ -260,6 +260,10 @@ impl Accel for Bvh {
         Bvh::sah_cost(self)
     }
 
+    fn built_so_far(&self) -> (u64, u64) {
+        (self.nodes.len() as u64, self.prims.len() as u64)
+    }
+
     fn memory_bytes(&self) -> usize {
         self.nodes.capacity() * std::mem::size_of::<Node>()
             + self.prims.capacity() * 4

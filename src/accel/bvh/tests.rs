@@ -48,7 +48,11 @@ fn check_invariants(bvh: &Bvh, mesh: &TriangleMesh) {
 fn build_invariants_on_several_sizes() {
     let pool = pool();
     for build in ALL_BUILDERS {
-        let ctx = BuildCtx { pool: &pool, build };
+        let ctx = BuildCtx {
+            pool: &pool,
+            build,
+            lazy: false,
+        };
         // Sizes straddle the sequential and parallel build paths.
         for (n, seed) in [(1, 1), (2, 2), (7, 3), (100, 4), (5000, 5), (20000, 6)] {
             let mesh = random_mesh(n, seed);
@@ -66,9 +70,16 @@ fn sah_quality_orders_the_builders() {
     let pool = pool();
     let mesh = random_mesh(20000, 9);
     let cost = |build| {
-        Bvh::build(&mesh, &BuildCtx { pool: &pool, build })
-            .unwrap()
-            .sah_cost()
+        Bvh::build(
+            &mesh,
+            &BuildCtx {
+                pool: &pool,
+                build,
+                lazy: false,
+            },
+        )
+        .unwrap()
+        .sah_cost()
     };
     let (sweep, binned, median, morton) = (
         cost(BuildKind::SweepSah),
@@ -91,7 +102,15 @@ fn coincident_centroids_still_split() {
     let mesh = TriangleMesh::new(v, t.into());
     let pool = pool();
     for build in ALL_BUILDERS {
-        let bvh = Bvh::build(&mesh, &BuildCtx { pool: &pool, build }).unwrap();
+        let bvh = Bvh::build(
+            &mesh,
+            &BuildCtx {
+                pool: &pool,
+                build,
+                lazy: false,
+            },
+        )
+        .unwrap();
         check_invariants(&bvh, &mesh);
     }
 }
@@ -105,7 +124,11 @@ fn traversal_matches_brute_force_and_refit_tracks_motion() {
 }
 
 fn traversal_case(pool: &rayon::ThreadPool, build: BuildKind) {
-    let ctx = BuildCtx { pool, build };
+    let ctx = BuildCtx {
+        pool,
+        build,
+        lazy: false,
+    };
     let mut mesh = random_mesh(3000, 42);
     let bvh = Bvh::build(&mesh, &ctx).unwrap();
     let mut rng = Rng(7);
@@ -146,6 +169,7 @@ fn every_instruction_set_gives_bit_identical_results() {
         &BuildCtx {
             pool: &pool,
             build: BuildKind::BinnedSah,
+            lazy: false,
         },
     )
     .unwrap();
@@ -196,6 +220,7 @@ fn refit_into_a_spare_equals_a_fresh_refit() {
     let ctx = BuildCtx {
         pool: &pool,
         build: BuildKind::BinnedSah,
+        lazy: false,
     };
     let mut mesh = random_mesh(2000, 9);
     let bvh = Bvh::build(&mesh, &ctx).unwrap();
@@ -276,7 +301,11 @@ fn deform(mesh: &mut TriangleMesh, k: f32) {
 fn direct_wide_refit_equals_the_two_pass_refit() {
     let pool = pool();
     for build in ALL_BUILDERS {
-        let ctx = BuildCtx { pool: &pool, build };
+        let ctx = BuildCtx {
+            pool: &pool,
+            build,
+            lazy: false,
+        };
         // Sizes straddle the one-leaf tree and the sequential and parallel refit paths.
         for (n, seed) in [(1, 1), (5, 2), (300, 3), (20000, 4), (70000, 5)] {
             let mut mesh = random_mesh(n, seed);
@@ -319,6 +348,7 @@ fn refitted_trees_trace_like_brute_force_after_repeated_refits() {
     let ctx = BuildCtx {
         pool: &pool,
         build: BuildKind::BinnedSah,
+        lazy: false,
     };
     let mut mesh = random_mesh(20000, 11);
     let bvh = Bvh::build(&mesh, &ctx).unwrap();
@@ -351,7 +381,11 @@ fn torus_mesh() -> TriangleMesh {
 fn partial_refit_equals_the_full_refit() {
     let pool = pool();
     for build in ALL_BUILDERS {
-        let ctx = BuildCtx { pool: &pool, build };
+        let ctx = BuildCtx {
+            pool: &pool,
+            build,
+            lazy: false,
+        };
         for (name, mut mesh) in [("soup", random_mesh(20000, 7)), ("torus", torus_mesh())] {
             let mut cur = Bvh::build(&mesh, &ctx).unwrap();
             let mut rng = Rng(9);
@@ -397,6 +431,7 @@ fn partial_refit_into_a_spare_compares_with_the_spares_vertices() {
     let ctx = BuildCtx {
         pool: &pool,
         build: BuildKind::BinnedSah,
+        lazy: false,
     };
     let m0 = torus_mesh();
     let bvh = Bvh::build(&m0, &ctx).unwrap();

@@ -10,7 +10,7 @@ use super::clip::part_in;
 use super::cost;
 use super::events::{self, Event};
 use super::sweep::{best_split, Split};
-use super::tree::Tree;
+use super::tree::{Plan, Ref, Tree};
 use crate::error::{try_vec, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::Aabb;
@@ -25,25 +25,13 @@ const PARALLEL_MIN: usize = 2048;
 /// Nodes with more triangles bin in parallel.
 const PARALLEL_BINNING_MIN: usize = 32 * 1024;
 
-/// A triangle in a node: its index and its bounds clipped to the node's cell.
-#[derive(Clone, Copy)]
-struct Ref {
-    tri: u32,
-    bounds: Aabb,
-}
-
-/// Builds the tree over `tris` (indices into `mesh`) within `cell`, their bounds.
-pub(super) fn build(mesh: &TriangleMesh, tris: &[u32], cell: Aabb) -> Result<Tree> {
-    let mut refs = try_vec(tris.len())?;
-    tris.par_iter()
-        .map(|&tri| Ref {
-            tri,
-            bounds: mesh.triangle_bounds(tri),
-        })
-        .collect_into_vec(&mut refs);
+/// Builds the tree over `refs` (triangles of `mesh` with their bounds in `cell`) within
+/// `cell`, as `plan` says.
+pub(super) fn build(mesh: &TriangleMesh, refs: Vec<Ref>, cell: Aabb, plan: Plan) -> Result<Tree> {
     let b = Builder {
         mesh,
-        max_depth: cost::max_depth(tris.len()),
+        max_depth: cost::max_depth(refs.len()),
+        plan,
     };
     b.node(refs, cell, 0)
 }
@@ -51,6 +39,7 @@ pub(super) fn build(mesh: &TriangleMesh, tris: &[u32], cell: Aabb) -> Result<Tre
 struct Builder<'a> {
     mesh: &'a TriangleMesh,
     max_depth: usize,
+    plan: Plan,
 }
 
 /// Per axis and bin, how many bounds start and end there.
@@ -94,12 +83,15 @@ impl Bins {
 impl Builder<'_> {
     fn node(&self, refs: Vec<Ref>, cell: Aabb, depth: usize) -> Result<Tree> {
         let n = refs.len();
+        if n <= self.plan.lazy_max && n > 0 {
+            return Ok(Tree::Lazy(refs));
+        }
         let best = if depth >= self.max_depth {
             None
         } else if n <= EXACT_MAX {
             exact_split(&refs, &cell)?
         } else {
-            binned_split(&refs, &cell)
+            binned_split(&refs, &cell, self.plan.parallel)
         };
         let Some(s) = best.filter(|s| s.cost < cost::leaf(n)) else {
             return Ok(Tree::Leaf(refs.iter().map(|r| r.tri).collect()));
@@ -109,7 +101,7 @@ impl Builder<'_> {
         above_cell.min[s.axis] = s.pos;
         let (below, above) = self.partition(refs, &s, &below_cell, &above_cell)?;
         let recurse = |refs, c| self.node(refs, c, depth + 1);
-        let (below, above) = if n >= PARALLEL_MIN {
+        let (below, above) = if self.plan.parallel && n >= PARALLEL_MIN {
             rayon::join(|| recurse(below, below_cell), || recurse(above, above_cell))
         } else {
             (recurse(below, below_cell), recurse(above, above_cell))
@@ -177,7 +169,7 @@ fn exact_split(refs: &[Ref], cell: &Aabb) -> Result<Option<Split>> {
 /// The cheapest split at a bin boundary, from the counts of bounds starting and ending in
 /// each bin: a boundary has below it the bounds starting in lower bins, above it those
 /// ending in higher ones.
-fn binned_split(refs: &[Ref], cell: &Aabb) -> Option<Split> {
+fn binned_split(refs: &[Ref], cell: &Aabb, parallel: bool) -> Option<Split> {
     let ext = cell.max - cell.min;
     let lo = cell.min.to_array();
     let bins_used = (refs.len() / 4).clamp(8, BINS);
@@ -189,7 +181,7 @@ fn binned_split(refs: &[Ref], cell: &Aabb) -> Option<Split> {
             0.0
         }
     });
-    let bins = if refs.len() >= PARALLEL_BINNING_MIN {
+    let bins = if parallel && refs.len() >= PARALLEL_BINNING_MIN {
         refs.par_chunks(4096)
             .fold(
                 || Bins::ZERO,

@@ -8,7 +8,7 @@ use super::cost;
 use super::events::{self, distribute, Event, END, PLANAR, START};
 use super::sides::{classify, Side};
 use super::sweep::{best_split, Split};
-use super::tree::Tree;
+use super::tree::{Ref, Tree};
 use crate::error::{try_vec, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::Aabb;
@@ -16,31 +16,42 @@ use crate::math::Aabb;
 /// Nodes with more triangles build their two children in parallel.
 const PARALLEL_MIN: usize = 2048;
 
-/// Builds the tree over `tris` (indices into `mesh`) within `cell`, their bounds.
-pub(super) fn build(mesh: &TriangleMesh, tris: &[u32], cell: Aabb) -> Result<Tree> {
+/// Builds the tree over `refs` (triangles of `mesh` with their bounds in `cell`) within
+/// `cell`; in parallel when `parallel`.
+pub(super) fn build(mesh: &TriangleMesh, refs: &[Ref], cell: Aabb, parallel: bool) -> Result<Tree> {
     let axis_events = |k: usize| -> Result<Vec<Event>> {
-        let mut ev = try_vec(2 * tris.len())?;
-        for &t in tris {
-            events::push(&mut ev, &mesh.triangle_bounds(t), k, t);
+        let mut ev = try_vec(2 * refs.len())?;
+        for r in refs {
+            events::push(&mut ev, &r.bounds, k, r.tri);
         }
-        use rayon::slice::ParallelSliceMut;
-        ev.par_sort_unstable_by_key(|e| e.key());
+        if parallel {
+            use rayon::slice::ParallelSliceMut;
+            ev.par_sort_unstable_by_key(|e| e.key());
+        } else {
+            ev.sort_unstable_by_key(|e| e.key());
+        }
         Ok(ev)
     };
-    let (x, (y, z)) = rayon::join(
-        || axis_events(0),
-        || rayon::join(|| axis_events(1), || axis_events(2)),
-    );
+    let (x, (y, z)) = if parallel {
+        rayon::join(
+            || axis_events(0),
+            || rayon::join(|| axis_events(1), || axis_events(2)),
+        )
+    } else {
+        (axis_events(0), (axis_events(1), axis_events(2)))
+    };
     let b = Builder {
         mesh,
-        max_depth: cost::max_depth(tris.len()),
+        max_depth: cost::max_depth(refs.len()),
+        parallel,
     };
-    b.node([x?, y?, z?], tris.len(), cell, 0)
+    b.node([x?, y?, z?], refs.len(), cell, 0)
 }
 
 struct Builder<'a> {
     mesh: &'a TriangleMesh,
     max_depth: usize,
+    parallel: bool,
 }
 
 impl Builder<'_> {
@@ -58,7 +69,7 @@ impl Builder<'_> {
         above_cell.min[s.axis] = s.pos;
         let ([below, above], [nb, na]) = self.split(ev, &s, &below_cell, &above_cell)?;
         let recurse = |ev, n, c| self.node(ev, n, c, depth + 1);
-        let (below, above) = if n >= PARALLEL_MIN {
+        let (below, above) = if self.parallel && n >= PARALLEL_MIN {
             rayon::join(
                 || recurse(below, nb, below_cell),
                 || recurse(above, na, above_cell),

@@ -8,6 +8,7 @@ mod clip;
 mod cost;
 mod events;
 mod layout;
+mod lazy;
 mod node;
 #[cfg(target_arch = "x86_64")]
 mod packet;
@@ -21,11 +22,12 @@ mod tree;
 use super::isa::Isa;
 use super::kernels::{is_degenerate, TriBlock, LANES};
 use super::{Accel, BuildCtx, ObjHit, PacketQuery};
-use crate::error::{Error, Result};
+use crate::error::{try_vec, Error, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre};
 use crate::types::BuildKind;
 use node::KdNode;
+use tree::{Plan, Ref};
 
 /// Deepest tree the builders make and the traversal's stack holds.
 pub(crate) const MAX_DEPTH: usize = 64;
@@ -37,6 +39,11 @@ pub struct KdTree {
     /// Leaves' triangles, copied into blocks; a triangle in several cells is in several.
     blocks: Vec<TriBlock>,
     bounds: Aabb,
+    /// Cells of a lazy build, built when a ray first reaches them (`lazy`).
+    lazy: Vec<lazy::LazyCell>,
+    /// The builder of those cells.
+    cell_build: BuildKind,
+    progress: lazy::Progress,
     sah: f32,
     /// Triangle references in leaves (a triangle counts once per leaf holding it).
     #[cfg_attr(not(test), allow(dead_code))]
@@ -99,11 +106,16 @@ impl Accel for KdTree {
                 .par_iter()
                 .map(|&t| mesh.triangle_bounds(t))
                 .reduce(|| Aabb::EMPTY, |a, b| a.union(b));
-            let tree = match ctx.build {
-                BuildKind::Default | BuildKind::KdExactSah => {
-                    build_exact::build(mesh, &tris, bounds)?
-                }
-                BuildKind::KdBinnedSah => build_binned::build(mesh, &tris, bounds)?,
+            let mut refs = try_vec(tris.len())?;
+            tris.par_iter()
+                .map(|&tri| Ref {
+                    tri,
+                    bounds: mesh.triangle_bounds(tri),
+                })
+                .collect_into_vec(&mut refs);
+            let build = match ctx.build {
+                BuildKind::Default => BuildKind::KdExactSah,
+                b @ (BuildKind::KdExactSah | BuildKind::KdBinnedSah) => b,
                 other => {
                     return Err(Error::invalid_argument(format!(
                         "{} is not a kd-tree builder",
@@ -111,7 +123,24 @@ impl Accel for KdTree {
                     )))
                 }
             };
-            layout::lay_out(&tree, bounds, mesh)
+            // A lazy build's eager top is binned whatever the builder: its cells get the
+            // builder asked for.
+            let tree = if ctx.lazy {
+                let plan = Plan {
+                    lazy_max: lazy::cell_size(refs.len()),
+                    parallel: true,
+                };
+                build_binned::build(mesh, refs, bounds, plan)?
+            } else if build == BuildKind::KdExactSah {
+                build_exact::build(mesh, &refs, bounds, true)?
+            } else {
+                let plan = Plan {
+                    lazy_max: 0,
+                    parallel: true,
+                };
+                build_binned::build(mesh, refs, bounds, plan)?
+            };
+            layout::lay_out(tree, bounds, mesh, build)
         })
     }
 
@@ -133,43 +162,43 @@ impl Accel for KdTree {
         self.bounds
     }
 
-    fn intersect(&self, _mesh: &TriangleMesh, ray: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
-        traverse::closest(self, ray, tnear, hit)
+    fn intersect(&self, mesh: &TriangleMesh, ray: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+        traverse::closest(self, mesh, ray, tnear, hit)
     }
 
-    fn occluded(&self, _mesh: &TriangleMesh, ray: &RayPre, tnear: f32, tfar: f32) -> bool {
-        traverse::any(self, ray, tnear, tfar)
+    fn occluded(&self, mesh: &TriangleMesh, ray: &RayPre, tnear: f32, tfar: f32) -> bool {
+        traverse::any(self, mesh, ray, tnear, tfar)
     }
 
     /// Groups of eight rays with AVX2 (`packet`), else ray by ray.
-    fn intersect_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
+    fn intersect_packet(&self, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2` is only chosen when the CPU supports AVX2.
         if self.isa == Isa::Avx2 {
-            unsafe { packet::closest(self, q, first) };
+            unsafe { packet::closest(self, mesh, q, first) };
             return;
         }
         q.stats.fallback_packets += 1;
         for i in first..q.len {
             if q.active(i) {
                 let mut h = ObjHit::miss(q.t[i]);
-                if traverse::closest(self, &q.ray(i), q.tnear[i], &mut h) {
+                if traverse::closest(self, mesh, &q.ray(i), q.tnear[i], &mut h) {
                     q.record(i, h.t, h.u, h.v, h.prim);
                 }
             }
         }
     }
 
-    fn occluded_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
+    fn occluded_packet(&self, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
         if self.isa == Isa::Avx2 {
-            unsafe { packet::any(self, q, first) };
+            unsafe { packet::any(self, mesh, q, first) };
             return;
         }
         q.stats.fallback_packets += 1;
         for i in first..q.len {
-            if q.active(i) && traverse::any(self, &q.ray(i), q.tnear[i], q.t[i]) {
+            if q.active(i) && traverse::any(self, mesh, &q.ray(i), q.tnear[i], q.t[i]) {
                 q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
             }
         }
@@ -179,8 +208,15 @@ impl Accel for KdTree {
         self.sah
     }
 
+    fn built_so_far(&self) -> (u64, u64) {
+        self.progress()
+    }
+
     fn memory_bytes(&self) -> usize {
+        // Cells built so far count too.
+        let cells: usize = self.lazy.iter().map(|c| c.memory_bytes()).sum();
         self.nodes.capacity() * std::mem::size_of::<KdNode>()
             + self.blocks.capacity() * std::mem::size_of::<TriBlock>()
+            + cells
     }
 }

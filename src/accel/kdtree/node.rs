@@ -19,12 +19,36 @@ pub(crate) struct KdNode {
 
 const LEAF: u32 = 3;
 
+/// A leaf's `data` marking a lazy cell: its `bits >> 2` is the cell's index.
+const LAZY: u32 = u32::MAX;
+
 impl KdNode {
     /// A leaf without triangles.
     pub(crate) const EMPTY: KdNode = KdNode {
         data: 0,
         bits: LEAF,
     };
+
+    /// A cell built when a ray first reaches it (`KdTree::lazy[cell]`).
+    pub(crate) fn lazy(cell: usize) -> Self {
+        debug_assert!(cell <= MAX_INDEX);
+        Self {
+            data: LAZY,
+            bits: (cell as u32) << 2 | LEAF,
+        }
+    }
+
+    /// A leaf that is a lazy cell.
+    #[inline(always)]
+    pub(crate) fn is_lazy(self) -> bool {
+        self.data == LAZY
+    }
+
+    /// A lazy cell's index.
+    #[inline(always)]
+    pub(crate) fn cell(self) -> usize {
+        (self.bits >> 2) as usize
+    }
 }
 
 /// Largest index a node can reference (nodes or blocks): 28 bits.
@@ -82,7 +106,7 @@ impl KdNode {
         (self.bits >> 2) as usize
     }
 
-    /// A leaf's triangle count.
+    /// A leaf's triangle count (not for lazy cells).
     #[inline(always)]
     pub(crate) fn triangles(self) -> usize {
         self.data as usize

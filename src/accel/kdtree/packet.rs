@@ -11,7 +11,7 @@ use std::mem::MaybeUninit;
 
 use super::node::KdNode;
 use super::traverse::{self, SPLIT_MARGIN};
-use super::{KdTree, MAX_DEPTH};
+use super::{lazy, KdTree, MAX_DEPTH};
 use crate::accel::hit::ObjHit;
 use crate::accel::kernels::eight_rays::{block_rays8, Translated};
 use crate::accel::kernels::simd::{lane8, L8};
@@ -19,6 +19,7 @@ use crate::accel::kernels::LANES;
 use crate::accel::packet::PacketQuery;
 use crate::accel::packet_stats::PacketStats;
 use crate::accel::widen::WIDEN_T;
+use crate::geometry::TriangleMesh;
 use crate::math::PERM;
 
 /// Classes with fewer rays go ray by ray.
@@ -28,16 +29,16 @@ const GROUP_MIN: u32 = 3;
 ///
 /// # Safety
 /// The CPU must support AVX2.
-pub(super) unsafe fn closest(t: &KdTree, q: &mut PacketQuery, first: usize) {
-    run::<false>(t, q, first)
+pub(super) unsafe fn closest(t: &KdTree, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
+    run::<false>(t, mesh, q, first)
 }
 
 /// Occlusion of rays `first..q.len` (occluded rays get `t = -inf`).
 ///
 /// # Safety
 /// The CPU must support AVX2.
-pub(super) unsafe fn any(t: &KdTree, q: &mut PacketQuery, first: usize) {
-    run::<true>(t, q, first)
+pub(super) unsafe fn any(t: &KdTree, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
+    run::<true>(t, mesh, q, first)
 }
 
 /// A ray's class: its axis permutation and the signs of its direction; `None` for a ray
@@ -54,7 +55,7 @@ fn class(q: &PacketQuery, i: usize) -> Option<u32> {
 }
 
 #[target_feature(enable = "avx2")]
-unsafe fn run<const ANY: bool>(t: &KdTree, q: &mut PacketQuery, first: usize) {
+unsafe fn run<const ANY: bool>(t: &KdTree, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
     let mut stats = PacketStats::default();
     let groups = q.len.div_ceil(8);
     for g in first / 8..groups {
@@ -68,7 +69,7 @@ unsafe fn run<const ANY: bool>(t: &KdTree, q: &mut PacketQuery, first: usize) {
         while left != 0 {
             let lead = 8 * g + left.trailing_zeros() as usize;
             let Some(c) = class(q, lead) else {
-                single::<ANY>(t, q, lead);
+                single::<ANY>(t, mesh, q, lead);
                 left &= left - 1;
                 continue;
             };
@@ -82,14 +83,14 @@ unsafe fn run<const ANY: bool>(t: &KdTree, q: &mut PacketQuery, first: usize) {
             if mask.count_ones() < GROUP_MIN {
                 stats.fallback_packets += 1;
                 while mask != 0 {
-                    single::<ANY>(t, q, 8 * g + mask.trailing_zeros() as usize);
+                    single::<ANY>(t, mesh, q, 8 * g + mask.trailing_zeros() as usize);
                     mask &= mask - 1;
                 }
                 continue;
             }
             stats.packets += 1;
             let k = PERM[(c >> 3) as usize].map(|a| a as usize);
-            group::<ANY>(t, q, g, mask, c & 7, k);
+            group::<ANY>(t, mesh, q, g, mask, c & 7, k);
         }
     }
     q.stats.add(&stats);
@@ -97,15 +98,15 @@ unsafe fn run<const ANY: bool>(t: &KdTree, q: &mut PacketQuery, first: usize) {
 
 /// Ray `i` alone, with the single-ray traversal.
 #[inline(always)]
-unsafe fn single<const ANY: bool>(t: &KdTree, q: &mut PacketQuery, i: usize) {
+unsafe fn single<const ANY: bool>(t: &KdTree, mesh: &TriangleMesh, q: &mut PacketQuery, i: usize) {
     let ray = &q.ray(i);
     if ANY {
-        if traverse::any(t, ray, q.tnear[i], q.t[i]) {
+        if traverse::any(t, mesh, ray, q.tnear[i], q.t[i]) {
             q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
         }
     } else {
         let mut h = ObjHit::miss(q.t[i]);
-        if traverse::closest(t, ray, q.tnear[i], &mut h) {
+        if traverse::closest(t, mesh, ray, q.tnear[i], &mut h) {
             q.record(i, h.t, h.u, h.v, h.prim);
         }
     }
@@ -127,43 +128,90 @@ unsafe fn widened(x: __m256, m: __m256) -> (__m256, __m256) {
     (_mm256_sub_ps(x, e), _mm256_add_ps(x, e))
 }
 
+/// What a group's walk needs besides the tree: the group's rays and their class.
+struct Group {
+    g: usize,
+    signs: u32,
+    k: [usize; 3],
+    org: [__m256; 3],
+    inv: [__m256; 3],
+}
+
 /// The rays `mask` of group `g`, all of direction signs `signs` (bit per axis) and axis
 /// permutation `k`, through the tree.
 #[inline(always)]
 unsafe fn group<const ANY: bool>(
     t: &KdTree,
+    mesh: &TriangleMesh,
     q: &mut PacketQuery,
     g: usize,
     mask: u32,
     signs: u32,
     k: [usize; 3],
 ) {
-    let org = [0, 1, 2].map(|a| lane8(&q.org[a], g));
-    let inv = [0, 1, 2].map(|a| lane8(&q.inv_dir[a], g));
+    let gr = Group {
+        g,
+        signs,
+        k,
+        org: [0, 1, 2].map(|a| lane8(&q.org[a], g)),
+        inv: [0, 1, 2].map(|a| lane8(&q.inv_dir[a], g)),
+    };
     let margin = _mm256_set1_ps(SPLIT_MARGIN);
     // The root box, as the single-ray `enter` computes it lane by lane.
     let mut tmin = _mm256_loadu_ps(q.tnear.as_ptr().add(8 * g));
-    let limit = |q: &PacketQuery| {
-        let tt = _mm256_loadu_ps(q.t.as_ptr().add(8 * g));
-        _mm256_max_ps(
-            _mm256_mul_ps(tt, _mm256_set1_ps(WIDEN_T)),
-            _mm256_mul_ps(tt, _mm256_set1_ps(2.0 - WIDEN_T)),
-        )
-    };
-    let mut tmax = limit(q);
+    let mut tmax = limit(q, g);
     let b = t.bounds;
     for a in 0..3 {
-        let lo = _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(b.min[a]), org[a]), inv[a]);
-        let hi = _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(b.max[a]), org[a]), inv[a]);
+        let lo = _mm256_mul_ps(
+            _mm256_sub_ps(_mm256_set1_ps(b.min[a]), gr.org[a]),
+            gr.inv[a],
+        );
+        let hi = _mm256_mul_ps(
+            _mm256_sub_ps(_mm256_set1_ps(b.max[a]), gr.org[a]),
+            gr.inv[a],
+        );
         let (near, far) = (_mm256_min_ps(lo, hi), _mm256_max_ps(lo, hi));
         // Operands in this order keep the interval where a margin is NaN (an overflow).
         tmin = _mm256_max_ps(widened(near, margin).0, tmin);
         tmax = _mm256_min_ps(widened(far, margin).1, tmax);
     }
-    let mut active = mask & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(tmin, tmax)) as u32;
+    let active = mask & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(tmin, tmax)) as u32;
     if active == 0 {
         return;
     }
+    if t.lazy.is_empty() {
+        walk::<ANY, false>(t, mesh, q, &gr, active, tmin, tmax);
+    } else {
+        walk::<ANY, true>(t, mesh, q, &gr, active, tmin, tmax);
+    }
+}
+
+/// The group's far limit as box tests use it (`widen_t` lane by lane).
+#[inline(always)]
+unsafe fn limit(q: &PacketQuery, g: usize) -> __m256 {
+    let tt = _mm256_loadu_ps(q.t.as_ptr().add(8 * g));
+    _mm256_max_ps(
+        _mm256_mul_ps(tt, _mm256_set1_ps(WIDEN_T)),
+        _mm256_mul_ps(tt, _mm256_set1_ps(2.0 - WIDEN_T)),
+    )
+}
+
+/// The group's rays `active`, with intervals `[tmin, tmax]` in the root cell of `t`,
+/// through `t`; returns the rays found occluded (`ANY`). `LAZY`: `t` has lazy cells, whose
+/// subtrees are walked the same way once built.
+#[inline(always)]
+unsafe fn walk<const ANY: bool, const LAZY: bool>(
+    t: &KdTree,
+    mesh: &TriangleMesh,
+    q: &mut PacketQuery,
+    gr: &Group,
+    mut active: u32,
+    mut tmin: __m256,
+    mut tmax: __m256,
+) -> u32 {
+    let (g, signs, k) = (gr.g, gr.signs, gr.k);
+    let margin = _mm256_set1_ps(SPLIT_MARGIN);
+    let mask = active;
     let mut stack = [const { MaybeUninit::<Entry>::uninit() }; MAX_DEPTH];
     let mut sp = 0usize;
     let mut node = 0usize;
@@ -176,9 +224,9 @@ unsafe fn group<const ANY: bool>(
         while !n.is_leaf() {
             let a = n.axis() & 3;
             let (o, i) = match a {
-                0 => (org[0], inv[0]),
-                1 => (org[1], inv[1]),
-                _ => (org[2], inv[2]),
+                0 => (gr.org[0], gr.inv[0]),
+                1 => (gr.org[1], gr.inv[1]),
+                _ => (gr.org[2], gr.inv[2]),
             };
             let ts = _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(n.split()), o), i);
             let (lo, hi) = widened(ts, margin);
@@ -220,31 +268,59 @@ unsafe fn group<const ANY: bool>(
             }
             n = t.node(node);
         }
-        let mut count = n.triangles();
-        for block in t.leaf_blocks(n) {
-            let hit = block_rays8::<ANY, false>(q, k, g, active, block, count.min(LANES), &dummy);
-            count = count.saturating_sub(LANES);
-            if ANY && hit != 0 {
-                done |= hit;
-                active &= !hit;
-                for l in 0..8 {
-                    if hit & (1 << l) != 0 {
-                        q.record(8 * g + l, f32::NEG_INFINITY, 0.0, 0.0, 0);
+        let mut hit = 0;
+        if LAZY && n.is_lazy() {
+            hit = match t.cell_tree(n.cell(), mesh) {
+                Some(sub) => walk::<ANY, false>(sub, mesh, q, gr, active, tmin, tmax),
+                None => {
+                    // The cell's build failed: its triangles one by one, ray by ray.
+                    let mut occluded = 0;
+                    let mut m = active;
+                    while m != 0 {
+                        let l = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        let (i, ray) = (8 * g + l, q.ray(8 * g + l));
+                        if ANY {
+                            if lazy::cell_any(t, n.cell(), mesh, &ray, q.tnear[i], q.t[i]) {
+                                occluded |= 1 << l;
+                            }
+                        } else {
+                            let mut h = ObjHit::miss(q.t[i]);
+                            if lazy::cell_closest(t, n.cell(), mesh, &ray, q.tnear[i], &mut h) {
+                                q.record(i, h.t, h.u, h.v, h.prim);
+                            }
+                        }
                     }
+                    occluded
                 }
-                if done == mask {
-                    return;
-                }
-                if active == 0 {
+            };
+        } else {
+            let mut count = n.triangles();
+            for block in t.leaf_blocks(n) {
+                let c = count.min(LANES);
+                hit |= block_rays8::<ANY, false>(q, k, g, active & !hit, block, c, &dummy);
+                count = count.saturating_sub(LANES);
+                if ANY && active & !hit == 0 {
                     break;
                 }
             }
         }
+        if ANY && hit != 0 {
+            done |= hit;
+            for l in 0..8 {
+                if hit & (1 << l) != 0 {
+                    q.record(8 * g + l, f32::NEG_INFINITY, 0.0, 0.0, 0);
+                }
+            }
+            if done == mask {
+                return done;
+            }
+        }
         // The next cell some ray still needs: its entry before that ray's closest hit.
-        let lim = limit(q);
+        let lim = limit(q, g);
         loop {
             if sp == 0 {
-                return;
+                return done;
             }
             sp -= 1;
             // SAFETY: entries below `sp` were written above.
@@ -269,13 +345,14 @@ unsafe fn group<const ANY: bool>(
 mod tests {
     use super::*;
     use crate::accel::isa::avx2_or_skip;
-    use crate::accel::kdtree::tests::{build, BUILDERS};
+    use crate::accel::kdtree::tests::{build_with, BUILDERS};
     use crate::accel::testing::{random_mesh, Rng};
     use crate::accel::Accel;
     use crate::math::{Ray, Vec3};
 
     /// Packets of every coherence, mixed signs and parallel rays included, agree with the
-    /// single-ray traversal on every hit bit for bit, for closest hits and occlusion.
+    /// single-ray traversal on every hit bit for bit, for closest hits and occlusion, on
+    /// eager and lazy trees (cells first reached by a packet).
     #[test]
     fn packets_agree_with_single_rays() {
         if !avx2_or_skip("packets_agree_with_single_rays") {
@@ -283,8 +360,12 @@ mod tests {
         }
         let mesh = random_mesh(4000, 3);
         let mut rng = Rng(5);
-        for builder in BUILDERS {
-            let kd = build(&mesh, builder);
+        for (builder, lazy) in BUILDERS
+            .map(|b| (b, false))
+            .into_iter()
+            .chain([(BUILDERS[1], true)])
+        {
+            let kd = build_with(&mesh, builder, lazy);
             let mut q = PacketQuery::new();
             for (round, spread) in [0.0f32, 0.02, 0.3, 2.0].into_iter().enumerate() {
                 let eye = Vec3::new(-3.0, 2.0, 4.0);

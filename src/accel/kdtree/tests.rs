@@ -1,6 +1,7 @@
 use super::*;
 use crate::accel::isa::Isa;
 use crate::accel::testing::{brute, pool, random_mesh, Rng};
+use crate::accel::Accel;
 use crate::math::Vec3;
 use glam::DVec3;
 
@@ -8,8 +9,20 @@ use glam::DVec3;
 pub(super) const BUILDERS: [BuildKind; 2] = [BuildKind::KdExactSah, BuildKind::KdBinnedSah];
 
 pub(super) fn build(mesh: &TriangleMesh, build: BuildKind) -> KdTree {
+    build_with(mesh, build, false)
+}
+
+pub(super) fn build_with(mesh: &TriangleMesh, build: BuildKind, lazy: bool) -> KdTree {
     let pool = pool();
-    KdTree::build(mesh, &BuildCtx { pool: &pool, build }).unwrap()
+    KdTree::build(
+        mesh,
+        &BuildCtx {
+            pool: &pool,
+            build,
+            lazy,
+        },
+    )
+    .unwrap()
 }
 
 /// Floors and walls of a room, as a grid of axis-aligned quads at integer positions: planar
@@ -224,4 +237,105 @@ fn traversal_matches_brute_force_on_every_instruction_set() {
 /// Whether some triangle is hit before `t * 0.999` (a second hit can lie that close).
 fn brute_before(mesh: &TriangleMesh, r: &RayPre, t: f32) -> bool {
     brute(mesh, r).is_some_and(|(tt, _)| tt < t * 0.999)
+}
+
+/// A lazy tree leaves cells unbuilt until a ray reaches them, then finds what brute force
+/// finds; built parts only grow, and tracing everything builds every cell.
+#[test]
+fn lazy_cells_build_when_reached_and_trace_like_brute_force() {
+    let mesh = random_mesh(30000, 21);
+    let mut rng = Rng(4);
+    for builder in BUILDERS {
+        let kd = build_with(&mesh, builder, true);
+        assert!(kd.lazy.len() > 8, "{} cells", kd.lazy.len());
+        let (nodes0, refs0) = kd.built_so_far();
+        assert_eq!(refs0, 0, "no leaf is built before a ray comes");
+        // A narrow bundle reaches few cells.
+        let narrow: Vec<RayPre> = (0..64)
+            .map(|_| {
+                RayPre::new(
+                    Vec3::new(-1.0, 5.0, 5.0),
+                    Vec3::X + (rng.vec() - 0.5) * 0.01,
+                )
+            })
+            .collect();
+        for r in &narrow {
+            let mut h = ObjHit::miss(f32::INFINITY);
+            kd.intersect(&mesh, r, 0.0, &mut h);
+            assert_eq!(
+                h.t.to_bits(),
+                brute(&mesh, r).map_or(f32::INFINITY, |b| b.0).to_bits()
+            );
+        }
+        let (nodes1, refs1) = kd.built_so_far();
+        let built = kd.lazy.iter().filter(|c| c.is_built()).count();
+        assert!(
+            built >= 1 && built < kd.lazy.len() / 2,
+            "{builder:?}: {built} cells built"
+        );
+        assert!(nodes1 > nodes0 && refs1 > 0);
+        // Rays from everywhere, closest and occlusion, until every cell is built.
+        for i in 0..3000 {
+            let r = RayPre::new(rng.vec() * 14.0 - 2.0, rng.vec() - 0.5);
+            let b = brute(&mesh, &r);
+            let mut h = ObjHit::miss(f32::INFINITY);
+            assert_eq!(kd.intersect(&mesh, &r, 0.0, &mut h), b.is_some(), "ray {i}");
+            if let Some((t, _)) = b {
+                assert_eq!(h.t.to_bits(), t.to_bits(), "ray {i}");
+            }
+            assert_eq!(kd.occluded(&mesh, &r, 0.0, f32::INFINITY), b.is_some());
+        }
+        // Cells no random ray reached are built by a sweep through each one's centre.
+        for c in &kd.lazy {
+            let p = (c.cell.min + c.cell.max) * 0.5;
+            let r = RayPre::new(Vec3::new(p.x, p.y, -100.0), Vec3::Z);
+            let mut h = ObjHit::miss(f32::INFINITY);
+            kd.intersect(&mesh, &r, 0.0, &mut h);
+        }
+        assert!(kd.lazy.iter().all(|c| c.is_built()));
+        let (nodes2, refs2) = kd.built_so_far();
+        assert!(nodes2 >= nodes1 && refs2 >= refs1);
+        assert!(
+            refs2 as usize >= mesh.len(),
+            "every triangle is in some built leaf"
+        );
+    }
+}
+
+/// Four threads tracing one lazy tree at once build each cell once: the counts end as
+/// those of the same tree traced by one thread, and every hit matches brute force.
+#[test]
+fn lazy_cells_build_once_under_concurrent_tracing() {
+    let mesh = random_mesh(20000, 22);
+    let rays: Vec<RayPre> = {
+        let mut rng = Rng(8);
+        (0..2000)
+            .map(|_| RayPre::new(rng.vec() * 14.0 - 2.0, rng.vec() - 0.5))
+            .collect()
+    };
+    let expected: Vec<u32> = rays
+        .iter()
+        .map(|r| brute(&mesh, r).map_or(f32::INFINITY, |b| b.0).to_bits())
+        .collect();
+    let sequential = build_with(&mesh, BuildKind::KdBinnedSah, true);
+    for r in &rays {
+        let mut h = ObjHit::miss(f32::INFINITY);
+        sequential.intersect(&mesh, r, 0.0, &mut h);
+    }
+    let shared = build_with(&mesh, BuildKind::KdBinnedSah, true);
+    std::thread::scope(|s| {
+        for k in 0..4 {
+            let (shared, mesh, rays, expected) = (&shared, &mesh, &rays, &expected);
+            s.spawn(move || {
+                // Each thread starts elsewhere, so that threads meet in cells being built.
+                for j in 0..rays.len() {
+                    let i = (j + k * 500) % rays.len();
+                    let mut h = ObjHit::miss(f32::INFINITY);
+                    shared.intersect(mesh, &rays[i], 0.0, &mut h);
+                    assert_eq!(h.t.to_bits(), expected[i], "thread {k} ray {i}");
+                }
+            });
+        }
+    });
+    assert_eq!(shared.built_so_far(), sequential.built_so_far());
 }

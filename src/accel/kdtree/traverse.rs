@@ -6,11 +6,12 @@
 use std::mem::MaybeUninit;
 
 use super::node::KdNode;
-use super::{KdTree, MAX_DEPTH};
+use super::{lazy, KdTree, MAX_DEPTH};
 use crate::accel::hit::ObjHit;
 use crate::accel::isa::Isa;
 use crate::accel::kernels::{one_ray, TriBlock, LANES};
 use crate::accel::widen::widen_t;
+use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre};
 
 /// The triangle test of one ray against a block, in one instruction set.
@@ -53,36 +54,49 @@ mod x86 {
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn closest_avx2(
         t: &KdTree,
+        mesh: &TriangleMesh,
         r: &RayPre,
         tnear: f32,
         hit: &mut ObjHit,
     ) -> bool {
-        closest_with::<Avx2>(t, r, tnear, hit)
+        closest_with::<Avx2>(t, mesh, r, tnear, hit)
     }
 
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn any_avx2(t: &KdTree, r: &RayPre, tnear: f32, tfar: f32) -> bool {
-        any_with::<Avx2>(t, r, tnear, tfar)
+    pub(super) unsafe fn any_avx2(
+        t: &KdTree,
+        mesh: &TriangleMesh,
+        r: &RayPre,
+        tnear: f32,
+        tfar: f32,
+    ) -> bool {
+        any_with::<Avx2>(t, mesh, r, tnear, tfar)
     }
 }
 
-/// Closest hit with `tnear < t < hit.t`; updates `hit`.
-pub(super) fn closest(t: &KdTree, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+/// Closest hit with `tnear < t < hit.t` in `t` over `mesh`; updates `hit`.
+pub(super) fn closest(
+    t: &KdTree,
+    mesh: &TriangleMesh,
+    r: &RayPre,
+    tnear: f32,
+    hit: &mut ObjHit,
+) -> bool {
     match t.isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2` is only chosen when the CPU supports AVX2.
-        Isa::Avx2 => unsafe { x86::closest_avx2(t, r, tnear, hit) },
-        _ => closest_with::<Scalar>(t, r, tnear, hit),
+        Isa::Avx2 => unsafe { x86::closest_avx2(t, mesh, r, tnear, hit) },
+        _ => closest_with::<Scalar>(t, mesh, r, tnear, hit),
     }
 }
 
 /// Whether anything lies in `(tnear, tfar)`; stops at the first hit.
-pub(super) fn any(t: &KdTree, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+pub(super) fn any(t: &KdTree, mesh: &TriangleMesh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
     match t.isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
-        Isa::Avx2 => unsafe { x86::any_avx2(t, r, tnear, tfar) },
-        _ => any_with::<Scalar>(t, r, tnear, tfar),
+        Isa::Avx2 => unsafe { x86::any_avx2(t, mesh, r, tnear, tfar) },
+        _ => any_with::<Scalar>(t, mesh, r, tnear, tfar),
     }
 }
 
@@ -254,35 +268,69 @@ fn descend<const PAR: bool>(
 }
 
 #[inline(always)]
-fn closest_with<K: Kernel>(t: &KdTree, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
-    if r.parallel != 0 {
-        closest_in::<K, true>(t, r, tnear, hit)
-    } else {
-        closest_in::<K, false>(t, r, tnear, hit)
-    }
-}
-
-#[inline(always)]
-fn closest_in<K: Kernel, const PAR: bool>(
+fn closest_with<K: Kernel>(
     t: &KdTree,
+    mesh: &TriangleMesh,
     r: &RayPre,
     tnear: f32,
     hit: &mut ObjHit,
 ) -> bool {
-    let Some((mut tmin, mut tmax)) = enter(&t.bounds, r, tnear, widen_t(hit.t)) else {
+    let Some((tmin, tmax)) = enter(&t.bounds, r, tnear, widen_t(hit.t)) else {
         return false;
     };
     let kr = KdRay::new(r);
+    let at = Start { tnear, tmin, tmax };
+    match (r.parallel != 0, !t.lazy.is_empty()) {
+        (true, true) => closest_from::<K, true, true>(t, mesh, &kr, r, at, hit),
+        (true, false) => closest_from::<K, true, false>(t, mesh, &kr, r, at, hit),
+        (false, true) => closest_from::<K, false, true>(t, mesh, &kr, r, at, hit),
+        (false, false) => closest_from::<K, false, false>(t, mesh, &kr, r, at, hit),
+    }
+}
+
+/// Where a walk through a tree starts: the ray's `tnear`, and its interval in the tree's
+/// root cell (the object's bounds, or a lazy cell's).
+#[derive(Clone, Copy)]
+struct Start {
+    tnear: f32,
+    tmin: f32,
+    tmax: f32,
+}
+
+/// The closest hit from the root of `t` on. `LAZY`: the tree has lazy cells, whose subtrees
+/// are walked the same way once built.
+#[inline(always)]
+fn closest_from<K: Kernel, const PAR: bool, const LAZY: bool>(
+    t: &KdTree,
+    mesh: &TriangleMesh,
+    kr: &KdRay,
+    r: &RayPre,
+    at: Start,
+    hit: &mut ObjHit,
+) -> bool {
+    let Start {
+        tnear,
+        mut tmin,
+        mut tmax,
+    } = at;
     let mut stack = Stack::new();
     let mut node = 0;
     let mut found = false;
     loop {
-        let leaf = descend::<PAR>(t, &kr, node, &mut tmin, &mut tmax, &mut stack);
+        let leaf = descend::<PAR>(t, kr, node, &mut tmin, &mut tmax, &mut stack);
         if leaf.triangles() != 0 {
-            let mut left = leaf.triangles();
-            for b in t.leaf_blocks(leaf) {
-                found |= K::closest(b, left.min(LANES), r, tnear, hit);
-                left = left.saturating_sub(LANES);
+            if LAZY && leaf.is_lazy() {
+                let cell = Start { tnear, tmin, tmax };
+                found |= match t.cell_tree(leaf.cell(), mesh) {
+                    Some(sub) => closest_from::<K, PAR, false>(sub, mesh, kr, r, cell, hit),
+                    None => lazy::cell_closest(t, leaf.cell(), mesh, r, tnear, hit),
+                };
+            } else {
+                let mut left = leaf.triangles();
+                for b in t.leaf_blocks(leaf) {
+                    found |= K::closest(b, left.min(LANES), r, tnear, hit);
+                    left = left.saturating_sub(LANES);
+                }
             }
         }
         // The next cell, unless the closest hit so far lies before it.
@@ -300,30 +348,55 @@ fn closest_in<K: Kernel, const PAR: bool>(
 }
 
 #[inline(always)]
-fn any_with<K: Kernel>(t: &KdTree, r: &RayPre, tnear: f32, tfar: f32) -> bool {
-    if r.parallel != 0 {
-        any_in::<K, true>(t, r, tnear, tfar)
-    } else {
-        any_in::<K, false>(t, r, tnear, tfar)
+fn any_with<K: Kernel>(t: &KdTree, mesh: &TriangleMesh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+    let Some((tmin, tmax)) = enter(&t.bounds, r, tnear, widen_t(tfar)) else {
+        return false;
+    };
+    let kr = KdRay::new(r);
+    let at = Start { tnear, tmin, tmax };
+    match (r.parallel != 0, !t.lazy.is_empty()) {
+        (true, true) => any_from::<K, true, true>(t, mesh, &kr, r, at, tfar),
+        (true, false) => any_from::<K, true, false>(t, mesh, &kr, r, at, tfar),
+        (false, true) => any_from::<K, false, true>(t, mesh, &kr, r, at, tfar),
+        (false, false) => any_from::<K, false, false>(t, mesh, &kr, r, at, tfar),
     }
 }
 
 #[inline(always)]
-fn any_in<K: Kernel, const PAR: bool>(t: &KdTree, r: &RayPre, tnear: f32, tfar: f32) -> bool {
-    let Some((mut tmin, mut tmax)) = enter(&t.bounds, r, tnear, widen_t(tfar)) else {
-        return false;
-    };
-    let kr = KdRay::new(r);
+fn any_from<K: Kernel, const PAR: bool, const LAZY: bool>(
+    t: &KdTree,
+    mesh: &TriangleMesh,
+    kr: &KdRay,
+    r: &RayPre,
+    at: Start,
+    tfar: f32,
+) -> bool {
+    let Start {
+        tnear,
+        mut tmin,
+        mut tmax,
+    } = at;
     let mut stack = Stack::new();
     let mut node = 0;
     loop {
-        let leaf = descend::<PAR>(t, &kr, node, &mut tmin, &mut tmax, &mut stack);
-        let mut left = leaf.triangles();
-        for b in t.leaf_blocks(leaf) {
-            if K::any(b, left.min(LANES), r, tnear, tfar) {
+        let leaf = descend::<PAR>(t, kr, node, &mut tmin, &mut tmax, &mut stack);
+        if LAZY && leaf.is_lazy() {
+            let cell = Start { tnear, tmin, tmax };
+            let hit = match t.cell_tree(leaf.cell(), mesh) {
+                Some(sub) => any_from::<K, PAR, false>(sub, mesh, kr, r, cell, tfar),
+                None => lazy::cell_any(t, leaf.cell(), mesh, r, tnear, tfar),
+            };
+            if hit {
                 return true;
             }
-            left = left.saturating_sub(LANES);
+        } else {
+            let mut left = leaf.triangles();
+            for b in t.leaf_blocks(leaf) {
+                if K::any(b, left.min(LANES), r, tnear, tfar) {
+                    return true;
+                }
+                left = left.saturating_sub(LANES);
+            }
         }
         let Some(e) = stack.pop() else {
             return false;

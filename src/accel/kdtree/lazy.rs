@@ -1,0 +1,163 @@
+//! Lazy builds (reference 5.2, the Razor system's deferred construction): the top of the
+//! tree is built at once, down to cells of a few hundred to a few thousand triangles, and a
+//! cell's subtree is built by the first ray that reaches it. Frames stay immutable to the
+//! caller: a cell is built once (`OnceLock`), other rays reaching it meanwhile wait for that
+//! build only, and the built subtree is never changed again.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::OnceLock;
+
+use super::tree::{Plan, Ref};
+use super::{build_binned, build_exact, layout, KdTree};
+use crate::accel::hit::ObjHit;
+use crate::error::Result;
+use crate::geometry::{intersect_triangle, TriangleMesh};
+use crate::math::{Aabb, RayPre};
+use crate::types::BuildKind;
+
+/// Cells of a lazy build hold at most this many triangles: a 256th of the object, within
+/// these bounds (smaller cells build less of what rays do not reach; larger ones cost fewer
+/// waits and a smaller eager top).
+pub(super) fn cell_size(triangles: usize) -> usize {
+    (triangles / 256).clamp(256, 4096)
+}
+
+/// A cell whose subtree is built when a ray first reaches it.
+#[derive(Debug)]
+pub(super) struct LazyCell {
+    /// Its triangles, with their bounds clipped to the cell.
+    refs: Vec<Ref>,
+    pub(super) cell: Aabb,
+    /// The subtree once built; `None` if its build failed (out of memory): rays then test
+    /// the cell's triangles one by one, which is slow but exact.
+    tree: OnceLock<Option<KdTree>>,
+}
+
+impl LazyCell {
+    pub(super) fn new(refs: Vec<Ref>, cell: Aabb) -> Self {
+        Self {
+            refs,
+            cell,
+            tree: OnceLock::new(),
+        }
+    }
+
+    /// Whether a ray has reached the cell (and built it).
+    #[cfg(test)]
+    pub(super) fn is_built(&self) -> bool {
+        self.tree.get().is_some()
+    }
+
+    /// Heap bytes: the triangles kept for the build, and the subtree once built.
+    pub(super) fn memory_bytes(&self) -> usize {
+        use crate::accel::Accel;
+        self.refs.capacity() * std::mem::size_of::<Ref>()
+            + self
+                .tree
+                .get()
+                .and_then(|t| t.as_ref())
+                .map_or(0, |t| t.memory_bytes())
+    }
+}
+
+/// Nodes and triangle references built so far (the eager part, then each cell as built).
+#[derive(Debug)]
+pub(super) struct Progress {
+    nodes: AtomicU64,
+    references: AtomicU64,
+}
+
+impl Progress {
+    pub(super) fn new(nodes: usize, references: usize) -> Self {
+        Self {
+            nodes: AtomicU64::new(nodes as u64),
+            references: AtomicU64::new(references as u64),
+        }
+    }
+}
+
+impl KdTree {
+    /// The subtree of lazy cell `i`, built now if no ray reached the cell before.
+    #[cold]
+    pub(super) fn cell_tree(&self, i: usize, mesh: &TriangleMesh) -> Option<&KdTree> {
+        let c = &self.lazy[i];
+        c.tree
+            .get_or_init(|| {
+                let t = build_cell(c, mesh, self.cell_build).ok()?;
+                self.progress
+                    .nodes
+                    .fetch_add(t.nodes.len() as u64, Ordering::Relaxed);
+                self.progress
+                    .references
+                    .fetch_add(t.references as u64, Ordering::Relaxed);
+                Some(t)
+            })
+            .as_ref()
+    }
+
+    /// Nodes and triangle references built so far (all of them for an eager build).
+    pub(super) fn progress(&self) -> (u64, u64) {
+        (
+            self.progress.nodes.load(Ordering::Relaxed),
+            self.progress.references.load(Ordering::Relaxed),
+        )
+    }
+}
+
+/// A cell's subtree, on the calling (tracing) thread, without rayon: that thread may belong
+/// to no pool, and builds never use rayon's global one.
+fn build_cell(c: &LazyCell, mesh: &TriangleMesh, build: BuildKind) -> Result<KdTree> {
+    let tree = match build {
+        BuildKind::KdExactSah => build_exact::build(mesh, &c.refs, c.cell, false)?,
+        _ => {
+            let plan = Plan {
+                lazy_max: 0,
+                parallel: false,
+            };
+            build_binned::build(mesh, c.refs.clone(), c.cell, plan)?
+        }
+    };
+    layout::lay_out(tree, c.cell, mesh, build)
+}
+
+/// The closest hit among a cell's triangles, one by one (a cell whose build failed).
+#[cold]
+pub(super) fn cell_closest(
+    t: &KdTree,
+    i: usize,
+    mesh: &TriangleMesh,
+    r: &RayPre,
+    tnear: f32,
+    hit: &mut ObjHit,
+) -> bool {
+    let mut found = false;
+    for rf in &t.lazy[i].refs {
+        let [a, b, c] = mesh.triangle(rf.tri);
+        if let Some(h) = intersect_triangle(r, a, b, c, tnear, hit.t) {
+            *hit = ObjHit {
+                t: h.t,
+                u: h.u,
+                v: h.v,
+                prim: rf.tri,
+            };
+            found = true;
+        }
+    }
+    found
+}
+
+/// Whether one of a cell's triangles lies in `(tnear, tfar)`, one by one.
+#[cold]
+pub(super) fn cell_any(
+    t: &KdTree,
+    i: usize,
+    mesh: &TriangleMesh,
+    r: &RayPre,
+    tnear: f32,
+    tfar: f32,
+) -> bool {
+    t.lazy[i].refs.iter().any(|rf| {
+        let [a, b, c] = mesh.triangle(rf.tri);
+        intersect_triangle(r, a, b, c, tnear, tfar).is_some()
+    })
+}
