@@ -140,7 +140,14 @@ impl Builder<'_> {
                 above.push(r);
             } else {
                 for (out, cell) in [(&mut below, below_cell), (&mut above, above_cell)] {
-                    if let Some(b) = part_in(self.mesh, r.tri, cell) {
+                    if !self.plan.clip {
+                        // The bounds cut at the plane: conservative, and cheap.
+                        let b = Aabb::new(r.bounds.min.max(cell.min), r.bounds.max.min(cell.max));
+                        out.push(Ref {
+                            tri: r.tri,
+                            bounds: b,
+                        });
+                    } else if let Some(b) = part_in(self.mesh, r.tri, cell) {
                         out.push(Ref {
                             tri: r.tri,
                             bounds: Aabb::new(b.min.max(r.bounds.min), b.max.min(r.bounds.max)),

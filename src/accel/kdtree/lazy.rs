@@ -112,6 +112,7 @@ fn build_cell(c: &LazyCell, mesh: &TriangleMesh, build: BuildKind) -> Result<KdT
         _ => {
             let plan = Plan {
                 lazy_max: 0,
+                clip: true,
                 parallel: false,
             };
             build_binned::build(mesh, c.refs.clone(), c.cell, plan)?

@@ -128,6 +128,7 @@ impl Accel for KdTree {
             let tree = if ctx.lazy {
                 let plan = Plan {
                     lazy_max: lazy::cell_size(refs.len()),
+                    clip: false,
                     parallel: true,
                 };
                 build_binned::build(mesh, refs, bounds, plan)?
@@ -136,6 +137,7 @@ impl Accel for KdTree {
             } else {
                 let plan = Plan {
                     lazy_max: 0,
+                    clip: true,
                     parallel: true,
                 };
                 build_binned::build(mesh, refs, bounds, plan)?

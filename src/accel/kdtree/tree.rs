@@ -16,6 +16,10 @@ pub(super) struct Plan {
     /// Nodes of at most this many triangles are left unbuilt (lazy cells, built when a ray
     /// first reaches them); 0 builds everything.
     pub(super) lazy_max: usize,
+    /// Whether triangles straddling a split are clipped to each side (perfect splits); else
+    /// their bounds are only cut at the plane (the eager top of a lazy build, whose cells
+    /// clip again when built).
+    pub(super) clip: bool,
     /// Whether the build may use rayon (only on the context's pool: a lazy cell is built on
     /// the tracing thread, which may belong to no pool at all).
     pub(super) parallel: bool,
