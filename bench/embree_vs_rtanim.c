@@ -5,10 +5,12 @@
  * It exits non-zero only when an API call fails or an input cannot be read.
  *
  *   embree_vs_rtanim [--quick] [--runs N] [--size N] [--copies N] [--only LIST]
- *                    [--robust] [--verbose] [--scenes DIR] [--ppm DIR]
+ *                    [--accel bvh,kd] [--robust] [--verbose] [--scenes DIR] [--ppm DIR]
  *
  * Scenes: bunny.off, armadillo.off (from DIR) and "tiled": N copies of the bunny in a grid,
  * pushed as ONE rtanim object / ONE Embree geometry. See bench/README.md for what each row means.
+ * rtanim traces each scene through a BVH object and a kd-tree object (RTA_ACCEL_KDTREE), each
+ * with its engine's default builder; every Embree measurement is shared by both rows.
  *
  * Threads: both engines build with 2 threads (rta_context_new(2); rtcNewDevice("threads=2")).
  * All tracing runs single-threaded on the main thread, so ray rates are per core.
@@ -579,7 +581,7 @@ static double em_occluded16(Engines *e, const RaySet *rs, const uint32_t *order,
 
 typedef struct {
     char name[200];
-    char rt[48], em[48], ratio[24];
+    char rt[48], em[48], ratio[24], vs_bvh[24];
 } Row;
 
 typedef struct {
@@ -587,39 +589,48 @@ typedef struct {
     int n;
 } Table;
 
-static void table_add(Table *t, const char *name, const char *rt, const char *em, double ratio) {
+static void fmt_ratio(char *out, size_t n, double ratio) {
+    if (isfinite(ratio)) snprintf(out, n, "%.2f", ratio);
+    else snprintf(out, n, "-");
+}
+
+/* `vs_bvh`: a kd-tree row's speed over the matching BVH row's (NAN on the other rows). */
+static void table_add(Table *t, const char *name, const char *rt, const char *em, double ratio,
+                      double vs_bvh) {
     if (t->n >= 64) die("table full");
     Row *r = &t->rows[t->n++];
     snprintf(r->name, sizeof r->name, "%s", name);
     snprintf(r->rt, sizeof r->rt, "%s", rt);
     snprintf(r->em, sizeof r->em, "%s", em);
-    if (isfinite(ratio)) snprintf(r->ratio, sizeof r->ratio, "%.2f", ratio);
-    else snprintf(r->ratio, sizeof r->ratio, "-");
+    fmt_ratio(r->ratio, sizeof r->ratio, ratio);
+    fmt_ratio(r->vs_bvh, sizeof r->vs_bvh, vs_bvh);
 }
 
 /* Time rows: ms; ratio = Embree time / rtanim time (so > 1 means rtanim faster). */
-static void add_time_row(Table *t, const char *name, double rt_s, double em_s) {
+static void add_time_row(Table *t, const char *name, double rt_s, double em_s, double vs_bvh) {
     char a[48], b[48];
     snprintf(a, sizeof a, "%.2f ms", rt_s * 1e3);
     snprintf(b, sizeof b, "%.2f ms", em_s * 1e3);
-    table_add(t, name, a, b, em_s / rt_s);
+    table_add(t, name, a, b, em_s / rt_s, vs_bvh);
 }
 
 /* Ray rows: Mrays/s; ratio = rtanim rate / Embree rate. */
-static void add_rate_row(Table *t, const char *name, size_t nrays, double rt_s, double em_s) {
+static void add_rate_row(Table *t, const char *name, size_t nrays, double rt_s, double em_s,
+                         double vs_bvh) {
     char a[48], b[48];
     double ra = (double)nrays / rt_s * 1e-6, rb = (double)nrays / em_s * 1e-6;
     snprintf(a, sizeof a, "%.2f Mrays/s", ra);
     snprintf(b, sizeof b, "%.2f Mrays/s", rb);
-    table_add(t, name, a, b, ra / rb);
+    table_add(t, name, a, b, ra / rb, vs_bvh);
 }
 
 static void table_print(const Table *t) {
-    printf("| measurement | rtanim median | Embree median | ratio (rtanim speed / Embree speed) |\n");
-    printf("| --- | ---: | ---: | ---: |\n");
+    printf("| measurement | rtanim median | Embree median | ratio (rtanim speed / Embree speed) "
+           "| kd-tree speed / BVH speed |\n");
+    printf("| --- | ---: | ---: | ---: | ---: |\n");
     for (int i = 0; i < t->n; i++)
-        printf("| %s | %s | %s | %s |\n", t->rows[i].name, t->rows[i].rt, t->rows[i].em,
-               t->rows[i].ratio);
+        printf("| %s | %s | %s | %s | %s |\n", t->rows[i].name, t->rows[i].rt, t->rows[i].em,
+               t->rows[i].ratio, t->rows[i].vs_bvh);
 }
 
 /* Hit-count agreement lines, printed after the timing table of a scene. */
@@ -695,8 +706,10 @@ static int matches_bf(uint32_t prim, float t, uint32_t bf_prim, double bf_t) {
  * unchecked); brute force over 2M triangles takes about 10 ms a ray. */
 #define BF_CAP 200
 
-static void agree_hits(Agree *a, const char *what, const Result *rt, const Result *em,
-                       const RaySet *rs) {
+/* Returns the share of rays with the same answer in both (hit/miss and triangle; a tie on a
+ * shared edge counts as a difference). */
+static double agree_hits(Agree *a, const char *what, const Result *rt, const Result *em,
+                         const RaySet *rs) {
     size_t n = rs->n, shown = 0, shown_hm = 0, checked = 0;
     size_t hr = 0, he = 0, hitmiss = 0, prim = 0;
     size_t both_ok = 0, only_rt = 0, only_em = 0, neither = 0;
@@ -732,17 +745,21 @@ static void agree_hits(Agree *a, const char *what, const Result *rt, const Resul
                      fmax(fabs((double)em->t[i]), 1e-30);
         if (rel > max_rel) max_rel = rel;
     }
-    if (a->n >= 32) return;
+    double same = n ? (double)(n - hitmiss - prim) / (double)n : 1.0;
+    if (a->n >= 32) return same;
     size_t unchecked = hitmiss + prim - checked;
     char extra[48] = "";
     if (unchecked) snprintf(extra, sizeof extra, " (+%zu unchecked)", unchecked);
     snprintf(a->lines[a->n++], sizeof a->lines[0],
-             "| %s | %zu | %zu | %zu | %zu | %zu | %zu / %zu / %zu / %zu%s | %.1e |", what, n, hr,
-             he, hitmiss, prim, both_ok, only_rt, only_em, neither, extra, max_rel);
+             "| %s | %zu | %zu | %zu | %zu | %zu | %.3f%% | %zu / %zu / %zu / %zu%s | %.1e |",
+             what, n, hr, he, hitmiss, prim, 100.0 * same, both_ok, only_rt, only_em, neither,
+             extra, max_rel);
+    return same;
 }
 
-static void agree_occ(Agree *a, const char *what, const Result *rt, const Result *em,
-                      const RaySet *rs) {
+/* Returns the share of rays both call occluded or both call free. */
+static double agree_occ(Agree *a, const char *what, const Result *rt, const Result *em,
+                        const RaySet *rs) {
     size_t n = rs->n, shown = 0, checked = 0;
     size_t hr = 0, he = 0, diff = 0;
     size_t only_rt = 0, only_em = 0;
@@ -765,21 +782,75 @@ static void agree_occ(Agree *a, const char *what, const Result *rt, const Result
             only_em += (size_t)(y == bo);
         }
     }
-    if (a->n >= 32) return;
+    double same = n ? (double)(n - diff) / (double)n : 1.0;
+    if (a->n >= 32) return same;
     char extra[48] = "";
     if (diff > checked) snprintf(extra, sizeof extra, " (+%zu unchecked)", diff - checked);
     snprintf(a->lines[a->n++], sizeof a->lines[0],
-             "| %s | %zu | %zu | %zu | %zu | - | 0 / %zu / %zu / 0%s | - |", what, n, hr, he,
-             diff, only_rt, only_em, extra);
+             "| %s | %zu | %zu | %zu | %zu | - | %.3f%% | 0 / %zu / %zu / 0%s | - |", what, n, hr,
+             he, diff, 100.0 * same, only_rt, only_em, extra);
+    return same;
 }
 
 static void agree_print(const Agree *a) {
     printf("| rays (rtanim call vs Embree call) | rays | rtanim hits (occluded) | Embree hits "
-           "(occluded) | hit/miss differs | prim differs | differing rays vs double-precision "
-           "brute force: both right / only rtanim / only Embree / neither | max rel. t diff, "
-           "same prim |\n");
-    printf("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+           "(occluded) | hit/miss differs | prim differs | same answer | differing rays vs "
+           "double-precision brute force: both right / only rtanim / only Embree / neither | "
+           "max rel. t diff, same prim |\n");
+    printf("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
     for (int i = 0; i < a->n; i++) printf("%s\n", a->lines[i]);
+}
+
+/* The kd-tree rows against Embree (the share of equal answers, from agree_hits/agree_occ) and
+ * against the BVH rows on the same rays: the two rtanim engines share their triangle kernel, so
+ * any difference there points at a traversal, not at rounding. */
+typedef struct {
+    char lines[16][320];
+    int n;
+    double min_same;  /* lowest share of equal answers with Embree over the kd-tree rows */
+} KdAgree;
+
+static void kd_agree(KdAgree *k, const char *what, const Result *kd, const Result *bvh,
+                     const RaySet *rs, int occlusion, double same_em) {
+    if (same_em < k->min_same) k->min_same = same_em;
+    if (k->n >= 16) return;
+    char *line = k->lines[k->n++];
+    if (!bvh) {
+        snprintf(line, sizeof k->lines[0], "| %s | %zu | %.3f%% | - | - | - |", what, rs->n,
+                 100.0 * same_em);
+        return;
+    }
+    size_t hitmiss = 0, prim = 0, tdiff = 0;
+    double max_rel = 0.0;
+    for (size_t i = 0; i < rs->n; i++) {
+        if (occlusion) {
+            hitmiss += (size_t)((kd->occ[i] != 0) != (bvh->occ[i] != 0));
+            continue;
+        }
+        int a = kd->prim[i] != UINT32_MAX, b = bvh->prim[i] != UINT32_MAX;
+        if (a != b) hitmiss++;
+        else if (a && kd->prim[i] != bvh->prim[i]) prim++;
+        else if (a && kd->t[i] != bvh->t[i]) {
+            tdiff++;
+            double rel = fabs((double)kd->t[i] - (double)bvh->t[i]) /
+                         fmax(fabs((double)bvh->t[i]), 1e-30);
+            if (rel > max_rel) max_rel = rel;
+        }
+    }
+    if (occlusion)
+        snprintf(line, sizeof k->lines[0], "| %s | %zu | %.3f%% | %zu | - | - |", what, rs->n,
+                 100.0 * same_em, hitmiss);
+    else
+        snprintf(line, sizeof k->lines[0], "| %s | %zu | %.3f%% | %zu | %zu | %zu (%.1e) |", what,
+                 rs->n, 100.0 * same_em, hitmiss, prim, tdiff, max_rel);
+}
+
+static void kd_agree_print(const KdAgree *k) {
+    printf("| kd-tree rays | rays | same answer as Embree | hit/miss (occluded) differs from "
+           "the BVH row | prim differs from the BVH row | same prim, t differs from the BVH row "
+           "(max rel.) |\n");
+    printf("| --- | ---: | ---: | ---: | ---: | ---: |\n");
+    for (int i = 0; i < k->n; i++) printf("%s\n", k->lines[i]);
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -791,6 +862,7 @@ typedef struct {
     int copies;
     int robust;
     int quick;
+    int bvh, kd;  /* which rtanim engines get rows (--accel) */
     const char *scenes;
     const char *only;
     const char *ppm;
@@ -805,8 +877,14 @@ static int want(const Opts *o, const char *key) {
     return 0;
 }
 
-static const char *BUILD_NAMES[] = {"DEFAULT", "SWEEP_SAH", "BINNED_SAH", "SPATIAL_MEDIAN",
-                                    "MORTON"};
+static const char *build_name(RtaBuild b) {
+    static const char *bvh[] = {"DEFAULT", "SWEEP_SAH", "BINNED_SAH", "SPATIAL_MEDIAN",
+                                "MORTON"};
+    if (b < sizeof bvh / sizeof bvh[0]) return bvh[b];
+    if (b == RTA_BUILD_KD_EXACT_SAH) return "KD_EXACT_SAH";
+    if (b == RTA_BUILD_KD_BINNED_SAH) return "KD_BINNED_SAH";
+    return "?";
+}
 static const char *QUALITY_NAMES[] = {"LOW", "MEDIUM", "HIGH", "REFIT"};
 
 /* ------------------------------------------------------------------------------------------ */
@@ -862,10 +940,11 @@ static void write_ppm(const char *dir, const Mesh *m, const RaySet *prim, const 
     note("wrote %s", path);
 }
 
-static RtaObjectId rt_add_mesh(RtaContext *ctx, const Mesh *m, RtaMotion motion, RtaBuild b) {
+static RtaObjectId rt_add_mesh(RtaContext *ctx, const Mesh *m, RtaAccel accel, RtaMotion motion,
+                               RtaBuild b) {
     RtaObjectId id;
     g_rta_err_ctx = ctx;
-    RTA_CHECK(rta_begin_object(ctx, RTA_ACCEL_BVH, motion, &id));
+    RTA_CHECK(rta_begin_object(ctx, accel, motion, &id));
     RTA_CHECK(rta_object_set_build(ctx, id, b));
     RTA_CHECK(rta_push_triangles(ctx, m->v, m->nv, m->idx, m->nt));
     RTA_CHECK(rta_end_object(ctx));
@@ -886,33 +965,71 @@ typedef struct {
     int em_shared_with_prev;  /* reuse the previous pair's Embree times and results */
 } Pair;
 
-/* Runs the pairs `runs` times, interleaving engines, and adds rows and agreement lines. */
-static void run_pairs(Engines *e, const RaySet *rs, Pair *pairs, int np, int runs,
-                      Table *tab, Agree *ag, Result *em_keep) {
-    double rt_t[16][64], em_t[16][64];
-    Result rt_res[16], em_res[16];
+/* "primary: rta_trace ..." -> "primary, <engine>: rta_trace ..." */
+static void engine_label(char *out, size_t n, const char *label, const char *engine) {
+    const char *colon = strstr(label, ": ");
+    if (!colon) {
+        snprintf(out, n, "%s, %s", label, engine);
+        return;
+    }
+    snprintf(out, n, "%.*s, %s%s", (int)(colon - label), label, engine, colon);
+}
+
+/* Runs the pairs `runs` times and adds rows and agreement lines. Per repetition and pair the
+ * engines take turns (BVH, Embree, kd-tree), so a load spike hits all; the kd-tree row reuses
+ * the very Embree measurement the BVH row is compared with. `bvh` or `kd` may be NULL (that
+ * engine's rows are left out). */
+static void run_pairs(Engines *e, RtaContext *bvh, RtaContext *kd, const RaySet *rs,
+                      Pair *pairs, int np, int runs, Table *tab, Agree *ag, KdAgree *ka,
+                      Result *em_keep) {
+    double rt_t[16][64], em_t[16][64], kd_t[16][64];
+    Result rt_res[16], em_res[16], kd_res[16];
     for (int p = 0; p < np; p++) {
         rt_res[p] = result_new(rs->n);
         em_res[p] = result_new(rs->n);
+        kd_res[p] = result_new(rs->n);
     }
     for (int r = 0; r < runs; r++) {
         for (int p = 0; p < np; p++) {
-            rt_t[p][r] = pairs[p].rt_fn(e, rs, pairs[p].rt_order, pairs[p].rt_chunk, &rt_res[p]);
-            if (pairs[p].em_shared_with_prev && p > 0) {
+            const Pair *q = &pairs[p];
+            if (bvh) {
+                e->rt = bvh;
+                g_rta_err_ctx = bvh;
+                rt_t[p][r] = q->rt_fn(e, rs, q->rt_order, q->rt_chunk, &rt_res[p]);
+            }
+            if (q->em_shared_with_prev && p > 0) {
                 em_t[p][r] = em_t[p - 1][r];
             } else {
-                em_t[p][r] = pairs[p].em_fn(e, rs, pairs[p].em_order, 16, &em_res[p]);
+                em_t[p][r] = q->em_fn(e, rs, q->em_order, 16, &em_res[p]);
+            }
+            if (kd) {
+                e->rt = kd;
+                g_rta_err_ctx = kd;
+                kd_t[p][r] = q->rt_fn(e, rs, q->rt_order, q->rt_chunk, &kd_res[p]);
             }
         }
     }
     for (int p = 0; p < np; p++) {
         const Result *emr = &em_res[p];
         for (int q = p; q > 0 && pairs[q].em_shared_with_prev; q--) emr = &em_res[q - 1];
-        add_rate_row(tab, pairs[p].label, rs->n, median(rt_t[p], runs), median(em_t[p], runs));
+        double em_med = median(em_t[p], runs);
+        double bvh_med = bvh ? median(rt_t[p], runs) : NAN;
         char what[200];
-        snprintf(what, sizeof what, "%s", pairs[p].label);
-        if (pairs[p].occlusion) agree_occ(ag, what, &rt_res[p], emr, rs);
-        else agree_hits(ag, what, &rt_res[p], emr, rs);
+        if (bvh) {
+            engine_label(what, sizeof what, pairs[p].label, "BVH");
+            add_rate_row(tab, what, rs->n, bvh_med, em_med, NAN);
+            if (pairs[p].occlusion) agree_occ(ag, what, &rt_res[p], emr, rs);
+            else agree_hits(ag, what, &rt_res[p], emr, rs);
+        }
+        if (kd) {
+            double kd_med = median(kd_t[p], runs);
+            engine_label(what, sizeof what, pairs[p].label, "kd-tree");
+            add_rate_row(tab, what, rs->n, kd_med, em_med, bvh_med / kd_med);
+            double same = pairs[p].occlusion ? agree_occ(ag, what, &kd_res[p], emr, rs)
+                                             : agree_hits(ag, what, &kd_res[p], emr, rs);
+            kd_agree(ka, what, &kd_res[p], bvh ? &rt_res[p] : NULL, rs, pairs[p].occlusion,
+                     same);
+        }
     }
     if (em_keep) {
         memcpy(em_keep->prim, em_res[0].prim, rs->n * sizeof(uint32_t));
@@ -921,6 +1038,7 @@ static void run_pairs(Engines *e, const RaySet *rs, Pair *pairs, int np, int run
     for (int p = 0; p < np; p++) {
         result_free(&rt_res[p]);
         result_free(&em_res[p]);
+        result_free(&kd_res[p]);
     }
 }
 
@@ -934,8 +1052,11 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
     const size_t npix = (size_t)W * W;
     Table tab;
     Agree ag;
+    KdAgree ka;
     memset(&tab, 0, sizeof tab);
     memset(&ag, 0, sizeof ag);
+    memset(&ka, 0, sizeof ka);
+    ka.min_same = 1.0;
     const enum RTCSceneFlags base_flags = o->robust ? RTC_SCENE_FLAG_ROBUST : RTC_SCENE_FLAG_NONE;
     char label[200];
 
@@ -947,19 +1068,29 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
     /* 1. Builds ------------------------------------------------------------------------ */
     RtaContext *bctx = rta_context_new(2);
     if (!bctx) die("rta_context_new: %s", rta_last_error(NULL));
-    static const RtaBuild builds[4] = {RTA_BUILD_SWEEP_SAH, RTA_BUILD_BINNED_SAH,
-                                       RTA_BUILD_SPATIAL_MEDIAN, RTA_BUILD_MORTON};
+    /* The BVH's builders, then the kd-tree's (exact SAH, binned SAH). */
+    static const RtaBuild builds[6] = {RTA_BUILD_SWEEP_SAH,      RTA_BUILD_BINNED_SAH,
+                                       RTA_BUILD_SPATIAL_MEDIAN, RTA_BUILD_MORTON,
+                                       RTA_BUILD_KD_EXACT_SAH,   RTA_BUILD_KD_BINNED_SAH};
+    static const RtaAccel build_accel[6] = {RTA_ACCEL_BVH, RTA_ACCEL_BVH,    RTA_ACCEL_BVH,
+                                            RTA_ACCEL_BVH, RTA_ACCEL_KDTREE, RTA_ACCEL_KDTREE};
     static const enum RTCBuildQuality qual[3] = {RTC_BUILD_QUALITY_LOW, RTC_BUILD_QUALITY_MEDIUM,
                                                  RTC_BUILD_QUALITY_HIGH};
-    /* rtanim builder -> the Embree quality it is compared with (closest in kind). */
-    static const int pair_q[4] = {2, 1, 0, 0};
-    double bt[4][64], qt[3][64], lib_ms[4][64];
-    RtaObjectStats bst[4];
+    /* rtanim builder -> the Embree quality it is compared with (closest in kind: the exact kd
+     * SAH with perfect splits ~ HIGH, Embree's SAH with spatial splits). */
+    static const int pair_q[6] = {2, 1, 0, 0, 2, 1};
+    const int bin_bvh = 1; /* the kd builds' "kd/BVH" ratio is to the binned BVH build */
+    int use_b[6];
+    for (int b = 0; b < 6; b++) use_b[b] = build_accel[b] == RTA_ACCEL_BVH ? o->bvh : o->kd;
+    double bt[6][64], qt[3][64], lib_ms[6][64];
+    RtaObjectStats bst[6];
+    memset(bst, 0, sizeof bst);
     note("%s: builds (%d runs)", m->name, runs);
     for (int r = 0; r < runs; r++) {
-        for (int b = 0; b < 4; b++) {
+        for (int b = 0; b < 6; b++) {
+            if (!use_b[b]) continue;
             double t0 = now_s();
-            RtaObjectId id = rt_add_mesh(bctx, m, RTA_MOTION_STATIC, builds[b]);
+            RtaObjectId id = rt_add_mesh(bctx, m, build_accel[b], RTA_MOTION_STATIC, builds[b]);
             bt[b][r] = now_s() - t0;
             rt_stats(bctx, id, &bst[b]);
             lib_ms[b][r] = bst[b].last_update_ms;
@@ -975,25 +1106,35 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
         }
     }
     rta_context_free(bctx);
-    for (int b = 0; b < 4; b++) {
-        snprintf(label, sizeof label, "build: rtanim %s vs Embree %s", BUILD_NAMES[builds[b]],
-                 QUALITY_NAMES[pair_q[b]]);
-        add_time_row(&tab, label, median(bt[b], runs), median(qt[pair_q[b]], runs));
+    for (int b = 0; b < 6; b++) {
+        if (!use_b[b]) continue;
+        int kd_row = build_accel[b] == RTA_ACCEL_KDTREE;
+        snprintf(label, sizeof label, "build: rtanim %s%s vs Embree %s",
+                 kd_row ? "kd-tree " : "", build_name(builds[b]), QUALITY_NAMES[pair_q[b]]);
+        double vs_bvh = kd_row && o->bvh ? median(bt[bin_bvh], runs) / median(bt[b], runs) : NAN;
+        add_time_row(&tab, label, median(bt[b], runs), median(qt[pair_q[b]], runs), vs_bvh);
     }
 
-    /* 2. Tracing setup: rtanim default builder (binned SAH) vs Embree MEDIUM (default). ---- */
+    /* 2. Tracing setup: each rtanim engine's default builder (BVH: binned SAH; kd-tree: exact
+     * SAH for static objects) vs Embree MEDIUM (its default). ---------------------------- */
     Engines e;
     memset(&e, 0, sizeof e);
-    e.rt = rta_context_new(2);
-    if (!e.rt) die("rta_context_new: %s", rta_last_error(NULL));
-    g_rta_err_ctx = e.rt;
-    RtaObjectId tid = rt_add_mesh(e.rt, m, RTA_MOTION_STATIC, RTA_BUILD_DEFAULT);
-    RtaInstanceId tinst;
-    RTA_CHECK(rta_load_identity(e.rt));
-    RTA_CHECK(rta_instantiate(e.rt, tid, &tinst));
-    RTA_CHECK(rta_end_frame(e.rt));
-    RtaObjectStats tst;
-    rt_stats(e.rt, tid, &tst);
+    RtaContext *tctx[2] = {NULL, NULL}; /* BVH, kd-tree */
+    RtaObjectStats tst[2];
+    memset(tst, 0, sizeof tst);
+    for (int k = 0; k < 2; k++) {
+        if (!(k ? o->kd : o->bvh)) continue;
+        tctx[k] = rta_context_new(2);
+        if (!tctx[k]) die("rta_context_new: %s", rta_last_error(NULL));
+        g_rta_err_ctx = tctx[k];
+        RtaObjectId tid = rt_add_mesh(tctx[k], m, k ? RTA_ACCEL_KDTREE : RTA_ACCEL_BVH,
+                                      RTA_MOTION_STATIC, RTA_BUILD_DEFAULT);
+        RtaInstanceId tinst;
+        RTA_CHECK(rta_load_identity(tctx[k]));
+        RTA_CHECK(rta_instantiate(tctx[k], tid, &tinst));
+        RTA_CHECK(rta_end_frame(tctx[k]));
+        rt_stats(tctx[k], tid, &tst[k]);
+    }
     e.em = em_scene_shared(dev, m, RTC_BUILD_QUALITY_MEDIUM, base_flags);
     rtcCommitScene(e.em);
     e.hits = xmalloc(npix * sizeof(RtaHit));
@@ -1048,7 +1189,7 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
                  W);
         pp[0].label = lbl0;
     }
-    run_pairs(&e, &prim, pp, 4, runs, &tab, &ag, &prim_em);
+    run_pairs(&e, tctx[0], tctx[1], &prim, pp, 4, runs, &tab, &ag, &ka, &prim_em);
 
     /* Secondary rays: one per pixel whose primary ray hit (Embree's rtcIntersect1 answer),
      * in Morton order of the pixels so consecutive rays stay close; same arrays for both. */
@@ -1117,7 +1258,7 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
             {"shadow: rta_occluded_packet 256 vs rtcOccluded16", rt_occluded_pkt, 256, ord_sec,
              em_occluded16, ord_sec, 1, 1},
         };
-        run_pairs(&e, &shadow, sp, 4, runs, &tab, &ag, NULL);
+        run_pairs(&e, tctx[0], tctx[1], &shadow, sp, 4, runs, &tab, &ag, &ka, NULL);
         note("%s: diffuse rays", m->name);
         Pair dp[3] = {
             {"diffuse: rta_trace (1024 per call) vs rtcIntersect1", rt_trace1, 1024, ord_sec,
@@ -1127,119 +1268,139 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
             {"diffuse: rta_trace_packet 256 vs rtcIntersect16", rt_trace_pkt, 256, ord_sec,
              em_intersect16, ord_sec, 0, 1},
         };
-        run_pairs(&e, &diffuse, dp, 3, runs, &tab, &ag, NULL);
+        run_pairs(&e, tctx[0], tctx[1], &diffuse, dp, 3, runs, &tab, &ag, &ka, NULL);
     }
-    rta_context_free(e.rt);
+    for (int k = 0; k < 2; k++)
+        if (tctx[k]) rta_context_free(tctx[k]);
+    e.rt = NULL;
     rtcReleaseScene(e.em);
 
-    /* 4. Refit ----------------------------------------------------------------------------- */
-    note("%s: refit (%d runs)", m->name, runs);
-    float *def[2];
-    for (int i = 0; i < 2; i++) {
-        def[i] = xmalloc(3 * (size_t)m->nv * sizeof(float));
-        deform(m, 0.9f + 1.3f * (float)i, def[i]);
-    }
-    RtaContext *rctx = rta_context_new(2);
-    if (!rctx) die("rta_context_new: %s", rta_last_error(NULL));
-    g_rta_err_ctx = rctx;
-    RtaObjectId rid = rt_add_mesh(rctx, m, RTA_MOTION_DEFORMABLE, RTA_BUILD_DEFAULT);
-    RTA_CHECK(rta_object_set_update(rctx, rid, RTA_UPDATE_REFIT));
-    RtaInstanceId rinst;
-    RTA_CHECK(rta_load_identity(rctx));
-    RTA_CHECK(rta_instantiate(rctx, rid, &rinst));
-    RTA_CHECK(rta_end_frame(rctx));
+    /* 4. Refit (BVH only: kd-trees rebuild instead) ------------------------------------- */
     RtaObjectStats rst0, rst1;
-    rt_stats(rctx, rid, &rst0);
-
-    /* Embree: LOW scene quality (two-level: the geometry's own quality is honoured), dynamic
-     * scene, geometry quality REFIT, vertex buffer owned by Embree (rtcSetNewGeometryBuffer). */
-    RTCScene rs = rtcNewScene(dev);
-    rtcSetSceneFlags(rs, base_flags | RTC_SCENE_FLAG_DYNAMIC);
-    rtcSetSceneBuildQuality(rs, RTC_BUILD_QUALITY_LOW);
-    RTCGeometry rg = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
-    rtcSetGeometryBuildQuality(rg, RTC_BUILD_QUALITY_REFIT);
-    float *ev = rtcSetNewGeometryBuffer(rg, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                                        3 * sizeof(float), m->nv);
-    uint32_t *ei = rtcSetNewGeometryBuffer(rg, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
-                                           3 * sizeof(uint32_t), m->nt);
-    memcpy(ev, m->v, 3 * (size_t)m->nv * sizeof(float));
-    memcpy(ei, m->idx, 3 * (size_t)m->nt * sizeof(uint32_t));
-    rtcCommitGeometry(rg);
-    rtcAttachGeometry(rs, rg);
-    double t_first = now_s();
-    rtcCommitScene(rs);
-    t_first = now_s() - t_first;
-
-    double rf_rt[64], rf_em[64], rfu_rt[64], rfu_em[64];
-    for (int r = 0; r < runs; r++) {
-        const float *src = def[r % 2];
-        double t0 = now_s();
-        RTA_CHECK(rta_update_vertices(rctx, rid, src, m->nv));
-        double t1 = now_s();
+    double t_first = NAN;
+    memset(&rst0, 0, sizeof rst0);
+    memset(&rst1, 0, sizeof rst1);
+    float *def[2] = {NULL, NULL};
+    if (o->bvh) {
+        note("%s: refit (%d runs)", m->name, runs);
+        for (int i = 0; i < 2; i++) {
+            def[i] = xmalloc(3 * (size_t)m->nv * sizeof(float));
+            deform(m, 0.9f + 1.3f * (float)i, def[i]);
+        }
+        RtaContext *rctx = rta_context_new(2);
+        if (!rctx) die("rta_context_new: %s", rta_last_error(NULL));
+        g_rta_err_ctx = rctx;
+        RtaObjectId rid =
+            rt_add_mesh(rctx, m, RTA_ACCEL_BVH, RTA_MOTION_DEFORMABLE, RTA_BUILD_DEFAULT);
+        RTA_CHECK(rta_object_set_update(rctx, rid, RTA_UPDATE_REFIT));
+        RtaInstanceId rinst;
+        RTA_CHECK(rta_load_identity(rctx));
+        RTA_CHECK(rta_instantiate(rctx, rid, &rinst));
         RTA_CHECK(rta_end_frame(rctx));
-        double t2 = now_s();
-        rf_rt[r] = t2 - t1;
-        rfu_rt[r] = t2 - t0;
+        rt_stats(rctx, rid, &rst0);
 
-        t0 = now_s();
-        memcpy(ev, src, 3 * (size_t)m->nv * sizeof(float));
-        rtcUpdateGeometryBuffer(rg, RTC_BUFFER_TYPE_VERTEX, 0);
+        /* Embree: LOW scene quality (two-level: the geometry's own quality is honoured), dynamic
+         * scene, geometry quality REFIT, vertex buffer owned by Embree (rtcSetNewGeometryBuffer). */
+        RTCScene rs = rtcNewScene(dev);
+        rtcSetSceneFlags(rs, base_flags | RTC_SCENE_FLAG_DYNAMIC);
+        rtcSetSceneBuildQuality(rs, RTC_BUILD_QUALITY_LOW);
+        RTCGeometry rg = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
+        rtcSetGeometryBuildQuality(rg, RTC_BUILD_QUALITY_REFIT);
+        float *ev = rtcSetNewGeometryBuffer(rg, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                            3 * sizeof(float), m->nv);
+        uint32_t *ei = rtcSetNewGeometryBuffer(rg, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                               3 * sizeof(uint32_t), m->nt);
+        memcpy(ev, m->v, 3 * (size_t)m->nv * sizeof(float));
+        memcpy(ei, m->idx, 3 * (size_t)m->nt * sizeof(uint32_t));
         rtcCommitGeometry(rg);
-        t1 = now_s();
+        rtcAttachGeometry(rs, rg);
+        t_first = now_s();
         rtcCommitScene(rs);
-        t2 = now_s();
-        rf_em[r] = t2 - t1;
-        rfu_em[r] = t2 - t0;
-    }
-    rt_stats(rctx, rid, &rst1);
-    add_time_row(&tab, "refit: rta_end_frame vs rtcCommitScene (geometry REFIT)",
-                 median(rf_rt, runs), median(rf_em, runs));
-    add_time_row(&tab,
-                 "refit incl. upload: rta_update_vertices + rta_end_frame vs memcpy + "
-                 "rtcUpdateGeometryBuffer + rtcCommitGeometry + rtcCommitScene",
-                 median(rfu_rt, runs), median(rfu_em, runs));
+        t_first = now_s() - t_first;
 
-    /* Both now hold the last deformation: one primary pass each, untimed, to check hits. */
-    {
-        Engines e2;
-        memset(&e2, 0, sizeof e2);
-        e2.rt = rctx;
-        e2.em = rs;
-        e2.hits = xmalloc(npix * sizeof(RtaHit));
-        Result a = result_new(npix), b = result_new(npix);
-        rt_trace1(&e2, &prim, ord_row, W, &a);
-        em_intersect1(&e2, &prim, ord_row, W, &b);
-        g_bf_v = def[(runs - 1) % 2];
-        agree_hits(&ag, "after refit: primary: rta_trace vs rtcIntersect1", &a, &b, &prim);
-        g_bf_v = m->v;
-        result_free(&a);
-        result_free(&b);
-        free(e2.hits);
+        double rf_rt[64], rf_em[64], rfu_rt[64], rfu_em[64];
+        for (int r = 0; r < runs; r++) {
+            const float *src = def[r % 2];
+            double t0 = now_s();
+            RTA_CHECK(rta_update_vertices(rctx, rid, src, m->nv));
+            double t1 = now_s();
+            RTA_CHECK(rta_end_frame(rctx));
+            double t2 = now_s();
+            rf_rt[r] = t2 - t1;
+            rfu_rt[r] = t2 - t0;
+
+            t0 = now_s();
+            memcpy(ev, src, 3 * (size_t)m->nv * sizeof(float));
+            rtcUpdateGeometryBuffer(rg, RTC_BUFFER_TYPE_VERTEX, 0);
+            rtcCommitGeometry(rg);
+            t1 = now_s();
+            rtcCommitScene(rs);
+            t2 = now_s();
+            rf_em[r] = t2 - t1;
+            rfu_em[r] = t2 - t0;
+        }
+        rt_stats(rctx, rid, &rst1);
+        add_time_row(&tab, "refit: rta_end_frame vs rtcCommitScene (geometry REFIT)",
+                     median(rf_rt, runs), median(rf_em, runs), NAN);
+        add_time_row(&tab,
+                     "refit incl. upload: rta_update_vertices + rta_end_frame vs memcpy + "
+                     "rtcUpdateGeometryBuffer + rtcCommitGeometry + rtcCommitScene",
+                     median(rfu_rt, runs), median(rfu_em, runs), NAN);
+
+        /* Both now hold the last deformation: one primary pass each, untimed, to check hits. */
+        {
+            Engines e2;
+            memset(&e2, 0, sizeof e2);
+            e2.rt = rctx;
+            e2.em = rs;
+            e2.hits = xmalloc(npix * sizeof(RtaHit));
+            Result a = result_new(npix), b = result_new(npix);
+            rt_trace1(&e2, &prim, ord_row, W, &a);
+            em_intersect1(&e2, &prim, ord_row, W, &b);
+            g_bf_v = def[(runs - 1) % 2];
+            agree_hits(&ag, "after refit: primary, BVH: rta_trace vs rtcIntersect1", &a, &b,
+                       &prim);
+            g_bf_v = m->v;
+            result_free(&a);
+            result_free(&b);
+            free(e2.hits);
+        }
+        rtcReleaseGeometry(rg);
+        rtcReleaseScene(rs);
+        rta_context_free(rctx);
     }
-    rtcReleaseGeometry(rg);
-    rtcReleaseScene(rs);
-    rta_context_free(rctx);
 
     /* Print the scene --------------------------------------------------------------------- */
     printf("\n### %s: %u triangles, %u vertices\n\n", m->name, m->nt, m->nv);
+    char tracing[160] = "";
+    if (o->bvh) snprintf(tracing, sizeof tracing, "BVH %s", build_name(tst[0].build));
+    if (o->kd)
+        snprintf(tracing + strlen(tracing), sizeof tracing - strlen(tracing), "%skd-tree %s",
+                 o->bvh ? ", " : "", build_name(tst[1].build));
     printf("%dx%d pinhole camera, %zu primary hits (%.1f%%); %d runs, medians. Tracing: rtanim "
-           "%s builder, Embree MEDIUM quality%s.\n\n",
-           W, W, nsec, 100.0 * (double)nsec / (double)npix, runs, BUILD_NAMES[tst.build],
+           "%s (each engine's default builder), Embree MEDIUM quality%s.\n\n",
+           W, W, nsec, 100.0 * (double)nsec / (double)npix, runs, tracing,
            o->robust ? ", RTC_SCENE_FLAG_ROBUST" : "");
     table_print(&tab);
-    printf("\nrtanim builders (SAH cost under rtanim's shared cost model; lower is better):\n\n");
+    printf("\nrtanim builders (SAH cost under rtanim's shared cost model, the same for both "
+           "engines; lower is better):\n\n");
     printf("| rtanim builder | SAH cost | build, begin..end_object (median) | of which library "
            "build time (median of last_update_ms) | structure + mesh memory |\n");
     printf("| --- | ---: | ---: | ---: | ---: |\n");
-    for (int b = 0; b < 4; b++)
-        printf("| %s | %.2f | %.2f ms | %.2f ms | %.1f MiB |\n", BUILD_NAMES[builds[b]],
-               bst[b].sah_cost, median(bt[b], runs) * 1e3, median(lib_ms[b], runs),
-               (double)bst[b].memory_bytes / 1048576.0);
+    for (int b = 0; b < 6; b++)
+        if (use_b[b])
+            printf("| %s%s | %.2f | %.2f ms | %.2f ms | %.1f MiB |\n",
+                   build_accel[b] == RTA_ACCEL_KDTREE ? "kd-tree " : "", build_name(builds[b]),
+                   bst[b].sah_cost, median(bt[b], runs) * 1e3, median(lib_ms[b], runs),
+                   (double)bst[b].memory_bytes / 1048576.0);
     printf("\nEmbree builds: LOW %.2f ms, MEDIUM %.2f ms, HIGH %.2f ms (medians of "
-           "rtcCommitScene). Refit object: SAH cost %.2f at build, %.2f after the last refit; "
-           "Embree's first (building) commit of the REFIT geometry took %.2f ms.\n\n",
-           median(qt[0], runs) * 1e3, median(qt[1], runs) * 1e3, median(qt[2], runs) * 1e3,
-           rst0.sah_cost, rst1.sah_cost, t_first * 1e3);
+           "rtcCommitScene).",
+           median(qt[0], runs) * 1e3, median(qt[1], runs) * 1e3, median(qt[2], runs) * 1e3);
+    if (o->bvh)
+        printf(" Refit object: SAH cost %.2f at build, %.2f after the last refit; Embree's first "
+               "(building) commit of the REFIT geometry took %.2f ms.",
+               rst0.sah_cost, rst1.sah_cost, t_first * 1e3);
+    printf("\n\n");
     printf("Hit agreement, from the last run of each row. A differing ray is settled by a "
            "double-precision brute force over all triangles (Moller-Trumbore, open interval): an "
            "engine is right when its t is within 1e-5 (relative) of the brute force's, or both "
@@ -1247,6 +1408,16 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
            "checked.\n\n",
            BF_CAP);
     agree_print(&ag);
+    if (o->kd) {
+        printf("\nkd-tree rows, from the same last runs: the share of rays with Embree's answer "
+               "(hit/miss and triangle, or occlusion; ties count as differences), and how they "
+               "differ from the BVH rows on the same rays (both engines use the same triangle "
+               "test, so any difference is the traversal's).\n\n");
+        kd_agree_print(&ka);
+        printf("\nLowest kd-tree agreement with Embree: %.3f%% (issue 12 target: at least "
+               "99.95%%)%s.\n",
+               100.0 * ka.min_same, ka.min_same < 0.9995 ? ": below the target" : "");
+    }
     fflush(stdout);
 
     for (int i = 0; i < 2; i++) free(def[i]);
@@ -1311,13 +1482,15 @@ static void report_peak_rss(void) {
 static void usage(void) {
     fprintf(stderr,
             "usage: embree_vs_rtanim [--quick] [--runs N] [--size N] [--copies N]\n"
-            "                        [--only bunny,armadillo,tiled] [--robust] [--verbose]\n"
-            "                        [--scenes DIR] [--ppm DIR]\n"
+            "                        [--only bunny,armadillo,tiled] [--accel bvh,kd] [--robust]\n"
+            "                        [--verbose] [--scenes DIR] [--ppm DIR]\n"
             "  --quick      3 runs, a 256x256 image, 4 bunny copies (under a minute)\n"
             "  --runs N     repetitions per measurement, median reported (default 5, max 64)\n"
             "  --size N     image side in pixels (default 1024)\n"
             "  --copies N   bunny copies in the tiled scene (default 28: 2.1M triangles)\n"
             "  --only LIST  comma-separated subset of bunny, armadillo, tiled\n"
+            "  --accel LIST rtanim engines with rows: bvh, kd (default both; with one of them the\n"
+            "               kd/BVH ratios are left out, and the refit rows need bvh)\n"
             "  --robust     RTC_SCENE_FLAG_ROBUST on the Embree scenes\n"
             "  --verbose    print the first disagreeing rays of each row to stderr, with a\n"
             "               double-precision brute-force answer (slow on the big scene)\n"
@@ -1328,7 +1501,7 @@ static void usage(void) {
 
 int main(int argc, char **argv) {
     g_start = now_s();
-    Opts o = {5, 1024, 28, 0, 0, NULL, NULL, NULL};
+    Opts o = {5, 1024, 28, 0, 0, 1, 1, NULL, NULL, NULL};
     int runs_set = 0, size_set = 0, copies_set = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -1342,6 +1515,18 @@ int main(int argc, char **argv) {
             copies_set = 1;
         }
         else if (!strcmp(a, "--only") && i + 1 < argc) o.only = argv[++i];
+        else if (!strcmp(a, "--accel") && i + 1 < argc) {
+            char buf[64];
+            snprintf(buf, sizeof buf, "%s", argv[++i]);
+            o.bvh = o.kd = 0;
+            for (char *save = NULL, *t = strtok_r(buf, ",", &save); t;
+                 t = strtok_r(NULL, ",", &save)) {
+                if (!strcmp(t, "bvh")) o.bvh = 1;
+                else if (!strcmp(t, "kd")) o.kd = 1;
+                else usage();
+            }
+            if (!o.bvh && !o.kd) usage();
+        }
         else if (!strcmp(a, "--scenes") && i + 1 < argc) o.scenes = argv[++i];
         else if (!strcmp(a, "--ppm") && i + 1 < argc) o.ppm = argv[++i];
         else usage();
@@ -1375,6 +1560,8 @@ int main(int argc, char **argv) {
            ev / 10000, (ev / 100) % 100, ev % 100, ev, n16 ? "yes" : "no", task_name);
     printf("- rtanim %s (header %d.%d.%d), rta_context_new(2)\n", rta_version(),
            RTA_VERSION_MAJOR, RTA_VERSION_MINOR, RTA_VERSION_PATCH);
+    printf("- rtanim engines: %s%s%s, each with its default builder for tracing\n",
+           o.bvh ? "BVH" : "", o.bvh && o.kd ? " and " : "", o.kd ? "kd-tree" : "");
     printf("- both engines build with 2 threads; all tracing is single-threaded on the main "
            "thread (per-core ray rates)\n");
     printf("- %d runs per measurement, median reported; %dx%d image; tiled scene of %d bunny "

@@ -3,14 +3,15 @@
 #
 # Usage: scripts/bench-embree.sh [--quick] [extra args for the bench program]
 #   --quick   3 runs, 256x256 image, 4 bunny copies: under a minute on the 2-core machines
-#   extra     passed on, e.g. --runs 9, --only bunny,tiled, --robust, --verbose, --ppm DIR
-#             (bench/README.md lists them)
+#   extra     passed on, e.g. --runs 9, --only bunny,tiled, --accel kd, --robust, --verbose,
+#             --ppm DIR (bench/README.md lists them)
 #
 # Installs Debian's libembree-dev (Embree 3.13.5) when /usr/include/embree3/rtcore.h is missing
 # (needs root, as on the project machines), builds the release library, compiles the bench
 # against target/release/librtanim.a, finds the meshes with scripts/scenes.sh and runs it.
+# rtanim's rows come in pairs, BVH and kd-tree, on the same rays as one Embree measurement.
 # The Markdown tables go to stdout and to target/bench/embree-vs-rtanim[-quick].md; progress
-# goes to stderr. A benchmark, never a test: it exits non-zero only if something fails to
+# goes to stderr. CARGO_TARGET_DIR, when set, replaces target/ in these paths. A benchmark, never a test: it exits non-zero only if something fails to
 # build or run, never because of a timing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -33,16 +34,19 @@ fi
 log "building the release library"
 cargo build --release >&2
 
-mkdir -p target/bench
-bin=target/bench/embree_vs_rtanim
+# Where cargo put the library: linking a stale target/ while cargo builds elsewhere would
+# benchmark old code.
+tdir=${CARGO_TARGET_DIR:-target}
+mkdir -p "$tdir/bench"
+bin=$tdir/bench/embree_vs_rtanim
 # x86-64-v2 only: nothing here may assume AVX; Embree picks its own ISA at run time.
 cc -std=c11 -O3 -march=x86-64-v2 -Wall -Wextra -I include bench/embree_vs_rtanim.c \
-    target/release/librtanim.a -lembree3 -lpthread -ldl -lm -o "$bin"
+    "$tdir/release/librtanim.a" -lembree3 -lpthread -ldl -lm -o "$bin"
 
 scenes=$(scripts/scenes.sh)
 
-out=target/bench/embree-vs-rtanim.md
-for a in "$@"; do [[ $a == --quick ]] && out=target/bench/embree-vs-rtanim-quick.md; done
+out=$tdir/bench/embree-vs-rtanim.md
+for a in "$@"; do [[ $a == --quick ]] && out=$tdir/bench/embree-vs-rtanim-quick.md; done
 
 log "running $bin --scenes $scenes $* (load average now: $(cut -d' ' -f1-3 /proc/loadavg))"
 start=$(date +%s)
