@@ -19,6 +19,7 @@ mod static_tiles;
 mod stats;
 mod table;
 mod table2;
+mod table3;
 mod table4;
 mod topology;
 
@@ -232,6 +233,9 @@ pub fn run(o: Options) -> Result<(), String> {
     }
     if o.table2 {
         return table2::run(&o, &assets);
+    }
+    if o.table3 {
+        return table3::run(&o, &assets);
     }
     let mut scenarios: Vec<Box<dyn Scenario>> = Vec::new();
     let mut missing = Vec::new();

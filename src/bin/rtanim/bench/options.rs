@@ -10,6 +10,7 @@ usage: rtanim bench [--scenario NAME[,NAME]] [--all] [--quick] [--scale TRIS] [-
                     [--build LIST] [--update LIST] [--embree] [--scenes DIR]
        rtanim bench --table4 [--quick] [--size WxH] [--passes N] [--scenes DIR]
        rtanim bench --table2 [--quick] [--scenes DIR]
+       rtanim bench --table3 [--quick] [--size WxH] [--passes N] [--scenes DIR]
   --scenario LIST  static, hierarchical, deformable, incoherent, topology (default: all five)
   --all            all scenarios, plus the static scenario swept over triangle counts
   --quick          small image, few frames, small scales: the whole --all in well under a minute
@@ -29,7 +30,9 @@ usage: rtanim bench [--scenario NAME[,NAME]] [--all] [--quick] [--scale TRIS] [-
                    (default: $RTANIM_SCENES, else ../shared/scenes beside the repository)
   --table4         build time and render speed of the builders on the shared meshes
   --table2         DynBVH packet traversal: shares of early hits, frustum exits, last resorts
-                   (the reference's Table 4), Markdown on stdout";
+                   (the reference's Table 2), Markdown on stdout
+  --table3         kd-tree single rays and packets vs BVH single rays and packets, rays/s,
+                   with the reference's Table 3 (frames/s) beside them, Markdown on stdout";
 
 #[derive(Clone)]
 pub struct Options {
@@ -50,6 +53,7 @@ pub struct Options {
     pub scenes: Option<PathBuf>,
     pub table4: bool,
     pub table2: bool,
+    pub table3: bool,
 }
 
 pub const SCENARIOS: [&str; 5] = [
@@ -122,7 +126,7 @@ impl Options {
     pub fn parse(args: &[String]) -> Result<Self, String> {
         let mut scenarios: Option<Vec<String>> = None;
         let (mut all, mut quick, mut embree, mut table4) = (false, false, false, false);
-        let mut table2 = false;
+        let (mut table2, mut table3) = (false, false);
         let (mut scale, mut frames, mut size, mut passes) = (None, None, None, None);
         let mut csv_dir = PathBuf::from("target/bench");
         let mut plot_dir = None;
@@ -138,6 +142,7 @@ impl Options {
                 "--embree" => embree = true,
                 "--table4" => table4 = true,
                 "--table2" => table2 = true,
+                "--table3" => table3 = true,
                 "--scale" => {
                     let v = val()?.replace('_', "");
                     let n = parse_count(&v).ok_or(format!("bad --scale '{v}'"))?;
@@ -239,6 +244,7 @@ impl Options {
             scenes,
             table4,
             table2,
+            table3,
         })
     }
 }
