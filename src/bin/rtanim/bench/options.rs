@@ -23,7 +23,8 @@ usage: rtanim bench [--scenario NAME[,NAME]] [--all] [--quick] [--scale TRIS] [-
   --plots DIR      PNG plots (default target/bench/plots)
   --engine LIST    rtanim engines: bvh, kdtree, grid, auto (default: all; unavailable ones
                    are skipped and listed); `embree` in the list is the same as --embree
-  --build LIST     only these builders: sweep, binned, median, morton, default
+  --build LIST     only these builders: sweep, binned, median, morton (bvh), kd-exact,
+                   kd-binned (kdtree), default
   --update LIST    only these updates: refit, rebuild, refit-or-rebuild, async
   --embree         replay every scenario on Embree 3 too (needs the `embree` cargo feature)
   --scenes DIR     folder with bunny.off, armadillo.off, camel.off, faerie.md2
