@@ -45,10 +45,25 @@ const MAX_FRAMES: u64 = 3000;
 
 #[test]
 fn tracing_while_committing_sees_whole_frames() {
+    pipelined(RTA_ACCEL_BVH, false, 3, 16);
+}
+
+/// The same with lazy kd-trees: cells are built by whichever of four tracing threads reaches
+/// them first (the deforming one's anew in every frame, its rebuild being lazy too), while
+/// frames are committed.
+#[test]
+fn lazy_kdtree_tracing_while_committing_sees_whole_frames() {
+    pipelined(RTA_ACCEL_KDTREE, true, 4, 32);
+}
+
+/// `tracers` threads trace (every third one packets) while this one commits frames; the
+/// deforming square is a `soft_n` x `soft_n` grid.
+fn pipelined(accel: RtaAccel, lazy: bool, tracers: u64, soft_n: usize) {
     let ctx = Ctx::new(1);
-    let rigid = ctx.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_STATIC, &grid(8, 0.0));
-    let base = grid(16, 30.0);
-    let soft = ctx.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_DEFORMABLE, &base);
+    let (st, de) = (RTA_MOTION_STATIC, RTA_MOTION_DEFORMABLE);
+    let rigid = ctx.add_mesh_with(accel, st, RTA_BUILD_DEFAULT, lazy, &grid(8, 0.0));
+    let base = grid(soft_n, 30.0);
+    let soft = ctx.add_mesh_with(accel, de, RTA_BUILD_DEFAULT, lazy, &base);
     let ri = ctx.instantiate(rigid, &translate_z(0.0));
     ctx.instantiate(soft, &IDENTITY);
     ctx.end_frame();
@@ -58,7 +73,7 @@ fn tracing_while_committing_sees_whole_frames() {
     let calls = AtomicU64::new(0);
     let budget = Duration::from_millis(1500);
     std::thread::scope(|s| {
-        for tid in 0..3u64 {
+        for tid in 0..tracers {
             let (ctx, done, committed, calls) = (&ctx, &done, &committed, &calls);
             s.spawn(move || {
                 let mut rng = Rng(tid + 1);
@@ -74,7 +89,7 @@ fn tracing_while_committing_sees_whole_frames() {
                             }
                         })
                         .collect();
-                    let hits = if tid == 2 {
+                    let hits = if tid % 3 == 2 {
                         ctx.trace_packets(&rays, 64)
                     } else {
                         ctx.trace(&rays)
@@ -129,7 +144,7 @@ fn tracing_while_committing_sees_whole_frames() {
         }
         done.store(true, Ordering::Release);
         assert!(k >= 20, "only {k} frames committed");
-        eprintln!("{k} frames committed while 3 threads traced");
+        eprintln!("{k} frames committed while {tracers} threads traced");
     });
     assert!(
         calls.load(Ordering::Relaxed) >= 30,

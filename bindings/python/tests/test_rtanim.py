@@ -422,7 +422,11 @@ def test_minimal_triangle(ctx):
     assert occ.dtype == np.bool_ and occ.tolist() == [False, True]
 
 
-@pytest.mark.parametrize("accel", ["auto", "bvh", rtanim.Accel.BVH], ids=["auto", "bvh", "Accel.BVH"])
+@pytest.mark.parametrize(
+    "accel",
+    ["auto", "bvh", rtanim.Accel.BVH, "kdtree"],
+    ids=["auto", "bvh", "Accel.BVH", "kdtree"],
+)
 def test_torus_matches_brute_force(ctx, rng, accel):
     v, t = torus()
     obj = ctx.add_mesh(v, t, accel=accel)
