@@ -68,6 +68,16 @@ impl Aabb {
         2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
     }
 
+    /// `area` in double precision, for cost ratios: the area of a huge box overflows f32.
+    #[inline]
+    pub fn area_f64(&self) -> f64 {
+        if self.is_empty() {
+            return 0.0;
+        }
+        let e = self.extent().as_dvec3();
+        2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
+    }
+
     /// Index of the axis of largest extent (0, 1 or 2).
     pub fn largest_axis(&self) -> usize {
         let e = self.extent();

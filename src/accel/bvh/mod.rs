@@ -109,11 +109,7 @@ impl Bvh {
     /// root times node cost).
     pub fn sah_cost(&self) -> f32 {
         // Areas in double precision: boxes of huge objects overflow single precision.
-        let area = |i: usize| {
-            let b = self.node_bounds(i);
-            let e = (b.max - b.min).as_dvec3();
-            2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
-        };
+        let area = |i: usize| self.node_bounds(i).area_f64();
         if self.is_empty() {
             return 0.0;
         }

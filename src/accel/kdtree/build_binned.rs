@@ -204,7 +204,7 @@ fn binned_split(refs: &[Ref], cell: &Aabb, parallel: bool) -> Option<Split> {
         b
     };
     let e = ext.as_dvec3();
-    let total = 2.0 * (e.x * e.y + e.y * e.z + e.z * e.x);
+    let total = cell.area_f64();
     if !(total > 0.0 && total.is_finite()) {
         return None;
     }

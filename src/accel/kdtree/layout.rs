@@ -31,7 +31,7 @@ pub(super) fn lay_out(
         nodes: try_vec(nodes)?,
         blocks: try_vec(blocks)?,
         lazy: try_vec(cells)?,
-        root_area: area(&bounds),
+        root_area: bounds.area_f64(),
         sah: 0.0,
     };
     l.nodes.push(KdNode::leaf(0, 0));
@@ -69,11 +69,6 @@ fn count(t: &Tree, nodes: &mut usize, blocks: &mut usize, refs: &mut usize, cell
     }
 }
 
-fn area(b: &Aabb) -> f64 {
-    let e = (b.max - b.min).as_dvec3();
-    2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
-}
-
 struct Layout<'a> {
     mesh: &'a TriangleMesh,
     nodes: Vec<KdNode>,
@@ -87,7 +82,7 @@ struct Layout<'a> {
 impl Layout<'_> {
     /// Lays out `t` in the slot `at`, which is reserved.
     fn node(&mut self, at: usize, t: Tree, cell: Aabb) {
-        let rel = (area(&cell) / self.root_area) as f32;
+        let rel = (cell.area_f64() / self.root_area) as f32;
         match t {
             Tree::Leaf(tris) => {
                 let first = self.blocks.len();

@@ -15,16 +15,11 @@ pub(super) struct Split {
     pub(super) cost: f64,
 }
 
-/// Surface area of a box with extents `e`, in double precision (huge boxes overflow f32).
-fn area(e: glam::DVec3) -> f64 {
-    2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
-}
-
 /// The cheapest split of a node's events, by a sweep over each axis' sorted candidates
 /// with the running counts of triangles below, in and above the plane.
 pub(super) fn best_split(ev: &[Vec<Event>; 3], n: usize, cell: &Aabb) -> Option<Split> {
-    let ext = (cell.max - cell.min).as_dvec3();
-    let total = area(ext);
+    let ext = cell.extent().as_dvec3();
+    let total = cell.area_f64();
     if !(total > 0.0 && total.is_finite()) {
         return None;
     }
