@@ -91,8 +91,24 @@ fn rays_for(
 }
 
 fn static_mesh(label: &str, mesh: &MeshData, accel: RtaAccel) {
+    static_mesh_with(label, mesh, accel, RTA_BUILD_DEFAULT, false, 11);
+}
+
+/// A static object built with `build` (lazily when `lazy`), traced every way against the
+/// reference with rays from `seed`; the builder in force is the one asked for.
+fn static_mesh_with(
+    label: &str,
+    mesh: &MeshData,
+    accel: RtaAccel,
+    build: RtaBuild,
+    lazy: bool,
+    seed: u64,
+) {
     let ctx = Ctx::new(2);
-    let obj = ctx.add_mesh(accel, RTA_MOTION_STATIC, mesh);
+    let obj = ctx.add_mesh_with(accel, RTA_MOTION_STATIC, build, lazy, mesh);
+    if build != RTA_BUILD_DEFAULT {
+        assert_eq!(stats(&ctx, obj).build, build, "{label}");
+    }
     let inst = ctx.instantiate(obj, &IDENTITY);
     ctx.end_frame();
     let tris: Vec<RefTri> = world_triangles(mesh, &IDENTITY)
@@ -101,7 +117,7 @@ fn static_mesh(label: &str, mesh: &MeshData, accel: RtaAccel) {
         .map(|(p, t)| (t, p as u32, inst))
         .collect();
     let (lo, hi) = bounds(&mesh.vertices);
-    check_all_paths(label, &ctx, &tris, &rays_for(lo, hi, 1200, 24, 11));
+    check_all_paths(label, &ctx, &tris, &rays_for(lo, hi, 1200, 24, seed));
 }
 
 #[test]
@@ -138,28 +154,8 @@ fn armadillo_and_camel_static_kdtree() {
 #[test]
 fn bunny_static_kdtree_binned() {
     let mesh = load_mesh("bunny.off");
-    let ctx = Ctx::new(2);
-    let obj = ctx.add_mesh_built(
-        RTA_ACCEL_KDTREE,
-        RTA_MOTION_STATIC,
-        RTA_BUILD_KD_BINNED_SAH,
-        &mesh,
-    );
-    assert_eq!(stats(&ctx, obj).build, RTA_BUILD_KD_BINNED_SAH);
-    let inst = ctx.instantiate(obj, &IDENTITY);
-    ctx.end_frame();
-    let tris: Vec<RefTri> = world_triangles(&mesh, &IDENTITY)
-        .into_iter()
-        .enumerate()
-        .map(|(p, t)| (t, p as u32, inst))
-        .collect();
-    let (lo, hi) = bounds(&mesh.vertices);
-    check_all_paths(
-        "bunny kd binned",
-        &ctx,
-        &tris,
-        &rays_for(lo, hi, 1200, 24, 12),
-    );
+    let (kd, binned) = (RTA_ACCEL_KDTREE, RTA_BUILD_KD_BINNED_SAH);
+    static_mesh_with("bunny kd binned", &mesh, kd, binned, false, 12);
 }
 
 /// Lazy kd-trees (cells built by the first ray to reach them, here often a packet's) trace
@@ -171,17 +167,7 @@ fn bunny_static_kdtree_lazy() {
         (RTA_BUILD_KD_EXACT_SAH, "bunny kd lazy exact"),
         (RTA_BUILD_KD_BINNED_SAH, "bunny kd lazy binned"),
     ] {
-        let ctx = Ctx::new(2);
-        let obj = ctx.add_mesh_with(RTA_ACCEL_KDTREE, RTA_MOTION_STATIC, build, true, &mesh);
-        let inst = ctx.instantiate(obj, &IDENTITY);
-        ctx.end_frame();
-        let tris: Vec<RefTri> = world_triangles(&mesh, &IDENTITY)
-            .into_iter()
-            .enumerate()
-            .map(|(p, t)| (t, p as u32, inst))
-            .collect();
-        let (lo, hi) = bounds(&mesh.vertices);
-        check_all_paths(label, &ctx, &tris, &rays_for(lo, hi, 1200, 24, 13));
+        static_mesh_with(label, &mesh, RTA_ACCEL_KDTREE, build, true, 13);
     }
 }
 
