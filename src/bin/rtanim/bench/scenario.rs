@@ -54,6 +54,26 @@ pub struct View {
     pub radius: f32,
 }
 
+impl View {
+    /// The table modes' view of one mesh bounded by `lo`, `hi`: from in front, left and
+    /// above, the mesh filling a 40-degree view; the light at `light` times the mesh's
+    /// radius from its centre.
+    pub fn of_mesh(lo: Vec3, hi: Vec3, light: Vec3) -> View {
+        let center = (lo + hi) * 0.5;
+        let radius = (hi - lo).length() * 0.5;
+        let dir = Vec3::new(-0.3, -0.4, -1.0).normalize();
+        View {
+            cam: Camera {
+                eye: center - dir * (radius / 20f32.to_radians().sin() * 0.9),
+                target: center,
+                fov_deg: 40.0,
+            },
+            light: center + light * radius,
+            radius,
+        }
+    }
+}
+
 pub trait Scenario {
     /// Row label, e.g. `hierarchical-100k`.
     fn name(&self) -> String;

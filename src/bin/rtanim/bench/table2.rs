@@ -11,7 +11,6 @@ use super::assets::{bounds, Assets};
 use super::options::Options;
 use super::rays;
 use super::scenario::View;
-use crate::render::Camera;
 
 /// The reference's figures (16x16 rays per packet, from Wald et al. 2007).
 const REFERENCE: [(&str, f64, f64, f64); 6] = [
@@ -78,18 +77,7 @@ pub fn run(o: &Options, assets: &Assets) -> Result<(), String> {
         scene.instantiate(id).map_err(|e| e.to_string())?;
         let frame = scene.end_frame().map_err(|e| e.to_string())?;
         let (lo, hi) = bounds(&mesh.vertices);
-        let center = (lo + hi) * 0.5;
-        let radius = (hi - lo).length() * 0.5;
-        let dir = Vec3::new(-0.3, -0.4, -1.0).normalize();
-        let view = View {
-            cam: Camera {
-                eye: center - dir * (radius / 20f32.to_radians().sin() * 0.9),
-                target: center,
-                fov_deg: 40.0,
-            },
-            light: center + Vec3::Y * 3.0 * radius,
-            radius,
-        };
+        let view = View::of_mesh(lo, hi, Vec3::Y * 3.0);
         let prim = tiled(&rays::primary(&view, w, h), w, h);
         let mut hits = vec![Hit::MISS; 256];
         scene.take_packet_stats();

@@ -17,7 +17,6 @@ use super::rays::{self, HitRec, Tiles};
 use super::rtanim_pipe::BUILD_THREADS;
 use super::scenario::View;
 use super::stats::median;
-use crate::render::Camera;
 
 /// Engine and packet tile side (`None`: single rays) of each column, in column order.
 const VARIANTS: [(AccelKind, Option<usize>, &str); 6] = [
@@ -191,18 +190,7 @@ pub fn run(o: &Options, assets: &Assets) -> Result<(), String> {
         eprintln!("rtanim bench --table3: {file}");
         let mesh = assets.mesh(file, 2.0)?;
         let (lo, hi) = bounds(&mesh.vertices);
-        let center = (lo + hi) * 0.5;
-        let radius = (hi - lo).length() * 0.5;
-        let dir = Vec3::new(-0.3, -0.4, -1.0).normalize();
-        let view = View {
-            cam: Camera {
-                eye: center - dir * (radius / 20f32.to_radians().sin() * 0.9),
-                target: center,
-                fov_deg: 40.0,
-            },
-            light: center + Vec3::new(-0.6, 1.0, 0.5).normalize() * (3.0 * radius),
-            radius,
-        };
+        let view = View::of_mesh(lo, hi, Vec3::new(-0.6, 1.0, 0.5).normalize() * 3.0);
         let engines = [
             traced(AccelKind::KdTree, &mesh)?,
             traced(AccelKind::Bvh, &mesh)?,

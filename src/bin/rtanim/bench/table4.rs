@@ -17,7 +17,6 @@ use super::rays::{self, HitRec};
 use super::rtanim_pipe::RtanimPipe;
 use super::scenario::{Edit, View};
 use super::stats::median;
-use crate::render::Camera;
 
 const BUILDS: [(BuildKind, &str); 4] = [
     (BuildKind::SweepSah, "sweep SAH"),
@@ -57,19 +56,7 @@ pub fn run(o: &Options, assets: &Assets) -> Result<(), String> {
         eprintln!("rtanim bench --table4: {file}");
         let mesh = assets.mesh(file, 2.0)?;
         let (lo, hi) = bounds(&mesh.vertices);
-        let center = (lo + hi) * 0.5;
-        let radius = (hi - lo).length() * 0.5;
-        let dir = Vec3::new(-0.3, -0.4, -1.0).normalize();
-        let half = 20f32.to_radians();
-        let view = View {
-            cam: Camera {
-                eye: center - dir * (radius / half.sin() * 0.9),
-                target: center,
-                fov_deg: 40.0,
-            },
-            light: center + Vec3::new(-0.6, 1.0, 0.5).normalize() * (3.0 * radius),
-            radius,
-        };
+        let view = View::of_mesh(lo, hi, Vec3::new(-0.6, 1.0, 0.5).normalize() * 3.0);
         let prim = rays::primary(&view, w, h);
         // Builds, alternating builders within each repetition; the last tree of each is kept.
         let mut build_ms = vec![Vec::new(); BUILDS.len()];
