@@ -1,6 +1,7 @@
-//! Builds one mesh's BVH or kd-tree repeatedly and prints build time and SAH cost, for
+//! Builds one mesh's BVH, kd-tree or grid repeatedly and prints build time and SAH cost, for
 //! profiling builders (e.g. under `valgrind --tool=callgrind` with `THREADS=1`).
-//! `cargo run --release --example build_profile -- MESH [binned|sweep|median|morton|kd-exact|kd-binned]
+//! `cargo run --release --example build_profile -- MESH [binned|sweep|median|morton|kd-exact|kd-binned|
+//! grid-bounds|grid-overlap]
 //! [REPS]`
 
 use rtanim::{AccelKind, BuildKind, Motion, Scene};
@@ -16,10 +17,13 @@ fn main() {
         "morton" => BuildKind::Morton,
         "kd-exact" => BuildKind::KdExactSah,
         "kd-binned" => BuildKind::KdBinnedSah,
+        "grid-bounds" => BuildKind::GridBounds,
+        "grid-overlap" => BuildKind::GridOverlap,
         _ => BuildKind::BinnedSah,
     };
     let accel = match build {
         BuildKind::KdExactSah | BuildKind::KdBinnedSah => AccelKind::KdTree,
+        BuildKind::GridBounds | BuildKind::GridOverlap => AccelKind::Grid,
         _ => AccelKind::Bvh,
     };
     let reps: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);

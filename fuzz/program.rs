@@ -695,10 +695,12 @@ pub fn decode(data: &[u8]) -> Program {
             21 => ops.push(Op::NullContext(b.u8())),
             27 => ops.push(Op::SetBuild {
                 object: b.id(),
-                // 0..5 and the kd-tree's builders.
-                build: match b.small_enum(8) {
+                // 0..5 and the kd-tree's and the grid's builders.
+                build: match b.small_enum(10) {
                     6 => RTA_BUILD_KD_EXACT_SAH,
                     7 => RTA_BUILD_KD_BINNED_SAH,
+                    8 => RTA_BUILD_GRID_BOUNDS,
+                    9 => RTA_BUILD_GRID_OVERLAP,
                     v => v,
                 },
             }),
@@ -734,11 +736,11 @@ pub fn decode(data: &[u8]) -> Program {
                 vertices += xyz.len() / 3;
                 ops.extend([
                     Op::BeginObject {
-                        // A third of the whole objects are kd-trees.
-                        accel: if seed % 3 == 2 {
-                            RTA_ACCEL_KDTREE
-                        } else {
-                            RTA_ACCEL_BVH
+                        // Half of the whole objects are BVHs, a quarter kd-trees, a quarter grids.
+                        accel: match seed % 4 {
+                            2 => RTA_ACCEL_KDTREE,
+                            3 => RTA_ACCEL_GRID,
+                            _ => RTA_ACCEL_BVH,
                         },
                         motion,
                         out: Ptr::Valid,
@@ -827,7 +829,7 @@ enum ObjState {
 struct ObjModel {
     state: ObjState,
     /// The engine in force (`RTA_ACCEL_AUTO` is the BVH).
-    kdtree: bool,
+    accel: u32,
     motion: u32,
     build: u32,
     update: u32,
@@ -1601,7 +1603,6 @@ impl Exec {
         let mut e = Expect::default();
         e.problem(out == Ptr::Null, RTA_ERROR_INVALID_ARGUMENT)
             .problem(accel > RTA_ACCEL_GRID, RTA_ERROR_INVALID_ARGUMENT)
-            .problem(accel == RTA_ACCEL_GRID, RTA_ERROR_INVALID_ARGUMENT)
             .problem(motion > RTA_MOTION_DYNAMIC, RTA_ERROR_INVALID_ARGUMENT)
             .problem(self.model.open.is_some(), RTA_ERROR_INVALID_OPERATION);
         let what = format!("rta_begin_object(ctx, {accel}, {motion}, {out:?})");
@@ -1633,7 +1634,7 @@ impl Exec {
             id,
             ObjModel {
                 state: ObjState::Open,
-                kdtree: accel == RTA_ACCEL_KDTREE,
+                accel,
                 motion,
                 build: RTA_BUILD_DEFAULT,
                 update: RTA_UPDATE_DEFAULT,
@@ -1804,12 +1805,18 @@ impl Exec {
             self.object_problems(id, &mut e);
         }
         // Each engine takes the default and its own builders.
-        let kdtree = self.model.objects.get(&id).is_some_and(|o| o.kdtree);
+        let accel = self
+            .model
+            .objects
+            .get(&id)
+            .map_or(RTA_ACCEL_BVH, |o| o.accel);
         let supported = build == RTA_BUILD_DEFAULT
-            || if kdtree {
-                build == RTA_BUILD_KD_EXACT_SAH || build == RTA_BUILD_KD_BINNED_SAH
-            } else {
-                build <= RTA_BUILD_MORTON
+            || match accel {
+                RTA_ACCEL_KDTREE => {
+                    build == RTA_BUILD_KD_EXACT_SAH || build == RTA_BUILD_KD_BINNED_SAH
+                }
+                RTA_ACCEL_GRID => build == RTA_BUILD_GRID_BOUNDS || build == RTA_BUILD_GRID_OVERLAP,
+                _ => build <= RTA_BUILD_MORTON,
             };
         e.problem(!supported, RTA_ERROR_INVALID_ARGUMENT);
         let what = format!("rta_object_set_build(ctx, {id}, {build})");
@@ -1828,14 +1835,15 @@ impl Exec {
         let mut e = Expect::default();
         self.object_problems(id, &mut e);
         // A static object takes only the default (it is never updated).
-        // kd-trees only rebuild.
+        // kd-trees and grids only rebuild.
         let o = self.model.objects.get(&id);
         let is_static = o.is_some_and(|o| o.motion == RTA_MOTION_STATIC);
-        let kdtree = o.is_some_and(|o| o.kdtree);
+        let rebuilds_only =
+            o.is_some_and(|o| o.accel == RTA_ACCEL_KDTREE || o.accel == RTA_ACCEL_GRID);
         e.problem(
             update > RTA_UPDATE_ASYNC_REBUILD
                 || (is_static && update != RTA_UPDATE_DEFAULT)
-                || (kdtree && update != RTA_UPDATE_DEFAULT && update != RTA_UPDATE_REBUILD),
+                || (rebuilds_only && update != RTA_UPDATE_DEFAULT && update != RTA_UPDATE_REBUILD),
             RTA_ERROR_INVALID_ARGUMENT,
         );
         let what = format!("rta_object_set_update(ctx, {id}, {update})");
@@ -1872,15 +1880,25 @@ impl Exec {
         }
         let st: RtaObjectStats = b.get(0);
         let o = &self.model.objects[&id];
-        let (want_accel, default_build, deformable_update) = if o.kdtree {
-            let build = if o.motion == RTA_MOTION_STATIC {
-                RTA_BUILD_KD_EXACT_SAH
-            } else {
-                RTA_BUILD_KD_BINNED_SAH
-            };
-            (RTA_ACCEL_KDTREE, build, RTA_UPDATE_REBUILD)
-        } else {
-            (RTA_ACCEL_BVH, RTA_BUILD_BINNED_SAH, RTA_UPDATE_REFIT)
+        let moving = o.motion != RTA_MOTION_STATIC;
+        let (want_accel, default_build, deformable_update) = match o.accel {
+            RTA_ACCEL_KDTREE => {
+                let build = if moving {
+                    RTA_BUILD_KD_BINNED_SAH
+                } else {
+                    RTA_BUILD_KD_EXACT_SAH
+                };
+                (RTA_ACCEL_KDTREE, build, RTA_UPDATE_REBUILD)
+            }
+            RTA_ACCEL_GRID => {
+                let build = if moving {
+                    RTA_BUILD_GRID_BOUNDS
+                } else {
+                    RTA_BUILD_GRID_OVERLAP
+                };
+                (RTA_ACCEL_GRID, build, RTA_UPDATE_REBUILD)
+            }
+            _ => (RTA_ACCEL_BVH, RTA_BUILD_BINNED_SAH, RTA_UPDATE_REFIT),
         };
         let want_build = if o.build == RTA_BUILD_DEFAULT {
             default_build

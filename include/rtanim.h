@@ -175,6 +175,11 @@ typedef struct {
   uint64_t memory_bytes;
 } RtaObjectStats;
 
+/*
+ Traversal options of a grid object (`rta_object_set_grid_options`), or-ed together.
+ */
+typedef uint32_t RtaGridFlags;
+
 typedef uint32_t RtaInstanceId;
 
 #define RTA_ACCEL_AUTO 0
@@ -212,6 +217,33 @@ typedef uint32_t RtaInstanceId;
  deformable and dynamic objects, which it rebuilds whenever they change.
  */
 #define RTA_BUILD_KD_BINNED_SAH 18
+
+/*
+ Uniform grid: each triangle in every cell its bounding box overlaps (Ize et al. 2006),
+ the fastest rebuild; the grid's default for deformable and dynamic objects.
+ */
+#define RTA_BUILD_GRID_BOUNDS 32
+
+/*
+ Uniform grid: each triangle only in the cells it overlaps (a triangle-box test), fewer
+ tests per ray for a slower build; the grid's default for static objects.
+ */
+#define RTA_BUILD_GRID_OVERLAP 33
+
+/*
+ Cross empty blocks of 4x4x4 cells in one step (macrocells).
+ */
+#define RTA_GRID_MACROCELLS 1
+
+/*
+ Test a triangle that lies in several cells once per ray (mailboxing).
+ */
+#define RTA_GRID_MAILBOX 2
+
+/*
+ What a grid object uses until told otherwise: both.
+ */
+#define RTA_GRID_DEFAULT (RTA_GRID_MACROCELLS | RTA_GRID_MAILBOX)
 
 #define RTA_UPDATE_DEFAULT 0
 
@@ -414,6 +446,23 @@ RtaStatus rta_object_stats(const RtaContext *ctx, RtaObjectId object, RtaObjectS
  `ctx` is a live context.
  */
 RtaStatus rta_object_set_lazy_build(RtaContext *ctx, RtaObjectId object, uint32_t lazy);
+
+/*
+ Sets a grid object's density, `cells_per_triangle` (0 for the default of 2; otherwise a
+ positive finite number: more cells mean fewer triangles per cell and more steps per ray),
+ and its traversal options, `flags` from `RTA_GRID_*` (`RTA_GRID_DEFAULT` for both; 0 turns
+ macrocells and mailboxing off, for comparison). Objects of other engines refuse it with
+ `RTA_ERROR_INVALID_ARGUMENT`, as do unknown flags and a negative, infinite or NaN density.
+ For an open object it applies at `rta_end_object`; for a built one at the next
+ `rta_end_frame`, which rebuilds it.
+
+ # Safety
+ `ctx` is a live context.
+ */
+RtaStatus rta_object_set_grid_options(RtaContext *ctx,
+                                      RtaObjectId object,
+                                      float cells_per_triangle,
+                                      RtaGridFlags flags);
 
 /*
  How much of a built object's structure has been built so far: nodes, and triangle

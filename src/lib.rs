@@ -21,6 +21,6 @@ pub use error::{Error, Result, Status};
 pub use math::Ray;
 pub use scene::{Frame, FrameSource, MatrixStack, Scene};
 pub use types::{
-    AccelKind, BuildKind, Hit, InstanceId, Motion, ObjectId, PacketHits, PacketRays, UpdateKind,
-    INVALID_ID,
+    AccelKind, BuildKind, GridOptions, Hit, InstanceId, Motion, ObjectId, PacketHits, PacketRays,
+    UpdateKind, INVALID_ID,
 };

@@ -49,6 +49,33 @@ pub enum BuildKind {
     /// kd-tree: binned SAH with perfect splits (Popov et al. 2006), small nodes swept exactly:
     /// the fast rebuild, the kd-tree's default for moving objects.
     KdBinnedSah = 18,
+    /// Uniform grid: each triangle goes into every cell its bounding box overlaps (Ize et al.
+    /// 2006): the fastest rebuild, the grid's default for moving objects.
+    GridBounds = 32,
+    /// Uniform grid: each triangle goes only into the cells it overlaps (a triangle-box
+    /// overlap test), fewer references per ray at a higher build cost.
+    GridOverlap = 33,
+}
+
+/// Settings of a uniform grid object (`Scene::set_grid_options`); they apply at its next build.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridOptions {
+    /// Cells per triangle (the grid's density, reference 7.1); 0 means the default.
+    pub cells_per_triangle: f32,
+    /// Skip empty blocks of cells in one step (macrocells, reference 7.3).
+    pub macrocells: bool,
+    /// Test a triangle in several cells once per ray (mailboxing, reference 7.3).
+    pub mailbox: bool,
+}
+
+impl Default for GridOptions {
+    fn default() -> Self {
+        Self {
+            cells_per_triangle: 0.0,
+            macrocells: true,
+            mailbox: true,
+        }
+    }
 }
 
 /// How an object's structure follows `update_vertices` (reference section 6.4.1).
@@ -92,6 +119,8 @@ impl BuildKind {
             BuildKind::Morton => "RTA_BUILD_MORTON",
             BuildKind::KdExactSah => "RTA_BUILD_KD_EXACT_SAH",
             BuildKind::KdBinnedSah => "RTA_BUILD_KD_BINNED_SAH",
+            BuildKind::GridBounds => "RTA_BUILD_GRID_BOUNDS",
+            BuildKind::GridOverlap => "RTA_BUILD_GRID_OVERLAP",
         }
     }
 }

@@ -927,9 +927,13 @@ fn null_context_every_entry_point() {
                 "rta_object_built_so_far",
                 Box::new(move || rta_object_built_so_far(n, 0, nodes_out, refs_out)),
             ),
+            (
+                "rta_object_set_grid_options",
+                Box::new(|| rta_object_set_grid_options(n, fx.obj_b, 0.0, RTA_GRID_DEFAULT)),
+            ),
         ]
     };
-    assert_eq!(calls.len(), 28, "every entry point that takes a context");
+    assert_eq!(calls.len(), 29, "every entry point that takes a context");
     for (name, call) in &calls {
         expect_fail_null(&format!("{name}(NULL, ...)"), call);
     }
@@ -1259,22 +1263,43 @@ fn bad_motion_enum_value() {
     });
 }
 
+/// Grid options are for grid objects: the fixture's BVH objects refuse them, and a grid
+/// object refuses unknown flags and a density that is negative, infinite or NaN; nothing
+/// changes either way.
 #[test]
-fn unimplemented_accel_grid() {
+fn grid_options_of_another_engine_or_out_of_range() {
     check_no_effect(false, |fx| {
-        for accel in [RTA_ACCEL_GRID] {
-            for motion in [RTA_MOTION_STATIC, RTA_MOTION_DEFORMABLE, RTA_MOTION_DYNAMIC] {
-                let mut out = JUNK_ID;
-                expect_fail(
-                    fx.ctx,
-                    RTA_ERROR_INVALID_ARGUMENT,
-                    &format!("rta_begin_object(accel {accel})"),
-                    || unsafe { rta_begin_object(fx.ctx, accel, motion, &mut out) },
-                );
-                assert_eq!(out, JUNK_ID, "out_object written by a failed begin");
-            }
+        for obj in [fx.obj_a, fx.obj_b] {
+            let msg = expect_fail(
+                fx.ctx,
+                RTA_ERROR_INVALID_ARGUMENT,
+                "rta_object_set_grid_options(BVH object)",
+                || unsafe { rta_object_set_grid_options(fx.ctx, obj, 2.0, RTA_GRID_DEFAULT) },
+            );
+            assert!(msg.contains("RTA_ACCEL_GRID"), "{msg}");
         }
     });
+    let ctx = common::Ctx::new(1);
+    let grid = ctx.add_mesh(
+        RTA_ACCEL_GRID,
+        RTA_MOTION_STATIC,
+        &common::torus(8, 4, 2.0, 0.5),
+    );
+    for (density, flags) in [
+        (-1.0, RTA_GRID_DEFAULT),
+        (f32::NAN, RTA_GRID_DEFAULT),
+        (f32::INFINITY, 0),
+        (1.0, 4),
+        (1.0, u32::MAX),
+    ] {
+        let s = unsafe { rta_object_set_grid_options(ctx.0, grid, density, flags) };
+        assert_eq!(s, RTA_ERROR_INVALID_ARGUMENT, "{density} {flags}");
+        assert!(!last_error(ctx.0).is_empty());
+    }
+    ctx.ok(
+        unsafe { rta_object_set_grid_options(ctx.0, grid, 0.5, RTA_GRID_MAILBOX) },
+        "valid options",
+    );
 }
 
 // ----- out-of-range indices ------------------------------------------------------------------
@@ -1927,6 +1952,12 @@ fn expect_unknown_object(fx: &Fixture, id: RtaObjectId, what: &str) {
         id,
         &format!("rta_object_set_lazy_build({what} {id}, 0)"),
         || unsafe { rta_object_set_lazy_build(c, id, 0) },
+    );
+    expect_unknown(
+        c,
+        id,
+        &format!("rta_object_set_grid_options({what} {id}, 0, default)"),
+        || unsafe { rta_object_set_grid_options(c, id, 0.0, RTA_GRID_DEFAULT) },
     );
     let mut built = [JUNK_COUNT; 2];
     let [nodes, refs] = &mut built;

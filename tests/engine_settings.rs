@@ -124,13 +124,13 @@ fn every_bvh_builder_and_update_is_accepted() {
             "set_update",
         );
     }
-    // Another engine's builder, and a value in the range kept for the grid's.
-    for build in [RTA_BUILD_KD_EXACT_SAH, 32] {
+    // Other engines' builders, and a value no engine has.
+    for build in [RTA_BUILD_KD_EXACT_SAH, RTA_BUILD_GRID_BOUNDS, 34] {
         let s = unsafe { rta_object_set_build(c.0, id, build) };
         assert_eq!(s, RtaStatus::RTA_ERROR_INVALID_ARGUMENT, "build {build}");
     }
     assert!(
-        last_error(c.0).contains("32 is not an RtaBuild value"),
+        last_error(c.0).contains("34 is not an RtaBuild value"),
         "{}",
         last_error(c.0)
     );
@@ -140,52 +140,93 @@ fn every_bvh_builder_and_update_is_accepted() {
 /// rebuilding is refused by name, as are the BVH's builders.
 #[test]
 fn a_kd_tree_object_rebuilds_and_refuses_refits_and_bvh_builders() {
+    rebuilds_only(
+        RTA_ACCEL_KDTREE,
+        [RTA_BUILD_KD_EXACT_SAH, RTA_BUILD_KD_BINNED_SAH],
+        "RTA_BUILD_KD_EXACT_SAH",
+    );
+}
+
+/// Grids likewise: rebuilt whenever they change, insertion by overlap for static objects
+/// and by bounds for moving ones; BVH and kd-tree builders refused by name.
+#[test]
+fn a_grid_object_rebuilds_and_refuses_refits_and_other_builders() {
+    rebuilds_only(
+        RTA_ACCEL_GRID,
+        [RTA_BUILD_GRID_OVERLAP, RTA_BUILD_GRID_BOUNDS],
+        "RTA_BUILD_GRID_BOUNDS",
+    );
+    let c = Ctx::new(1);
+    let grid = c.add_mesh(RTA_ACCEL_GRID, RTA_MOTION_STATIC, &quad());
+    let s = unsafe { rta_object_set_build(c.0, grid, RTA_BUILD_KD_EXACT_SAH) };
+    assert_eq!(s, RtaStatus::RTA_ERROR_INVALID_ARGUMENT);
+    // Options apply to built grids at the next frame, which rebuilds them.
+    c.ok(
+        unsafe { rta_object_set_grid_options(c.0, grid, 8.0, 0) },
+        "grid options",
+    );
+    c.instantiate(grid, &common::IDENTITY);
+    c.end_frame();
+    let (cells, _) = built_so_far(&c, grid);
+    assert!(
+        cells >= 8,
+        "{cells} cells for two triangles at 8 per triangle"
+    );
+}
+
+/// An engine with no refit: static objects get `builds[0]`, moving ones `builds[1]` (the
+/// fastest, as they rebuild whenever they change); refits are refused with a message naming
+/// what it supports, and so are BVH builders (the message names `named`).
+fn rebuilds_only(accel: RtaAccel, builds: [RtaBuild; 2], named: &str) {
     let c = Ctx::new(1);
     let mesh = quad();
-    let kd_static = c.add_mesh(RTA_ACCEL_KDTREE, RTA_MOTION_STATIC, &mesh);
-    let kd_deformable = c.add_mesh(RTA_ACCEL_KDTREE, RTA_MOTION_DEFORMABLE, &mesh);
-    let kd_dynamic = c.add_mesh(RTA_ACCEL_KDTREE, RTA_MOTION_DYNAMIC, &mesh);
-    // Static objects get the exact build; moving ones, rebuilt whenever they change, the
-    // fastest one.
+    let fixed = c.add_mesh(accel, RTA_MOTION_STATIC, &mesh);
+    let deformable = c.add_mesh(accel, RTA_MOTION_DEFORMABLE, &mesh);
+    let dynamic = c.add_mesh(accel, RTA_MOTION_DYNAMIC, &mesh);
     for (id, build, update) in [
-        (kd_static, RTA_BUILD_KD_EXACT_SAH, RTA_UPDATE_DEFAULT),
-        (kd_deformable, RTA_BUILD_KD_BINNED_SAH, RTA_UPDATE_REBUILD),
-        (kd_dynamic, RTA_BUILD_KD_BINNED_SAH, RTA_UPDATE_REBUILD),
+        (fixed, builds[0], RTA_UPDATE_DEFAULT),
+        (deformable, builds[1], RTA_UPDATE_REBUILD),
+        (dynamic, builds[1], RTA_UPDATE_REBUILD),
     ] {
         let s = stats(&c, id);
         assert_eq!(
             (s.accel, s.build, s.update),
-            (RTA_ACCEL_KDTREE, build, update),
+            (accel, build, update),
             "object {id}"
         );
     }
+    let engine = if accel == RTA_ACCEL_GRID {
+        "RTA_ACCEL_GRID"
+    } else {
+        "RTA_ACCEL_KDTREE"
+    };
     for update in [
         RTA_UPDATE_REFIT,
         RTA_UPDATE_REFIT_OR_REBUILD,
         RTA_UPDATE_ASYNC_REBUILD,
     ] {
-        let s = unsafe { rta_object_set_update(c.0, kd_deformable, update) };
+        let s = unsafe { rta_object_set_update(c.0, deformable, update) };
         assert_eq!(s, RtaStatus::RTA_ERROR_INVALID_ARGUMENT, "update {update}");
         let msg = last_error(c.0);
         assert!(
-            msg.starts_with("RTA_ACCEL_KDTREE objects do not support RTA_UPDATE_")
+            msg.starts_with(&format!("{engine} objects do not support RTA_UPDATE_"))
                 && msg.ends_with("they support RTA_UPDATE_DEFAULT, RTA_UPDATE_REBUILD"),
             "{msg}"
         );
     }
     c.ok(
-        unsafe { rta_object_set_update(c.0, kd_deformable, RTA_UPDATE_REBUILD) },
+        unsafe { rta_object_set_update(c.0, deformable, RTA_UPDATE_REBUILD) },
         "rebuild",
     );
     for build in [RTA_BUILD_SWEEP_SAH, RTA_BUILD_BINNED_SAH, RTA_BUILD_MORTON] {
-        let s = unsafe { rta_object_set_build(c.0, kd_static, build) };
+        let s = unsafe { rta_object_set_build(c.0, fixed, build) };
         assert_eq!(s, RtaStatus::RTA_ERROR_INVALID_ARGUMENT, "build {build}");
-        assert!(last_error(c.0).contains("RTA_BUILD_KD_EXACT_SAH"));
+        assert!(last_error(c.0).contains(named));
     }
-    for build in [RTA_BUILD_KD_BINNED_SAH, RTA_BUILD_KD_EXACT_SAH] {
+    for build in builds {
         c.ok(
-            unsafe { rta_object_set_build(c.0, kd_static, build) },
-            "kd builder",
+            unsafe { rta_object_set_build(c.0, fixed, build) },
+            "own builder",
         );
     }
 }

@@ -56,6 +56,13 @@ fn lazy_kdtree_tracing_while_committing_sees_whole_frames() {
     pipelined(RTA_ACCEL_KDTREE, true, 4, 32);
 }
 
+/// The same with grids, the deforming one rebuilt in every frame (flat meshes: the grid's
+/// thin axis gets cells of finite size).
+#[test]
+fn grid_tracing_while_committing_sees_whole_frames() {
+    pipelined(RTA_ACCEL_GRID, false, 3, 32);
+}
+
 /// `tracers` threads trace (every third one packets) while this one commits frames; the
 /// deforming square is a `soft_n` x `soft_n` grid.
 fn pipelined(accel: RtaAccel, lazy: bool, tracers: u64, soft_n: usize) {

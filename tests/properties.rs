@@ -563,8 +563,8 @@ fn check_against_reference(
 #[derive(Clone, Debug)]
 struct MObj {
     motion: u32,
-    /// The engine is the kd-tree (else the BVH).
-    kdtree: bool,
+    /// The engine asked for (`RTA_ACCEL_*`; AUTO is the BVH).
+    accel: u32,
     verts: Vec<[f32; 3]>,
     tris: Vec<[u32; 3]>,
 }
@@ -878,9 +878,6 @@ impl Harness {
                 if self.m.open.is_some() {
                     errs.push(RTA_ERROR_INVALID_OPERATION);
                 }
-                if *accel == RTA_ACCEL_GRID {
-                    errs.push(RTA_ERROR_INVALID_ARGUMENT);
-                }
                 let mut id = JUNK;
                 let s = unsafe { rta_begin_object(c, *accel, *motion, &mut id) };
                 self.check_status(&what, s, &errs);
@@ -891,7 +888,7 @@ impl Harness {
                         id,
                         MObj {
                             motion: *motion,
-                            kdtree: *accel == RTA_ACCEL_KDTREE,
+                            accel: *accel,
                             verts: vec![],
                             tris: vec![],
                         },
@@ -1032,14 +1029,18 @@ impl Harness {
                 };
                 let mut errs = if st == RTA_OK { vec![] } else { vec![st] };
                 // Each engine takes the default and its own builders.
-                let kdtree = open
+                let accel = open
                     .or_else(|| self.m.objects.get(&id))
-                    .is_some_and(|o| o.kdtree);
+                    .map_or(RTA_ACCEL_BVH, |o| o.accel);
                 let supported = *build == RTA_BUILD_DEFAULT
-                    || if kdtree {
-                        *build == RTA_BUILD_KD_EXACT_SAH || *build == RTA_BUILD_KD_BINNED_SAH
-                    } else {
-                        *build <= RTA_BUILD_MORTON
+                    || match accel {
+                        RTA_ACCEL_KDTREE => {
+                            *build == RTA_BUILD_KD_EXACT_SAH || *build == RTA_BUILD_KD_BINNED_SAH
+                        }
+                        RTA_ACCEL_GRID => {
+                            *build == RTA_BUILD_GRID_BOUNDS || *build == RTA_BUILD_GRID_OVERLAP
+                        }
+                        _ => *build <= RTA_BUILD_MORTON,
                     };
                 if !supported {
                     errs.push(RTA_ERROR_INVALID_ARGUMENT);
@@ -1053,11 +1054,14 @@ impl Harness {
                 let mut errs = if st == RTA_OK { vec![] } else { vec![st] };
                 // A static object takes only the default (it is never updated).
                 let is_static = st == RTA_OK && self.m.objects[&id].motion == RTA_MOTION_STATIC;
-                // kd-trees only rebuild.
-                let kdtree = st == RTA_OK && self.m.objects[&id].kdtree;
+                // kd-trees and grids only rebuild.
+                let rebuilds_only = st == RTA_OK
+                    && [RTA_ACCEL_KDTREE, RTA_ACCEL_GRID].contains(&self.m.objects[&id].accel);
                 if *update > RTA_UPDATE_ASYNC_REBUILD
                     || (is_static && *update != RTA_UPDATE_DEFAULT)
-                    || (kdtree && *update != RTA_UPDATE_DEFAULT && *update != RTA_UPDATE_REBUILD)
+                    || (rebuilds_only
+                        && *update != RTA_UPDATE_DEFAULT
+                        && *update != RTA_UPDATE_REBUILD)
                 {
                     errs.push(RTA_ERROR_INVALID_ARGUMENT);
                 }
@@ -1463,8 +1467,13 @@ fn sel() -> impl Strategy<Value = Sel> {
 
 fn accel() -> impl Strategy<Value = u32> {
     prop_oneof![
-        10 => prop_oneof![Just(RTA_ACCEL_AUTO), Just(RTA_ACCEL_BVH), Just(RTA_ACCEL_KDTREE)],
-        1 => prop_oneof![Just(RTA_ACCEL_GRID), Just(4u32), Just(u32::MAX)],
+        10 => prop_oneof![
+            Just(RTA_ACCEL_AUTO),
+            Just(RTA_ACCEL_BVH),
+            Just(RTA_ACCEL_KDTREE),
+            Just(RTA_ACCEL_GRID)
+        ],
+        1 => prop_oneof![Just(4u32), Just(u32::MAX)],
     ]
 }
 
@@ -1555,7 +1564,7 @@ fn op() -> impl Strategy<Value = Op> {
         8 => (accel(), 0u32..3, soup()).prop_map(|(accel, motion, soup)| Op::Build { accel, motion, soup }),
         4 => (sel(), upd()).prop_map(|(obj, upd)| Op::Update { obj, upd }),
         1 => sel().prop_map(|obj| Op::Delete { obj }),
-        2 => (sel(), prop_oneof![8 => 0u32..5, 1 => Just(RTA_BUILD_KD_EXACT_SAH), 1 => Just(RTA_BUILD_KD_BINNED_SAH), 1 => Just(5u32), 1 => Just(u32::MAX)])
+        2 => (sel(), prop_oneof![8 => 0u32..5, 1 => Just(RTA_BUILD_KD_EXACT_SAH), 1 => Just(RTA_BUILD_KD_BINNED_SAH), 1 => Just(RTA_BUILD_GRID_BOUNDS), 1 => Just(RTA_BUILD_GRID_OVERLAP), 1 => Just(5u32), 1 => Just(u32::MAX)])
             .prop_map(|(obj, build)| Op::SetBuild { obj, build }),
         2 => (sel(), prop_oneof![8 => 0u32..5, 1 => Just(5u32), 1 => Just(u32::MAX)])
             .prop_map(|(obj, update)| Op::SetUpdate { obj, update }),

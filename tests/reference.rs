@@ -1,6 +1,7 @@
 //! Reference tests: on the shared meshes and a procedural one, rays traced through the C ABI
 //! (single rays, packets, occlusion) agree with an independent brute force, for static,
-//! instanced (rotated, scaled), refitted and rebuilt objects, on the BVH and the kd-tree.
+//! instanced (rotated, scaled), refitted and rebuilt objects, on the BVH, the kd-tree and the
+//! uniform grid.
 
 mod common;
 
@@ -176,6 +177,56 @@ fn procedural_torus_static_kdtree() {
     static_mesh("torus kd", &torus(120, 60, 2.0, 0.6), RTA_ACCEL_KDTREE);
 }
 
+#[test]
+fn bunny_static_grid() {
+    static_mesh("bunny grid", &load_mesh("bunny.off"), RTA_ACCEL_GRID);
+}
+
+#[test]
+fn armadillo_and_camel_static_grid() {
+    static_mesh(
+        "armadillo grid",
+        &load_mesh("armadillo.off"),
+        RTA_ACCEL_GRID,
+    );
+    static_mesh("camel grid", &load_mesh("camel.off"), RTA_ACCEL_GRID);
+}
+
+#[test]
+fn procedural_torus_static_grid() {
+    static_mesh("torus grid", &torus(120, 60, 2.0, 0.6), RTA_ACCEL_GRID);
+}
+
+/// The grid's other builder, and each traversal option off, at a coarse and a fine density:
+/// the same hits (traced every way) whatever the settings.
+#[test]
+fn bunny_static_grid_every_setting() {
+    let mesh = load_mesh("bunny.off");
+    let (lo, hi) = bounds(&mesh.vertices);
+    let rays = rays_for(lo, hi, 500, 12, 14);
+    for (build, density, flags) in [
+        (RTA_BUILD_GRID_BOUNDS, 0.0, RTA_GRID_DEFAULT),
+        (RTA_BUILD_GRID_BOUNDS, 0.3, 0),
+        (RTA_BUILD_GRID_OVERLAP, 9.0, RTA_GRID_MACROCELLS),
+        (RTA_BUILD_GRID_OVERLAP, 1.0, RTA_GRID_MAILBOX),
+    ] {
+        let ctx = Ctx::new(2);
+        let obj = ctx.add_mesh_with(RTA_ACCEL_GRID, RTA_MOTION_STATIC, build, false, &mesh);
+        let s = unsafe { rta_object_set_grid_options(ctx.0, obj, density, flags) };
+        ctx.ok(s, "set_grid_options");
+        let inst = ctx.instantiate(obj, &IDENTITY);
+        ctx.end_frame();
+        assert_eq!(stats(&ctx, obj).build, build);
+        let tris: Vec<RefTri> = world_triangles(&mesh, &IDENTITY)
+            .into_iter()
+            .enumerate()
+            .map(|(p, t)| (t, p as u32, inst))
+            .collect();
+        let label = format!("bunny grid {build} {density} {flags}");
+        check_all_paths(&label, &ctx, &tris, &rays);
+    }
+}
+
 /// Both engines find the same closest distance for every ray, bit for bit: it is the
 /// minimum over the triangles the ray hits, and both use the same triangle test.
 #[test]
@@ -248,6 +299,11 @@ fn bunny_instanced_rotated_scaled_and_mirrored() {
 #[test]
 fn bunny_instanced_rotated_scaled_and_mirrored_kdtree() {
     instanced_case("bunny x2 instanced kd", RTA_ACCEL_KDTREE);
+}
+
+#[test]
+fn bunny_instanced_rotated_scaled_and_mirrored_grid() {
+    instanced_case("bunny x2 instanced grid", RTA_ACCEL_GRID);
 }
 
 fn instanced_case(label: &str, accel: RtaAccel) {
@@ -418,6 +474,81 @@ fn torus_dynamic_rebuild_kdtree() {
         RTA_MOTION_DYNAMIC,
         RTA_ACCEL_KDTREE,
     );
+}
+
+/// A deformable grid object is rebuilt at each frame its vertices changed.
+#[test]
+fn armadillo_deformed_grid_rebuilt() {
+    deformed_case(
+        "armadillo grid rebuild",
+        &load_mesh("armadillo.off"),
+        RTA_MOTION_DEFORMABLE,
+        RTA_ACCEL_GRID,
+    );
+}
+
+#[test]
+fn torus_dynamic_rebuild_grid() {
+    deformed_case(
+        "torus grid rebuild",
+        &torus(80, 40, 2.0, 0.6),
+        RTA_MOTION_DYNAMIC,
+        RTA_ACCEL_GRID,
+    );
+}
+
+/// The bunny with every triangle on its own vertices, each flying off along its own random
+/// direction (an exploding mesh, the grid's home: incoherent motion), rebuilt every frame,
+/// on the grid and, as a check of the scenario itself, on the BVH.
+#[test]
+fn exploding_bunny_on_the_grid_and_the_bvh() {
+    let mesh = load_mesh("bunny.off");
+    let split = MeshData {
+        vertices: mesh
+            .triangles
+            .iter()
+            .flat_map(|t| t.map(|i| mesh.vertices[i as usize]))
+            .collect(),
+        triangles: (0..mesh.triangles.len() as u32)
+            .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
+            .collect(),
+    };
+    let (lo, hi) = bounds(&split.vertices);
+    let size = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f32, f32::max);
+    let mut rng = Rng(99);
+    let dirs: Vec<[f32; 3]> = (0..split.triangles.len())
+        .map(|_| [0, 1, 2].map(|_| rng.range(-1.0, 1.0)))
+        .collect();
+    for accel in [RTA_ACCEL_GRID, RTA_ACCEL_BVH] {
+        let ctx = Ctx::new(2);
+        let obj = ctx.add_mesh(accel, RTA_MOTION_DYNAMIC, &split);
+        let inst = ctx.instantiate(obj, &IDENTITY);
+        ctx.end_frame();
+        for frame in 1..=2 {
+            let k = 0.3 * size * frame as f32;
+            let moved = MeshData {
+                vertices: split
+                    .vertices
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| {
+                        let d = dirs[i / 3];
+                        [p[0] + k * d[0], p[1] + k * d[1], p[2] + k * d[2]]
+                    })
+                    .collect(),
+                triangles: split.triangles.clone(),
+            };
+            update(&ctx, obj, &moved);
+            let tris: Vec<RefTri> = world_triangles(&moved, &IDENTITY)
+                .into_iter()
+                .enumerate()
+                .map(|(p, t)| (t, p as u32, inst))
+                .collect();
+            let (lo, hi) = bounds(&moved.vertices);
+            let label = format!("exploding bunny {accel} frame {frame}");
+            check_all_paths(&label, &ctx, &tris, &rays_for(lo, hi, 600, 16, frame));
+        }
+    }
 }
 
 #[test]

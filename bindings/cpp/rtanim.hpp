@@ -31,7 +31,7 @@ enum class Accel : uint32_t {
     Auto = RTA_ACCEL_AUTO,
     Bvh = RTA_ACCEL_BVH,
     KdTree = RTA_ACCEL_KDTREE,
-    Grid = RTA_ACCEL_GRID,      // not available yet: begin_object throws
+    Grid = RTA_ACCEL_GRID,
 };
 
 enum class Motion : uint32_t {

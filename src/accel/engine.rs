@@ -2,6 +2,7 @@
 //! the one place the scene asks about engines, so adding one touches nothing else.
 
 use super::bvh::Bvh;
+use super::grid::Grid;
 use super::kdtree::KdTree;
 use super::{Accel, BuildCtx};
 use crate::error::{Error, Result};
@@ -59,17 +60,25 @@ const KD_TREE: Engine = Engine {
     build: |mesh, ctx| Ok(Box::new(KdTree::build(mesh, ctx)?)),
 };
 
-/// The engine behind `kind`; `Auto` is the BVH until it chooses across engines. The grid
-/// fails with `InvalidArgument`, early (at `begin_object`).
+/// Grids are rebuilt whenever they change (reference 7.1): no refit, and by default the
+/// cheaper insertion by bounds for moving objects.
+const GRID: Engine = Engine {
+    kind: AccelKind::Grid,
+    builds: &[BuildKind::GridBounds, BuildKind::GridOverlap],
+    default_build: BuildKind::GridOverlap,
+    moving_default_build: BuildKind::GridBounds,
+    updates: &[UpdateKind::Rebuild],
+    deformable_update: UpdateKind::Rebuild,
+    lazy: false,
+    build: |mesh, ctx| Ok(Box::new(Grid::build(mesh, ctx)?)),
+};
+
+/// The engine behind `kind`; `Auto` is the BVH until it chooses across engines.
 pub(crate) fn engine(kind: AccelKind) -> Result<&'static Engine> {
     match kind {
         AccelKind::Auto | AccelKind::Bvh => Ok(&BVH),
         AccelKind::KdTree => Ok(&KD_TREE),
-        AccelKind::Grid => Err(Error::invalid_argument(format!(
-            "{} is not available in this version (available: RTA_ACCEL_AUTO, RTA_ACCEL_BVH, \
-             RTA_ACCEL_KDTREE)",
-            kind.c_name()
-        ))),
+        AccelKind::Grid => Ok(&GRID),
     }
 }
 
@@ -117,6 +126,17 @@ impl Engine {
             self.kind.c_name(),
             update.c_name(),
             list(self.updates, UpdateKind::c_name)
+        )))
+    }
+
+    /// Whether grid options apply: only to grid objects.
+    pub(crate) fn check_grid(&self) -> Result<()> {
+        if self.kind == AccelKind::Grid {
+            return Ok(());
+        }
+        Err(Error::invalid_argument(format!(
+            "{} objects have no grid options; they are for RTA_ACCEL_GRID objects",
+            self.kind.c_name()
         )))
     }
 

@@ -3,6 +3,7 @@
 
 pub mod bvh;
 pub(crate) mod engine;
+pub mod grid;
 mod hit;
 pub mod isa;
 pub mod kdtree;
@@ -35,6 +36,8 @@ pub struct BuildCtx<'a> {
     /// Build lazily where the engine can: parts of the structure only once a ray reaches
     /// them (reference 5.2).
     pub lazy: bool,
+    /// A grid's density and traversal options (other engines ignore them).
+    pub grid: crate::types::GridOptions,
 }
 
 /// The internal engine interface. Engines are immutable once built: an update returns a new

@@ -3,8 +3,9 @@
 use super::context::RtaContext;
 use super::guard::{c_slice, non_null, with_context, RtaStatus};
 use super::types::{
-    accel_from_c, build_from_c, motion_from_c, update_from_c, RtaAccel, RtaBuild, RtaMotion,
-    RtaObjectId, RtaObjectStats, RtaUpdate,
+    accel_from_c, build_from_c, motion_from_c, update_from_c, RtaAccel, RtaBuild, RtaGridFlags,
+    RtaMotion, RtaObjectId, RtaObjectStats, RtaUpdate, RTA_GRID_DEFAULT, RTA_GRID_MACROCELLS,
+    RTA_GRID_MAILBOX,
 };
 use crate::error::{Error, Result};
 
@@ -204,6 +205,39 @@ pub unsafe extern "C" fn rta_object_set_lazy_build(
             )));
         }
         c.scene().set_lazy_build(object, lazy == 1)
+    })
+}
+
+/// Sets a grid object's density, `cells_per_triangle` (0 for the default of 2; otherwise a
+/// positive finite number: more cells mean fewer triangles per cell and more steps per ray),
+/// and its traversal options, `flags` from `RTA_GRID_*` (`RTA_GRID_DEFAULT` for both; 0 turns
+/// macrocells and mailboxing off, for comparison). Objects of other engines refuse it with
+/// `RTA_ERROR_INVALID_ARGUMENT`, as do unknown flags and a negative, infinite or NaN density.
+/// For an open object it applies at `rta_end_object`; for a built one at the next
+/// `rta_end_frame`, which rebuilds it.
+///
+/// # Safety
+/// `ctx` is a live context.
+#[no_mangle]
+pub unsafe extern "C" fn rta_object_set_grid_options(
+    ctx: *mut RtaContext,
+    object: RtaObjectId,
+    cells_per_triangle: f32,
+    flags: RtaGridFlags,
+) -> RtaStatus {
+    with_context(ctx, |c| {
+        if flags & !RTA_GRID_DEFAULT != 0 {
+            return Err(Error::invalid_argument(format!(
+                "flags has unknown bits 0x{:x}",
+                flags & !RTA_GRID_DEFAULT
+            )));
+        }
+        let options = crate::types::GridOptions {
+            cells_per_triangle,
+            macrocells: flags & RTA_GRID_MACROCELLS != 0,
+            mailbox: flags & RTA_GRID_MAILBOX != 0,
+        };
+        c.scene().set_grid_options(object, options)
     })
 }
 

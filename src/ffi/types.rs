@@ -53,6 +53,21 @@ pub const RTA_BUILD_KD_EXACT_SAH: RtaBuild = 16;
 /// kd-tree: binned SAH with perfect splits (Popov et al. 2006), the kd-tree's default for
 /// deformable and dynamic objects, which it rebuilds whenever they change.
 pub const RTA_BUILD_KD_BINNED_SAH: RtaBuild = 18;
+/// Uniform grid: each triangle in every cell its bounding box overlaps (Ize et al. 2006),
+/// the fastest rebuild; the grid's default for deformable and dynamic objects.
+pub const RTA_BUILD_GRID_BOUNDS: RtaBuild = 32;
+/// Uniform grid: each triangle only in the cells it overlaps (a triangle-box test), fewer
+/// tests per ray for a slower build; the grid's default for static objects.
+pub const RTA_BUILD_GRID_OVERLAP: RtaBuild = 33;
+
+/// Traversal options of a grid object (`rta_object_set_grid_options`), or-ed together.
+pub type RtaGridFlags = u32;
+/// Cross empty blocks of 4x4x4 cells in one step (macrocells).
+pub const RTA_GRID_MACROCELLS: RtaGridFlags = 1;
+/// Test a triangle that lies in several cells once per ray (mailboxing).
+pub const RTA_GRID_MAILBOX: RtaGridFlags = 2;
+/// What a grid object uses until told otherwise: both.
+pub const RTA_GRID_DEFAULT: RtaGridFlags = RTA_GRID_MACROCELLS | RTA_GRID_MAILBOX;
 
 /// How an object's structure follows `rta_update_vertices` (`RTA_UPDATE_*`).
 pub type RtaUpdate = u32;
@@ -71,6 +86,8 @@ pub(crate) fn build_from_c(v: RtaBuild) -> Result<BuildKind> {
         RTA_BUILD_MORTON => Ok(BuildKind::Morton),
         RTA_BUILD_KD_EXACT_SAH => Ok(BuildKind::KdExactSah),
         RTA_BUILD_KD_BINNED_SAH => Ok(BuildKind::KdBinnedSah),
+        RTA_BUILD_GRID_BOUNDS => Ok(BuildKind::GridBounds),
+        RTA_BUILD_GRID_OVERLAP => Ok(BuildKind::GridOverlap),
         _ => Err(Error::invalid_argument(format!(
             "{v} is not an RtaBuild value"
         ))),

@@ -16,7 +16,9 @@ use crate::accel::{BuildCtx, PacketCounters, PacketStats};
 use crate::error::{try_vec, Error, Result};
 use crate::fault;
 use crate::geometry::TriangleMesh;
-use crate::types::{AccelKind, BuildKind, InstanceId, Motion, ObjectId, UpdateKind, INVALID_ID};
+use crate::types::{
+    AccelKind, BuildKind, GridOptions, InstanceId, Motion, ObjectId, UpdateKind, INVALID_ID,
+};
 
 /// Most threads a context may own; more would only exhaust the process.
 pub const MAX_BUILD_THREADS: u32 = 1024;
@@ -60,6 +62,7 @@ struct OpenObject {
     motion: Motion,
     build: BuildKind,
     lazy: bool,
+    grid: GridOptions,
     vertices: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
 }
@@ -199,6 +202,7 @@ impl Scene {
             motion,
             build: BuildKind::Default,
             lazy: false,
+            grid: GridOptions::default(),
             vertices: Vec::new(),
             triangles: Vec::new(),
         });
@@ -258,6 +262,7 @@ impl Scene {
             pool: &self.pool,
             build: engine.build_in_force(open.motion, open.build),
             lazy: open.lazy,
+            grid: open.grid,
         };
         // A build that panics fails like one out of memory: the triangles go back either way.
         let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -282,6 +287,7 @@ impl Scene {
         let geom = ObjectGeom { mesh, accel };
         let mut slot = ObjectSlot::new(engine, open.motion, open.build, geom, ms);
         slot.lazy = open.lazy;
+        slot.grid = open.grid;
         self.objects.push(Some(slot));
         Ok(open.id)
     }
@@ -316,6 +322,31 @@ impl Scene {
         let slot = self.objects[id as usize].as_mut().expect("checked");
         if slot.lazy != lazy {
             slot.lazy = lazy;
+            slot.rebuild_requested = true;
+        }
+        Ok(())
+    }
+
+    /// Sets a grid object's density and traversal options (reference 7): for an open object
+    /// at `end_object`, for a built one at the next `end_frame` (which rebuilds it). Only
+    /// grid objects accept them; the density must be 0 (the default) or a positive finite
+    /// number of cells per triangle.
+    pub fn set_grid_options(&mut self, id: ObjectId, options: GridOptions) -> Result<()> {
+        let d = options.cells_per_triangle;
+        if !(d.is_finite() && d >= 0.0) {
+            return Err(Error::invalid_argument(format!(
+                "cells_per_triangle is {d}; it must be 0 (the default) or a positive finite number"
+            )));
+        }
+        if let Some(o) = self.open.as_mut().filter(|o| o.id == id) {
+            o.engine.check_grid()?;
+            o.grid = options;
+            return Ok(());
+        }
+        self.object(id)?.engine.check_grid()?;
+        let slot = self.objects[id as usize].as_mut().expect("checked");
+        if slot.grid != options {
+            slot.grid = options;
             slot.rebuild_requested = true;
         }
         Ok(())

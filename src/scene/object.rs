@@ -10,7 +10,7 @@ use crate::error::{try_copy, Error, Result};
 use crate::fault;
 use crate::geometry::TriangleMesh;
 use crate::math::Vec3;
-use crate::types::{BuildKind, Motion, UpdateKind};
+use crate::types::{BuildKind, GridOptions, Motion, UpdateKind};
 
 /// One version of an object's geometry with its acceleration structure. Immutable: frames
 /// share it through `Arc`, and an update makes a new version.
@@ -39,6 +39,8 @@ pub(crate) struct ObjectSlot {
     pub build: BuildKind,
     /// Build lazily (`Scene::set_lazy_build`).
     pub lazy: bool,
+    /// A grid object's options (`Scene::set_grid_options`).
+    pub grid: GridOptions,
     pub update: UpdateKind,
     pub rebuild_threshold: f32,
     pub geom: Arc<ObjectGeom>,
@@ -84,6 +86,7 @@ impl ObjectSlot {
             motion,
             build,
             lazy: false,
+            grid: GridOptions::default(),
             update: UpdateKind::Default,
             rebuild_threshold: DEFAULT_REBUILD_THRESHOLD,
             geom: Arc::new(geom),
@@ -113,6 +116,7 @@ impl ObjectSlot {
             pool,
             build: self.engine.build_in_force(self.motion, self.build),
             lazy: self.lazy,
+            grid: self.grid,
         };
         // Copied, not taken: `pending` must survive a failure. The connectivity is shared.
         let vertices = self.pending.as_ref().unwrap_or(&self.geom.mesh.vertices);
@@ -222,7 +226,7 @@ impl ObjectSlot {
             // after the frame is published, that could fail).
             let (slot, geom, engine) = (done.clone(), self.geom.clone(), self.engine);
             let build = engine.build_in_force(self.motion, self.build);
-            let lazy = self.lazy;
+            let (lazy, grid) = (self.lazy, self.grid);
             let p = pool.clone();
             let armed = fault::take("async_rebuild");
             pool.spawn(move || {
@@ -230,6 +234,7 @@ impl ObjectSlot {
                     pool: &p,
                     build,
                     lazy,
+                    grid,
                 };
                 // A panic must not reach rayon, which would abort the host: it becomes the
                 // job's error, and the object keeps refitting its current tree.

@@ -54,6 +54,12 @@ RTA_BUILD_SPATIAL_MEDIAN = 3
 RTA_BUILD_MORTON = 4
 RTA_BUILD_KD_EXACT_SAH = 16
 RTA_BUILD_KD_BINNED_SAH = 18
+RTA_BUILD_GRID_BOUNDS = 32
+RTA_BUILD_GRID_OVERLAP = 33
+
+RTA_GRID_MACROCELLS = 1
+RTA_GRID_MAILBOX = 2
+RTA_GRID_DEFAULT = 3
 
 RTA_UPDATE_DEFAULT = 0
 RTA_UPDATE_REFIT = 1
@@ -177,6 +183,7 @@ PROTOTYPES = {
     "rta_object_stats": (RtaStatus, [_ctx_p, RtaObjectId, POINTER(RtaObjectStats)]),
     "rta_object_background_failures": (RtaStatus, [_ctx_p, RtaObjectId, POINTER(ctypes.c_uint64)]),
     "rta_object_set_lazy_build": (RtaStatus, [_ctx_p, RtaObjectId, c_uint32]),
+    "rta_object_set_grid_options": (RtaStatus, [_ctx_p, RtaObjectId, c_float, c_uint32]),
     "rta_object_built_so_far": (
         RtaStatus,
         [_ctx_p, RtaObjectId, POINTER(ctypes.c_uint64), POINTER(ctypes.c_uint64)],

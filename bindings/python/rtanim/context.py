@@ -37,7 +37,7 @@ _hit_p = ctypes.POINTER(_lib.RtaHit)
 
 
 class Accel(enum.IntEnum):
-    """``RTA_ACCEL_*``. AUTO, BVH and KDTREE are implemented by the library so far."""
+    """``RTA_ACCEL_*``: the engine of an object."""
 
     AUTO = _lib.RTA_ACCEL_AUTO
     BVH = _lib.RTA_ACCEL_BVH

@@ -424,8 +424,8 @@ def test_minimal_triangle(ctx):
 
 @pytest.mark.parametrize(
     "accel",
-    ["auto", "bvh", rtanim.Accel.BVH, "kdtree"],
-    ids=["auto", "bvh", "Accel.BVH", "kdtree"],
+    ["auto", "bvh", rtanim.Accel.BVH, "kdtree", "grid"],
+    ids=["auto", "bvh", "Accel.BVH", "kdtree", "grid"],
 )
 def test_torus_matches_brute_force(ctx, rng, accel):
     v, t = torus()

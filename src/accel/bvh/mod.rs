@@ -36,12 +36,13 @@ pub fn build_with(kind: BuildKind, prim_bounds: &[Aabb]) -> Result<Built> {
         BuildKind::SpatialMedian => build_median::build(prim_bounds),
         BuildKind::Morton => build_morton::build(prim_bounds),
         // The engine registry refuses other engines' builders before a build starts.
-        BuildKind::KdExactSah | BuildKind::KdBinnedSah => {
-            Err(crate::error::Error::invalid_argument(format!(
-                "{} is not a BVH builder",
-                kind.c_name()
-            )))
-        }
+        BuildKind::KdExactSah
+        | BuildKind::KdBinnedSah
+        | BuildKind::GridBounds
+        | BuildKind::GridOverlap => Err(crate::error::Error::invalid_argument(format!(
+            "{} is not a BVH builder",
+            kind.c_name()
+        ))),
     }
 }
 pub use node::Node;

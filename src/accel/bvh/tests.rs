@@ -52,6 +52,7 @@ fn build_invariants_on_several_sizes() {
             pool: &pool,
             build,
             lazy: false,
+            grid: Default::default(),
         };
         // Sizes straddle the sequential and parallel build paths.
         for (n, seed) in [(1, 1), (2, 2), (7, 3), (100, 4), (5000, 5), (20000, 6)] {
@@ -76,6 +77,7 @@ fn sah_quality_orders_the_builders() {
                 pool: &pool,
                 build,
                 lazy: false,
+                grid: Default::default(),
             },
         )
         .unwrap()
@@ -108,6 +110,7 @@ fn coincident_centroids_still_split() {
                 pool: &pool,
                 build,
                 lazy: false,
+                grid: Default::default(),
             },
         )
         .unwrap();
@@ -128,6 +131,7 @@ fn traversal_case(pool: &rayon::ThreadPool, build: BuildKind) {
         pool,
         build,
         lazy: false,
+        grid: Default::default(),
     };
     let mut mesh = random_mesh(3000, 42);
     let bvh = Bvh::build(&mesh, &ctx).unwrap();
@@ -170,6 +174,7 @@ fn every_instruction_set_gives_bit_identical_results() {
             pool: &pool,
             build: BuildKind::BinnedSah,
             lazy: false,
+            grid: Default::default(),
         },
     )
     .unwrap();
@@ -221,6 +226,7 @@ fn refit_into_a_spare_equals_a_fresh_refit() {
         pool: &pool,
         build: BuildKind::BinnedSah,
         lazy: false,
+        grid: Default::default(),
     };
     let mut mesh = random_mesh(2000, 9);
     let bvh = Bvh::build(&mesh, &ctx).unwrap();
@@ -305,6 +311,7 @@ fn direct_wide_refit_equals_the_two_pass_refit() {
             pool: &pool,
             build,
             lazy: false,
+            grid: Default::default(),
         };
         // Sizes straddle the one-leaf tree and the sequential and parallel refit paths.
         for (n, seed) in [(1, 1), (5, 2), (300, 3), (20000, 4), (70000, 5)] {
@@ -349,6 +356,7 @@ fn refitted_trees_trace_like_brute_force_after_repeated_refits() {
         pool: &pool,
         build: BuildKind::BinnedSah,
         lazy: false,
+        grid: Default::default(),
     };
     let mut mesh = random_mesh(20000, 11);
     let bvh = Bvh::build(&mesh, &ctx).unwrap();
@@ -385,6 +393,7 @@ fn partial_refit_equals_the_full_refit() {
             pool: &pool,
             build,
             lazy: false,
+            grid: Default::default(),
         };
         for (name, mut mesh) in [("soup", random_mesh(20000, 7)), ("torus", torus_mesh())] {
             let mut cur = Bvh::build(&mesh, &ctx).unwrap();
@@ -432,6 +441,7 @@ fn partial_refit_into_a_spare_compares_with_the_spares_vertices() {
         pool: &pool,
         build: BuildKind::BinnedSah,
         lazy: false,
+        grid: Default::default(),
     };
     let m0 = torus_mesh();
     let bvh = Bvh::build(&m0, &ctx).unwrap();

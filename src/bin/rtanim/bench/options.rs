@@ -24,7 +24,7 @@ usage: rtanim bench [--scenario NAME[,NAME]] [--all] [--quick] [--scale TRIS] [-
   --engine LIST    rtanim engines: bvh, kdtree, grid, auto (default: all; unavailable ones
                    are skipped and listed); `embree` in the list is the same as --embree
   --build LIST     only these builders: sweep, binned, median, morton (bvh), kd-exact,
-                   kd-binned (kdtree), default
+                   kd-binned (kdtree), grid-bounds, grid-overlap (grid), default
   --update LIST    only these updates: refit, rebuild, refit-or-rebuild, async
   --embree         replay every scenario on Embree 3 too (needs the `embree` cargo feature)
   --scenes DIR     folder with bunny.off, armadillo.off, camel.off, faerie.md2
@@ -75,6 +75,8 @@ pub fn build_name(b: BuildKind) -> &'static str {
         BuildKind::Morton => "morton",
         BuildKind::KdExactSah => "kd-exact",
         BuildKind::KdBinnedSah => "kd-binned",
+        BuildKind::GridBounds => "grid-bounds",
+        BuildKind::GridOverlap => "grid-overlap",
     }
 }
 
@@ -97,6 +99,8 @@ fn parse_build(s: &str) -> Result<BuildKind, String> {
         BuildKind::Morton,
         BuildKind::KdExactSah,
         BuildKind::KdBinnedSah,
+        BuildKind::GridBounds,
+        BuildKind::GridOverlap,
     ]
     .into_iter()
     .find(|&b| build_name(b) == s)

@@ -1,0 +1,102 @@
+//! The grid's shape: about `density` cells per triangle, cells as near cubical as the
+//! bounds allow (reference 7.1; Ize et al. 2006 use a few cells per triangle).
+
+use crate::math::{Aabb, Vec3};
+
+/// Cells per axis the traversal's integer steps and the macrocell indices hold comfortably.
+pub(super) const MAX_AXIS: u32 = 1 << 12;
+/// Cells in all, so that cell starts (u32) and the cell array stay within bounds.
+pub(super) const MAX_CELLS: u64 = 1 << 26;
+
+/// The box a grid covers and how it is divided.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Shape {
+    pub(super) lo: Vec3,
+    pub(super) dims: [u32; 3],
+    pub(super) cell: Vec3,
+    pub(super) inv_cell: Vec3,
+}
+
+impl Shape {
+    /// A grid over `bounds` (not empty) with about `density * triangles` cells.
+    pub(super) fn fit(bounds: &Aabb, triangles: usize, density: f32) -> Shape {
+        // A flat or thin mesh still gets cells of finite size along its thin axes: a
+        // thousandth of the largest extent (and a floor for a single point).
+        let ext = bounds.extent();
+        let floor = (ext.max_element() * 1e-3).max(f32::MIN_POSITIVE * 1e6);
+        let ext = ext.max(Vec3::splat(floor));
+        let target = (density as f64 * triangles.max(1) as f64).clamp(1.0, MAX_CELLS as f64);
+        let volume = ext.x as f64 * ext.y as f64 * ext.z as f64;
+        let per_unit = (target / volume).cbrt();
+        let mut dims = [0u32; 3];
+        for (a, d) in dims.iter_mut().enumerate() {
+            *d = ((ext[a] as f64 * per_unit).round() as u32).clamp(1, MAX_AXIS);
+        }
+        while dims.iter().map(|&d| d as u64).product::<u64>() > MAX_CELLS {
+            for d in dims.iter_mut() {
+                *d = (*d - *d / 8).max(1);
+            }
+        }
+        // The box is widened by a cell's thousandth on each side, so that no triangle lies
+        // exactly on its faces (the entry computations then never clamp a hit away).
+        let raw = ext / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+        let lo = bounds.min - raw * 1e-3;
+        let hi = bounds.min + ext + raw * 1e-3;
+        let cell = (hi - lo) / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+        Shape {
+            lo,
+            dims,
+            cell,
+            inv_cell: Vec3::ONE / cell,
+        }
+    }
+
+    pub(super) fn cells(&self) -> usize {
+        self.dims.iter().map(|&d| d as usize).product()
+    }
+
+    /// The box the grid covers.
+    pub(super) fn bounds(&self) -> Aabb {
+        let n = Vec3::new(
+            self.dims[0] as f32,
+            self.dims[1] as f32,
+            self.dims[2] as f32,
+        );
+        Aabb::new(self.lo, self.lo + self.cell * n)
+    }
+
+    /// Index of cell `(x, y, z)`: x fastest, z slowest (slabs of z are contiguous).
+    #[inline(always)]
+    pub(super) fn index(&self, c: [u32; 3]) -> usize {
+        (c[0] as usize)
+            + self.dims[0] as usize * (c[1] as usize + self.dims[1] as usize * c[2] as usize)
+    }
+
+    /// Centre of cell `(x, y, z)`.
+    pub(super) fn center(&self, c: [u32; 3]) -> Vec3 {
+        self.lo + (Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) + 0.5) * self.cell
+    }
+
+    /// The cells a box overlaps, widened by `PAD` of a cell on each side so that a point
+    /// the traversal places in a neighbouring cell through rounding still finds the triangle
+    /// there: inclusive `(lo, hi)` cell coordinates, clamped to the grid.
+    #[inline(always)]
+    pub(super) fn cell_range(&self, b: &Aabb) -> ([u32; 3], [u32; 3]) {
+        let f0 = (b.min - self.lo) * self.inv_cell - Vec3::splat(PAD);
+        let f1 = (b.max - self.lo) * self.inv_cell + Vec3::splat(PAD);
+        let mut lo = [0u32; 3];
+        let mut hi = [0u32; 3];
+        for a in 0..3 {
+            let top = (self.dims[a] - 1) as f32;
+            // `as u32` saturates: negative coordinates give 0.
+            lo[a] = f0[a].floor().clamp(0.0, top) as u32;
+            hi[a] = f1[a].floor().clamp(0.0, top) as u32;
+        }
+        (lo, hi)
+    }
+}
+
+/// Padding of triangle ranges, in cells: far above the rounding of the cell coordinates and
+/// of the traversal's boundary distances for rays that start within a few thousand cells of
+/// the grid.
+pub(super) const PAD: f32 = 1.0 / 256.0;
