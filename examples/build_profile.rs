@@ -35,6 +35,7 @@ fn main() {
     let mut scene = Scene::new(threads).expect("scene");
     let mut times = Vec::new();
     let mut sah = 0.0;
+    let (mut nodes, mut refs) = (0, 0);
     for _ in 0..reps {
         let id = scene.begin_object(accel, Motion::Static).expect("begin");
         scene.set_build(id, build).expect("builder");
@@ -46,11 +47,13 @@ fn main() {
         let stats = scene.object_stats(id).expect("stats");
         times.push(stats.last_update_ms);
         sah = stats.sah_cost;
+        (nodes, refs) = (stats.nodes_built, stats.triangle_refs_built);
         scene.delete_object(id).expect("delete");
     }
     times.sort_by(f64::total_cmp);
     println!(
-        "{} tris, {:?}: median {:.2} ms, min {:.2} ms, SAH {:.4}",
+        "{} tris, {:?}: median {:.2} ms, min {:.2} ms, SAH {:.4}, {nodes} nodes (cells), \
+         {refs} triangle references",
         data.triangles.len(),
         build,
         times[times.len() / 2],

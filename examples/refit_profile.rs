@@ -1,6 +1,8 @@
-//! Refits one deformable mesh repeatedly (`update_vertices` + `end_frame`) and prints the
-//! median frame commit time, for profiling refits (e.g. under `valgrind --tool=callgrind`).
-//! `cargo run --release --example refit_profile -- MESH [FRAMES]`
+//! Updates one deformable mesh repeatedly (`update_vertices` + `end_frame`) and prints the
+//! median frame commit time, for profiling refits (e.g. under `valgrind --tool=callgrind`)
+//! and comparing them with the rebuilds of engines that have no refit.
+//! `cargo run --release --example refit_profile -- MESH [FRAMES] [ENGINE]` (ENGINE `bvh`,
+//! refitted, the default; `grid` or `kdtree`, rebuilt)
 
 use std::time::Instant;
 
@@ -10,6 +12,11 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let path = args.get(1).expect("usage: refit_profile MESH [FRAMES]");
     let frames: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(20);
+    let (accel, update) = match args.get(3).map(String::as_str) {
+        Some("grid") => (AccelKind::Grid, UpdateKind::Rebuild),
+        Some("kdtree") => (AccelKind::KdTree, UpdateKind::Rebuild),
+        _ => (AccelKind::Bvh, UpdateKind::Refit),
+    };
     let threads = std::env::var("THREADS")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -17,13 +24,13 @@ fn main() {
     let data = rtanim::io::load_mesh(path).expect("mesh");
     let mut scene = Scene::new(threads).expect("scene");
     let id = scene
-        .begin_object(AccelKind::Bvh, Motion::Deformable)
+        .begin_object(accel, Motion::Deformable)
         .expect("object");
     scene
         .push_triangles(&data.vertices, &data.triangles)
         .expect("triangles");
     scene.end_object().expect("end_object");
-    scene.set_update(id, UpdateKind::Refit).expect("update");
+    scene.set_update(id, update).expect("update");
     scene.instantiate(id).expect("instance");
     scene.end_frame().expect("frame");
     let mut times = Vec::new();
@@ -41,7 +48,7 @@ fn main() {
     }
     times.sort_by(f64::total_cmp);
     println!(
-        "{} tris, {frames} refits: median {:.3} ms, min {:.3} ms",
+        "{} tris, {frames} {accel:?} {update:?}: median {:.3} ms, min {:.3} ms",
         data.triangles.len(),
         times[times.len() / 2],
         times[0]

@@ -2,7 +2,7 @@
 //! for profiling the traversal kernels (e.g. under `valgrind --tool=callgrind`, where the
 //! instruction counts per ray repeat exactly).
 //! `cargo run --release --example trace_profile -- MESH [MODE] [SIZE] [PACKET] [REPS] [ENGINE]`
-//! (ENGINE `bvh` or `kdtree`), MODE one
+//! (ENGINE `bvh`, `kdtree` or `grid`), MODE one
 //! of `single`, `shadow`, `packet`, `shadow-packet` (arrays of rays), `packet-soa`,
 //! `shadow-packet-soa` (`PacketRays`, the C API's layout); `diffuse-MODE` traces random rays
 //! about the normals of the primary hits instead.
@@ -24,6 +24,7 @@ fn main() {
     let reps: usize = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(1);
     let accel = match args.get(6).map(String::as_str) {
         Some("kdtree") => AccelKind::KdTree,
+        Some("grid") => AccelKind::Grid,
         _ => AccelKind::Bvh,
     };
     let data = rtanim::io::load_mesh(path).expect("mesh");
@@ -32,6 +33,17 @@ fn main() {
     scene
         .push_triangles(&data.vertices, &data.triangles)
         .expect("triangles");
+    // A grid's density, for exploring it: `GRID_DENSITY` cells per triangle.
+    if let Some(d) = std::env::var("GRID_DENSITY")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        let options = rtanim::GridOptions {
+            cells_per_triangle: d,
+            ..Default::default()
+        };
+        scene.set_grid_options(id, options).expect("grid options");
+    }
     scene.end_object().expect("end_object");
     scene.instantiate(id).expect("instance");
     let frame = scene.end_frame().expect("frame");

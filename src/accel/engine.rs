@@ -24,6 +24,9 @@ pub(crate) struct Engine {
     pub(crate) deformable_update: UpdateKind,
     /// Whether it can build lazily (`BuildCtx::lazy`).
     pub(crate) lazy: bool,
+    /// Whether its rebuilds can reuse an older version's memory (`Accel::rebuild_in_place`),
+    /// so that an object keeps its previous version as a spare.
+    pub(crate) rebuilds_in_place: bool,
     build: fn(&TriangleMesh, &BuildCtx) -> Result<Box<dyn Accel>>,
 }
 
@@ -45,6 +48,7 @@ const BVH: Engine = Engine {
     ],
     deformable_update: UpdateKind::Refit,
     lazy: false,
+    rebuilds_in_place: false,
     build: |mesh, ctx| Ok(Box::new(Bvh::build(mesh, ctx)?)),
 };
 
@@ -57,6 +61,7 @@ const KD_TREE: Engine = Engine {
     updates: &[UpdateKind::Rebuild],
     deformable_update: UpdateKind::Rebuild,
     lazy: true,
+    rebuilds_in_place: false,
     build: |mesh, ctx| Ok(Box::new(KdTree::build(mesh, ctx)?)),
 };
 
@@ -70,6 +75,7 @@ const GRID: Engine = Engine {
     updates: &[UpdateKind::Rebuild],
     deformable_update: UpdateKind::Rebuild,
     lazy: false,
+    rebuilds_in_place: true,
     build: |mesh, ctx| Ok(Box::new(Grid::build(mesh, ctx)?)),
 };
 

@@ -74,6 +74,14 @@ pub trait Accel: Send + Sync {
         false
     }
 
+    /// Rebuilds this structure, an older version that no frame uses any more, over `mesh`
+    /// in its own memory (for engines whose updates are rebuilds: frame-to-frame rebuilds
+    /// then allocate nothing). False when the engine cannot, and `self` is as it was; on an
+    /// error `self` is unusable (the caller drops it).
+    fn rebuild_in_place(&mut self, _mesh: &TriangleMesh, _ctx: &BuildCtx) -> Result<bool> {
+        Ok(false)
+    }
+
     /// For `refit_into`: the concrete structure behind a spare.
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
 

@@ -54,8 +54,9 @@ pub(crate) struct ObjectSlot {
     /// Background rebuilds that failed (out of memory or a panic), counted when a frame
     /// consumed them.
     pub background_failures: u64,
-    /// The version before `geom`, kept for refits to reuse once no frame holds it (double
-    /// buffering; see `Accel::refit_into`). Only for objects that refit.
+    /// The version before `geom`, kept for refits (or in-place rebuilds) to reuse once no
+    /// frame holds it (double buffering; see `Accel::refit_into`, `rebuild_in_place`). Only
+    /// for objects that refit, or whose engine rebuilds in place.
     spare: Mutex<Option<Arc<ObjectGeom>>>,
 }
 
@@ -122,6 +123,18 @@ impl ObjectSlot {
         let vertices = self.pending.as_ref().unwrap_or(&self.geom.mesh.vertices);
         let mesh = TriangleMesh::new(try_copy(vertices)?, self.geom.mesh.triangles.clone());
         let rebuild = |mesh: TriangleMesh| -> Result<ObjectGeom> {
+            // In the spare's memory, where the engine can and no frame holds the spare.
+            if self.engine.rebuilds_in_place {
+                let spare = self.spare.lock().ok().and_then(|mut s| s.take());
+                if let Some(Ok(mut old)) = spare.map(Arc::try_unwrap) {
+                    if old.accel.rebuild_in_place(&mesh, &ctx)? {
+                        return Ok(ObjectGeom {
+                            accel: old.accel,
+                            mesh,
+                        });
+                    }
+                }
+            }
             let accel = self.engine.build(&mesh, &ctx)?;
             Ok(ObjectGeom { mesh, accel })
         };
@@ -208,7 +221,7 @@ impl ObjectSlot {
             self.sah_at_build = v.geom.accel.sah_cost();
         }
         let old = std::mem::replace(&mut self.geom, v.geom);
-        if self.effective_update() != UpdateKind::Rebuild {
+        if self.effective_update() != UpdateKind::Rebuild || self.engine.rebuilds_in_place {
             if let Ok(mut s) = self.spare.lock() {
                 *s = Some(old);
             }

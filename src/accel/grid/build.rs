@@ -7,8 +7,8 @@ use rayon::prelude::*;
 
 use super::macrocells::{Macrocells, MACRO};
 use super::overlap::may_overlap;
-use super::resolution::Shape;
-use crate::error::{try_vec, Error, Result};
+use super::resolution::{CellRange, Shape};
+use crate::error::{Error, Result};
 use crate::math::{Aabb, Vec3};
 
 /// Cell lists in compressed rows: cell `c` holds `items[start[c]..start[c + 1]]`.
@@ -22,16 +22,50 @@ pub(super) struct Cells {
 }
 
 /// Triangles per bucketing task: enough work to amortise a task, small enough to balance.
-const CHUNK: usize = 16 * 1024;
+pub(super) const CHUNK: usize = 8 * 1024;
+
+/// Memory a rebuild reuses from the grid it replaces (reference 7.1: no allocation frame
+/// to frame): each vector is resized, never shrunk.
+#[derive(Default)]
+pub(super) struct Scratch {
+    pub(super) start: Vec<u32>,
+    pub(super) items: Vec<u32>,
+    pub(super) full: Vec<u8>,
+    ranges: Vec<CellRange>,
+    /// Per bucketing task, per slab: the triangles (positions in `live`) reaching the slab.
+    buckets: Vec<Vec<Vec<u32>>>,
+}
+
+impl Scratch {
+    pub(super) fn memory_bytes(&self) -> usize {
+        let buckets: usize = self
+            .buckets
+            .iter()
+            .flat_map(|b| b.iter().map(|v| v.capacity() * 4))
+            .sum();
+        self.ranges.capacity() * std::mem::size_of::<CellRange>() + buckets
+    }
+}
+
+/// `v` with `n` elements of `x`, in the memory it has (grown fallibly if too small).
+pub(super) fn refill<T: Copy>(v: &mut Vec<T>, n: usize, x: T) -> Result<()> {
+    v.clear();
+    v.try_reserve(n)?;
+    v.resize(n, x);
+    Ok(())
+}
 
 /// Fills the cells of `shape` with the triangles `live` of `tris`, by bounds or, with
-/// `overlap`, only where the triangle itself reaches a cell.
+/// `overlap`, only where the triangle itself reaches a cell, in the memory of `scratch`.
+/// Two passes over each slab's triangles, count then place, with nothing locked and
+/// nothing written twice.
 pub(super) fn fill(
     shape: &Shape,
     tris: &[[Vec3; 3]],
     live: &[u32],
     overlap: bool,
-) -> Result<Cells> {
+    mut scratch: Scratch,
+) -> Result<(Cells, Scratch)> {
     let [nx, ny, nz] = shape.dims;
     let layer = nx as usize * ny as usize;
     // Slabs of whole macrocell layers: a few per thread, so that slabs of uneven density
@@ -40,122 +74,187 @@ pub(super) fn fill(
     let slabs = (rayon::current_num_threads() * 4).clamp(1, macro_layers as usize);
     let per_slab = macro_layers.div_ceil(slabs as u32) * MACRO;
     let slabs = nz.div_ceil(per_slab) as usize;
-    let slab_of = |z: u32| (z / per_slab) as usize;
-    let range = |t: u32| shape.cell_range(&bounds(&tris[t as usize]));
+    // The slab of each layer (a table: a division per triangle costs more).
+    let slab_of: Vec<u16> = (0..nz).map(|z| (z / per_slab) as u16).collect();
 
-    // 1. Bucket: each task lists its triangles per slab they reach.
-    let buckets: Vec<Vec<Vec<u32>>> = live
-        .par_chunks(CHUNK)
-        .map(|chunk| {
-            let mut b: Vec<Vec<u32>> = vec![Vec::new(); slabs];
-            for &t in chunk {
-                let (lo, hi) = range(t);
-                for slab in &mut b[slab_of(lo[2])..=slab_of(hi[2])] {
-                    slab.push(t);
+    // 1. Bucket: each task computes its triangles' cell ranges and lists them (by position
+    //    in `live`) per slab they reach.
+    let mut ranges = std::mem::take(&mut scratch.ranges);
+    refill(&mut ranges, live.len(), [0; 6])?;
+    let mut buckets = std::mem::take(&mut scratch.buckets);
+    let tasks = live.len().div_ceil(CHUNK);
+    buckets.resize_with(tasks, Vec::new);
+    for b in &mut buckets {
+        b.resize_with(slabs, Vec::new);
+        b.iter_mut().for_each(Vec::clear);
+    }
+    ranges
+        .par_chunks_mut(CHUNK)
+        .zip(live.par_chunks(CHUNK))
+        .zip(buckets.par_iter_mut())
+        .enumerate()
+        .try_for_each(|(chunk, ((ranges, live), b))| -> Result<()> {
+            for (j, (r, &t)) in ranges.iter_mut().zip(live).enumerate() {
+                *r = shape.cell_range(&tris[t as usize]);
+                let i = (chunk * CHUNK + j) as u32;
+                let (s0, s1) = (slab_of[r[2] as usize], slab_of[r[5] as usize]);
+                for slab in &mut b[s0 as usize..=s1 as usize] {
+                    if slab.len() == slab.capacity() {
+                        slab.try_reserve(slab.len().max(64))?;
+                    }
+                    slab.push(i);
                 }
             }
-            b
-        })
-        .collect();
+            Ok(())
+        })?;
+    let (ranges_ref, buckets_ref) = (&ranges, &buckets);
 
-    // 2. Each slab lists its (cell, triangle) pairs and counts its cells.
-    let mut start: Vec<u32> = try_vec(shape.cells() + 1)?;
-    start.resize(shape.cells() + 1, 0);
-    let pairs: Vec<Result<Vec<(u32, u32)>>> = start[..shape.cells()]
-        .par_chunks_mut(per_slab as usize * layer)
+    let slabs_of = Slabs {
+        shape,
+        tris,
+        live,
+        ranges: ranges_ref,
+        buckets: buckets_ref,
+        per_slab,
+        overlap,
+    };
+
+    // 2. Each slab counts its cells' triangles, then turns the counts into the end of each
+    //    cell's run in the slab's own numbering (an inclusive prefix sum).
+    let mut start = std::mem::take(&mut scratch.start);
+    refill(&mut start, shape.cells() + 1, 0)?;
+    let slab_cells = per_slab as usize * layer;
+    let totals: Vec<u64> = start[..shape.cells()]
+        .par_chunks_mut(slab_cells)
         .enumerate()
         .map(|(s, counts)| {
-            let z0 = s as u32 * per_slab;
-            let z1 = (z0 + per_slab).min(nz) - 1;
-            let base = z0 as usize * layer;
-            let n: usize = buckets.iter().map(|b| b[s].len()).sum();
-            let mut out: Vec<(u32, u32)> = try_vec(n * 2)?;
-            for &t in buckets.iter().flat_map(|b| b[s].iter()) {
-                let (lo, hi) = range(t);
-                let several = lo != hi;
-                for z in lo[2].max(z0)..=hi[2].min(z1) {
-                    for y in lo[1]..=hi[1] {
-                        for x in lo[0]..=hi[0] {
-                            if overlap
-                                && several
-                                && !may_overlap(
-                                    &tris[t as usize],
-                                    shape.center([x, y, z]),
-                                    shape.cell * 0.5,
-                                )
-                            {
-                                continue;
-                            }
-                            let c = shape.index([x, y, z]) - base;
-                            counts[c] += 1;
-                            if out.len() == out.capacity() {
-                                out.try_reserve(out.len())?;
-                            }
-                            out.push((c as u32, t));
-                        }
-                    }
-                }
+            slabs_of.each_cell(s, |c, _| counts[c] += 1);
+            let mut at = 0u64;
+            for n in counts.iter_mut() {
+                at += *n as u64;
+                *n = at.min(u32::MAX as u64) as u32;
             }
-            Ok(out)
+            at
         })
         .collect();
-    let pairs: Vec<Vec<(u32, u32)>> = pairs.into_iter().collect::<Result<_>>()?;
-
-    // 3. Offsets of the slabs, then each slab places its items and flags its macrocells.
-    let total: u64 = pairs.iter().map(|p| p.len() as u64).sum();
+    let total: u64 = totals.iter().sum();
     if total >= u32::MAX as u64 {
         return Err(Error::out_of_memory(
             "a grid object holds fewer than 2^32 triangle references",
         ));
     }
-    let mut items: Vec<u32> = try_vec(total as usize)?;
-    items.resize(total as usize, 0);
-    let mut macrocells = Macrocells::new(shape)?;
+
+    // 3. Each slab places its items from the ends down (so that each end becomes its cell's
+    //    start) into its own range of `items`, and flags its macrocells.
+    let mut items = std::mem::take(&mut scratch.items);
+    refill(&mut items, total as usize, 0)?;
+    let mut macrocells = Macrocells::new(shape, std::mem::take(&mut scratch.full))?;
     let mut item_slices = Vec::with_capacity(slabs);
-    let mut rest = items.as_mut_slice();
-    let mut offset = 0u32;
-    for p in &pairs {
-        let (mine, tail) = rest.split_at_mut(p.len());
+    let (mut rest, mut offset) = (items.as_mut_slice(), 0u32);
+    for &n in &totals {
+        let (mine, tail) = rest.split_at_mut(n as usize);
         item_slices.push((offset, mine));
-        offset += p.len() as u32;
+        offset += n as u32;
         rest = tail;
     }
     let macro_per_slab = macrocells.per_layer() * (per_slab / MACRO) as usize;
     let cost_sum = start[..shape.cells()]
-        .par_chunks_mut(per_slab as usize * layer)
+        .par_chunks_mut(slab_cells)
         .zip(item_slices.into_par_iter())
-        .zip(pairs.par_iter())
         .zip(macrocells.full.par_chunks_mut(macro_per_slab))
         .enumerate()
-        .map(|(s, (((counts, (offset, items)), pairs), full))| {
-            let mut cursor: Vec<u32> = Vec::with_capacity(counts.len());
-            let mut at = offset;
+        .map(|(s, ((ends, (offset, items)), full))| {
+            slabs_of.each_cell(s, |c, t| {
+                ends[c] -= 1;
+                items[ends[c] as usize] = t;
+            });
+            // `ends[c]` is now cell c's start in the slab; the next cell's start its end.
+            let (len, here) = (ends.len(), items.len() as u32);
             let mut blocks = 0u64;
-            for (c, n) in counts.iter_mut().enumerate() {
-                let k = *n;
-                *n = at;
-                cursor.push(at - offset);
-                at += k;
+            for c in 0..len {
+                let begin = ends[c];
+                let k = if c + 1 < len { ends[c + 1] } else { here } - begin;
                 if k != 0 {
                     blocks += k.div_ceil(8) as u64;
                     full[macrocells_local(shape, s as u32 * per_slab, c)] = 1;
                 }
+                ends[c] = begin + offset;
             }
-            for &(c, t) in pairs {
-                let i = &mut cursor[c as usize];
-                items[*i as usize] = t;
-                *i += 1;
-            }
-            (counts.len() as u64 + blocks) as f64
+            (len as u64 + blocks) as f64
         })
-        .sum();
+        .sum::<f64>();
     start[shape.cells()] = total as u32;
-    Ok(Cells {
+    let cells = Cells {
         start,
         items,
         macrocells,
         cost_sum,
-    })
+    };
+    let scratch = Scratch {
+        ranges,
+        buckets,
+        ..Scratch::default()
+    };
+    Ok((cells, scratch))
+}
+
+/// What the passes over one slab's triangles share.
+struct Slabs<'a> {
+    shape: &'a Shape,
+    tris: &'a [[Vec3; 3]],
+    live: &'a [u32],
+    ranges: &'a [CellRange],
+    buckets: &'a [Vec<Vec<u32>>],
+    per_slab: u32,
+    overlap: bool,
+}
+
+impl Slabs<'_> {
+    /// `visit(cell, triangle)` for each cell of slab `s` each of its triangles reaches, cells
+    /// numbered from the slab's first; the same calls in the same order every time.
+    #[inline(always)]
+    fn each_cell(&self, s: usize, mut visit: impl FnMut(usize, u32)) {
+        let shape = self.shape;
+        let z0 = s as u32 * self.per_slab;
+        let z1 = (z0 + self.per_slab).min(shape.dims[2]);
+        let (nx, layer) = (
+            shape.dims[0] as usize,
+            shape.dims[0] as usize * shape.dims[1] as usize,
+        );
+        let base = z0 as usize * layer;
+        for bucket in self.buckets {
+            for &i in &bucket[s] {
+                let r = self.ranges[i as usize];
+                let t = self.live[i as usize];
+                // Exclusive bounds, z cut to the slab: plain counted loops (inclusive ranges
+                // and iterator adaptors cost a check per step).
+                let (x0, x1) = (r[0] as usize, r[3] as usize + 1);
+                let (y0, y1) = (r[1] as usize, r[4] as usize + 1);
+                let za = (r[2] as u32).max(z0) as usize;
+                let zb = (r[5] as u32 + 1).min(z1) as usize;
+                let single = x1 - x0 == 1 && y1 - y0 == 1 && r[2] == r[5];
+                if single {
+                    visit(za * layer - base + y0 * nx + x0, t);
+                    continue;
+                }
+                let tri = &self.tris[t as usize];
+                for z in za..zb {
+                    for y in y0..y1 {
+                        let row = z * layer - base + y * nx;
+                        for x in x0..x1 {
+                            if self.overlap {
+                                let c = [x as u32, y as u32, z as u32];
+                                if !may_overlap(tri, shape.center(c), shape.cell * 0.5) {
+                                    continue;
+                                }
+                            }
+                            visit(row + x, t);
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// Index, within its slab's macrocells, of the macrocell of local cell `c` of the slab that

@@ -2,7 +2,7 @@
 //! them holds a triangle, so that a ray crosses an empty block in one step.
 
 use super::resolution::Shape;
-use crate::error::{try_vec, Result};
+use crate::error::Result;
 
 /// Cells per macrocell along each axis.
 pub(super) const MACRO: u32 = 4;
@@ -14,12 +14,11 @@ pub(super) struct Macrocells {
 }
 
 impl Macrocells {
-    /// All empty, for a grid of `shape`.
-    pub(super) fn new(shape: &Shape) -> Result<Self> {
+    /// All empty, for a grid of `shape`, in the memory of `full`.
+    pub(super) fn new(shape: &Shape, mut full: Vec<u8>) -> Result<Self> {
         let dims = shape.dims.map(|d| d.div_ceil(MACRO));
         let n = dims.iter().map(|&d| d as usize).product();
-        let mut full = try_vec(n)?;
-        full.resize(n, 0);
+        super::build::refill(&mut full, n, 0)?;
         Ok(Self { dims, full })
     }
 

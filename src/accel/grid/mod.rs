@@ -17,11 +17,11 @@ use rayon::prelude::*;
 use super::isa::Isa;
 use super::kernels::is_degenerate;
 use super::{Accel, BuildCtx, ObjHit, PacketQuery};
-use crate::error::{try_vec, Error, Result};
+use crate::error::{Error, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre, Vec3};
 use crate::types::{BuildKind, GridOptions};
-use build::Cells;
+use build::{Cells, Scratch};
 use resolution::Shape;
 
 /// Cells per triangle when the object does not say (`GridOptions::cells_per_triangle`).
@@ -33,6 +33,10 @@ pub struct Grid {
     cells: Cells,
     /// The mesh's triangles, copied so that a cell's triangles are read without indirection.
     tris: Vec<[Vec3; 3]>,
+    /// The triangles with area (in the cells), and the build's other buffers: kept for the
+    /// next rebuild's reuse.
+    live: Vec<u32>,
+    scratch: Scratch,
     /// Bounds of the triangles (the grid's box is slightly larger).
     bounds: Aabb,
     options: GridOptions,
@@ -41,6 +45,86 @@ pub struct Grid {
 }
 
 impl Grid {
+    /// The builder `ctx` asks for: whether triangles go in by overlap (else by bounds).
+    fn insertion(ctx: &BuildCtx) -> Result<bool> {
+        match ctx.build {
+            BuildKind::Default | BuildKind::GridBounds => Ok(false),
+            BuildKind::GridOverlap => Ok(true),
+            other => Err(Error::invalid_argument(format!(
+                "{} is not a grid builder",
+                other.c_name()
+            ))),
+        }
+    }
+
+    /// Builds over `mesh` on the current pool, in the memory of `tris`, `live` and
+    /// `scratch` (an older grid's, or empty).
+    fn build_reusing(
+        mesh: &TriangleMesh,
+        ctx: &BuildCtx,
+        overlap: bool,
+        mut tris: Vec<[Vec3; 3]>,
+        mut live: Vec<u32>,
+        scratch: Scratch,
+    ) -> Result<Self> {
+        // One pass copies the triangles, finds the zero-area ones (never hit: they stay out
+        // of the cells) and bounds the others.
+        build::refill(&mut tris, mesh.len(), [Vec3::ZERO; 3])?;
+        let chunks: Vec<(Vec<u32>, Aabb)> = tris
+            .par_chunks_mut(build::CHUNK)
+            .enumerate()
+            .map(|(k, out)| {
+                let mut live = Vec::new();
+                let mut b = Aabb::EMPTY;
+                for (j, slot) in out.iter_mut().enumerate() {
+                    let t = (k * build::CHUNK + j) as u32;
+                    *slot = mesh.triangle(t);
+                    if !is_degenerate(slot) {
+                        live.push(t);
+                        b = b.union(build::bounds(slot));
+                    }
+                }
+                (live, b)
+            })
+            .collect();
+        live.clear();
+        live.try_reserve(mesh.len())?;
+        let mut bounds = Aabb::EMPTY;
+        for (l, b) in &chunks {
+            live.extend_from_slice(l);
+            bounds = bounds.union(*b);
+        }
+        let density = match ctx.grid.cells_per_triangle {
+            d if d > 0.0 => d,
+            _ => DEFAULT_DENSITY,
+        };
+        let shape = if live.is_empty() {
+            Shape::fit(&Aabb::new(Vec3::ZERO, Vec3::ZERO), 0, 1.0)
+        } else {
+            Shape::fit(&bounds, live.len(), density)
+        };
+        let (cells, scratch) = build::fill(&shape, &tris, &live, overlap, scratch)?;
+        // Each cell is entered by a ray through the box with probability area(cell) /
+        // area(box) (reference 6.1), then pays its blocks.
+        let sah = if live.is_empty() {
+            0.0
+        } else {
+            let cell = Aabb::new(Vec3::ZERO, shape.cell).area_f64();
+            (cells.cost_sum * cell / shape.bounds().area_f64()) as f32
+        };
+        Ok(Grid {
+            shape,
+            cells,
+            tris,
+            live,
+            scratch,
+            bounds,
+            options: ctx.grid,
+            sah,
+            isa: Isa::detect(),
+        })
+    }
+
     /// Triangles of cell `c` (an index inside the grid).
     #[inline(always)]
     fn cell(&self, c: usize) -> &[u32] {
@@ -51,13 +135,6 @@ impl Grid {
             let b = *self.cells.start.get_unchecked(c + 1) as usize;
             self.cells.items.get_unchecked(a..b)
         }
-    }
-
-    #[inline(always)]
-    fn triangle(&self, t: u32) -> &[Vec3; 3] {
-        debug_assert!((t as usize) < self.tris.len());
-        // SAFETY: cells hold indices of the mesh's triangles, which `tris` copies.
-        unsafe { self.tris.get_unchecked(t as usize) }
     }
 
     /// Triangle references in cells (a triangle counts once per cell holding it).
@@ -73,64 +150,43 @@ impl Grid {
 
 impl Accel for Grid {
     fn build(mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<Self> {
-        let overlap = match ctx.build {
-            BuildKind::Default | BuildKind::GridBounds => false,
-            BuildKind::GridOverlap => true,
-            other => {
-                return Err(Error::invalid_argument(format!(
-                    "{} is not a grid builder",
-                    other.c_name()
-                )))
-            }
-        };
+        let overlap = Self::insertion(ctx)?;
         if mesh.len() >= u32::MAX as usize {
             return Err(Error::out_of_memory(
                 "a grid object holds fewer than 2^32 - 1 triangles",
             ));
         }
         ctx.pool.install(|| {
-            let mut tris = try_vec(mesh.len())?;
-            (0..mesh.len() as u32)
-                .into_par_iter()
-                .map(|t| mesh.triangle(t))
-                .collect_into_vec(&mut tris);
-            // Zero-area triangles are never hit: they stay out of the cells.
-            let live: Vec<u32> = (0..mesh.len() as u32)
-                .into_par_iter()
-                .filter(|&t| !is_degenerate(&tris[t as usize]))
-                .collect();
-            let bounds = live
-                .par_iter()
-                .map(|&t| build::bounds(&tris[t as usize]))
-                .reduce(|| Aabb::EMPTY, Aabb::union);
-            let density = match ctx.grid.cells_per_triangle {
-                d if d > 0.0 => d,
-                _ => DEFAULT_DENSITY,
-            };
-            let shape = if live.is_empty() {
-                Shape::fit(&Aabb::new(Vec3::ZERO, Vec3::ZERO), 0, 1.0)
-            } else {
-                Shape::fit(&bounds, live.len(), density)
-            };
-            let cells = build::fill(&shape, &tris, &live, overlap)?;
-            // Each cell is entered by a ray through the box with probability area(cell) /
-            // area(box) (reference 6.1), then pays its blocks.
-            let sah = if live.is_empty() {
-                0.0
-            } else {
-                let cell = Aabb::new(Vec3::ZERO, shape.cell).area_f64();
-                (cells.cost_sum * cell / shape.bounds().area_f64()) as f32
-            };
-            Ok(Grid {
-                shape,
-                cells,
-                tris,
-                bounds,
-                options: ctx.grid,
-                sah,
-                isa: Isa::detect(),
-            })
+            Self::build_reusing(
+                mesh,
+                ctx,
+                overlap,
+                Vec::new(),
+                Vec::new(),
+                Scratch::default(),
+            )
         })
+    }
+
+    /// A rebuild in the memory of this (older, unused) grid: nothing allocated once the
+    /// sizes have settled, frame to frame.
+    fn rebuild_in_place(&mut self, mesh: &TriangleMesh, ctx: &BuildCtx) -> Result<bool> {
+        let overlap = Self::insertion(ctx)?;
+        if mesh.len() >= u32::MAX as usize {
+            return Ok(false);
+        }
+        let mut scratch = std::mem::take(&mut self.scratch);
+        scratch.start = std::mem::take(&mut self.cells.start);
+        scratch.items = std::mem::take(&mut self.cells.items);
+        scratch.full = std::mem::take(&mut self.cells.macrocells.full);
+        let (tris, live) = (
+            std::mem::take(&mut self.tris),
+            std::mem::take(&mut self.live),
+        );
+        *self = ctx
+            .pool
+            .install(|| Self::build_reusing(mesh, ctx, overlap, tris, live, scratch))?;
+        Ok(true)
     }
 
     /// Grids have no refit (the engine offers none): an update is a rebuild.
@@ -202,6 +258,8 @@ impl Accel for Grid {
             + self.cells.items.capacity() * 4
             + self.cells.macrocells.memory_bytes()
             + self.tris.capacity() * std::mem::size_of::<[Vec3; 3]>()
+            + self.live.capacity() * 4
+            + self.scratch.memory_bytes()
     }
 
     /// Cells and triangle references: a grid is built whole.

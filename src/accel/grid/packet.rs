@@ -10,11 +10,12 @@
 use std::arch::x86_64::*;
 
 use super::macrocells::MACRO;
-use super::resolution::PAD;
+use super::resolution::{cell_coord, PAD};
 use super::{traverse, Grid};
 use crate::accel::hit::ObjHit;
 use crate::accel::kernels::eight_rays::{block_rays8, Translated};
 use crate::accel::kernels::simd::L8;
+use crate::accel::kernels::tri_block::gather_avx2;
 use crate::accel::kernels::{TriBlock, LANES};
 use crate::accel::packet::{PacketQuery, PACKET_MAX};
 use crate::accel::packet_stats::PacketStats;
@@ -205,11 +206,7 @@ unsafe fn walk<const ANY: bool>(
         }
     }
     // The slices, in cells along the major axis, from the rearmost start to the farthest end.
-    let cell_of = |p: f32| {
-        ((p - s.lo[k]) * s.inv_cell[k])
-            .floor()
-            .clamp(0.0, (s.dims[k] - 1) as f32) as i64
-    };
+    let cell_of = |p: f32| cell_coord((p - s.lo[k]) * s.inv_cell[k], (s.dims[k] - 1) as f32) as i64;
     let (first_slice, last_slice) = (cell_of(kref), cell_of(sign * end));
     // Too wide a frustum (incoherent rays) visits more cells per slice than the rays would
     // alone: about one each.
@@ -247,10 +244,11 @@ unsafe fn walk<const ANY: bool>(
         let ext = f.extent(w0, w1);
         let range = [0, 1].map(|j| {
             let a = axes[j];
-            let c0 = ((ext[j].0 - s.lo[a]) * s.inv_cell[a] - PAD).floor();
-            let c1 = ((ext[j].1 - s.lo[a]) * s.inv_cell[a] + PAD).floor();
             let top = (s.dims[a] - 1) as f32;
-            (c0.clamp(0.0, top) as u32, c1.clamp(0.0, top) as u32)
+            (
+                cell_coord((ext[j].0 - s.lo[a]) * s.inv_cell[a] - PAD, top),
+                cell_coord((ext[j].1 - s.lo[a]) * s.inv_cell[a] + PAD, top),
+            )
         });
         let mut c = [0u32; 3];
         c[k] = slice as u32;
@@ -280,8 +278,8 @@ unsafe fn walk<const ANY: bool>(
                                 }
                                 *slot = t;
                             }
-                            if block.push(g, t) {
-                                test::<ANY>(q, &f, &mut block, &classes, &mut live);
+                            if block.push(t) {
+                                test::<ANY>(q, g, &f, &mut block, &classes, &mut live);
                             }
                         }
                     }
@@ -289,7 +287,7 @@ unsafe fn walk<const ANY: bool>(
             }
         }
         if block.count > 0 {
-            test::<ANY>(q, &f, &mut block, &classes, &mut live);
+            test::<ANY>(q, g, &f, &mut block, &classes, &mut live);
         }
         // Rays whose hit (or interval end) lies before the slice's far plane are done:
         // later slices lie beyond it, and the padding lists here what reaches back.
@@ -317,33 +315,24 @@ unsafe fn walk<const ANY: bool>(
 
 /// Triangles gathered for one test against the packet, eight at a time.
 struct Pending {
-    block: TriBlock,
+    ids: [u32; LANES],
     count: usize,
+    block: TriBlock,
 }
 
 impl Pending {
     fn new() -> Self {
         Pending {
-            block: TriBlock {
-                v: [[[0.0; LANES]; 3]; 3],
-                prim: [u32::MAX; LANES],
-                degenerate: 0,
-            },
+            ids: [0; LANES],
             count: 0,
+            block: TriBlock::EMPTY,
         }
     }
 
     /// Adds triangle `t`; true when the block is full.
     #[inline(always)]
-    fn push(&mut self, g: &Grid, t: u32) -> bool {
-        let tri = g.triangle(t);
-        let l = self.count;
-        for (vi, p) in tri.iter().enumerate() {
-            for a in 0..3 {
-                self.block.v[vi][a][l] = p[a];
-            }
-        }
-        self.block.prim[l] = t;
+    fn push(&mut self, t: u32) -> bool {
+        self.ids[self.count] = t;
         self.count += 1;
         self.count == LANES
     }
@@ -354,14 +343,16 @@ impl Pending {
 #[target_feature(enable = "avx2")]
 unsafe fn test<const ANY: bool>(
     q: &mut PacketQuery,
+    g: &Grid,
     f: &Frustum,
     p: &mut Pending,
     classes: &[[u32; 6]; PACKET_MAX / 8],
     live: &mut [u32; PACKET_MAX / 8],
 ) {
-    let b = &mut p.block;
     let count = p.count;
     p.count = 0;
+    gather_avx2(&mut p.block, &g.tris, &p.ids[..count]);
+    let b = &mut p.block;
     // Lanes past `count` are culled with the rest.
     let mut outside = _mm256_castsi256_ps(_mm256_cmpgt_epi32(
         _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),

@@ -15,6 +15,8 @@ pub(super) struct Shape {
     pub(super) dims: [u32; 3],
     pub(super) cell: Vec3,
     pub(super) inv_cell: Vec3,
+    /// The last cell coordinate per axis, as floats.
+    pub(super) top: Vec3,
 }
 
 impl Shape {
@@ -48,6 +50,11 @@ impl Shape {
             dims,
             cell,
             inv_cell: Vec3::ONE / cell,
+            top: Vec3::new(
+                (dims[0] - 1) as f32,
+                (dims[1] - 1) as f32,
+                (dims[2] - 1) as f32,
+            ),
         }
     }
 
@@ -77,23 +84,41 @@ impl Shape {
         self.lo + (Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) + 0.5) * self.cell
     }
 
-    /// The cells a box overlaps, widened by `PAD` of a cell on each side so that a point
-    /// the traversal places in a neighbouring cell through rounding still finds the triangle
-    /// there: inclusive `(lo, hi)` cell coordinates, clamped to the grid.
+    /// The cells a triangle's bounding box overlaps, widened by `PAD` of a cell on each
+    /// side so that a point the traversal places in a neighbouring cell through rounding
+    /// still finds the triangle there: inclusive `(lo, hi)` cell coordinates, clamped to the
+    /// grid, as `[lo_x, lo_y, lo_z, hi_x, hi_y, hi_z]`.
     #[inline(always)]
-    pub(super) fn cell_range(&self, b: &Aabb) -> ([u32; 3], [u32; 3]) {
-        let f0 = (b.min - self.lo) * self.inv_cell - Vec3::splat(PAD);
-        let f1 = (b.max - self.lo) * self.inv_cell + Vec3::splat(PAD);
-        let mut lo = [0u32; 3];
-        let mut hi = [0u32; 3];
-        for a in 0..3 {
-            let top = (self.dims[a] - 1) as f32;
-            // `as u32` saturates: negative coordinates give 0.
-            lo[a] = f0[a].floor().clamp(0.0, top) as u32;
-            hi[a] = f1[a].floor().clamp(0.0, top) as u32;
-        }
-        (lo, hi)
+    pub(super) fn cell_range(&self, t: &[Vec3; 3]) -> CellRange {
+        let lo = t[0].min(t[1]).min(t[2]);
+        let hi = t[0].max(t[1]).max(t[2]);
+        let f0 = (lo - self.lo) * self.inv_cell - Vec3::splat(PAD);
+        let f1 = (hi - self.lo) * self.inv_cell + Vec3::splat(PAD);
+        let top = self.top;
+        [
+            cell_coord(f0.x, top.x) as u16,
+            cell_coord(f0.y, top.y) as u16,
+            cell_coord(f0.z, top.z) as u16,
+            cell_coord(f1.x, top.x) as u16,
+            cell_coord(f1.y, top.y) as u16,
+            cell_coord(f1.z, top.z) as u16,
+        ]
     }
+}
+
+/// A triangle's inclusive cell range, `[lo_x, lo_y, lo_z, hi_x, hi_y, hi_z]` (`MAX_AXIS` fits
+/// 16 bits).
+pub(super) type CellRange = [u16; 6];
+const _: () = assert!(MAX_AXIS <= 1 << 16);
+
+/// `floor(f)` clamped to `0..=top`: once clamped to be non-negative, truncation is the floor
+/// (and costs no call to libm's `floorf`, which x86-64 without SSE4.1 needs). NaN gives 0.
+#[inline(always)]
+pub(super) fn cell_coord(f: f32, top: f32) -> u32 {
+    let c = f.max(0.0).min(top);
+    // SAFETY: `max` and `min` return the non-NaN operand, so `c` lies in `[0, top]`, and
+    // `top` (a cell count) fits an i32.
+    unsafe { c.to_int_unchecked::<i32>() as u32 }
 }
 
 /// Padding of triangle ranges, in cells: far above the rounding of the cell coordinates and

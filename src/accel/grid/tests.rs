@@ -260,3 +260,32 @@ fn intervals_limit_the_hits() {
         );
     }
 }
+
+/// A rebuild in an older grid's memory makes the very grid a fresh build makes, whether
+/// the new mesh is larger, smaller or the same size, and with the other builder.
+#[test]
+fn a_rebuild_in_place_equals_a_fresh_build() {
+    let pool = pool();
+    for (from, to, builder) in [
+        (3000, 3000, BuildKind::GridBounds),
+        (500, 4000, BuildKind::GridOverlap),
+        (4000, 200, BuildKind::GridBounds),
+    ] {
+        let (a, b) = (random_mesh(from, 1), random_mesh(to, 2));
+        let ctx = BuildCtx {
+            pool: &pool,
+            build: builder,
+            lazy: false,
+            grid: GridOptions::default(),
+        };
+        let mut reused = Grid::build(&a, &ctx).unwrap();
+        assert!(reused.rebuild_in_place(&b, &ctx).unwrap());
+        let fresh = Grid::build(&b, &ctx).unwrap();
+        assert_eq!(reused.shape, fresh.shape);
+        assert_eq!(reused.cells.start, fresh.cells.start);
+        assert_eq!(reused.cells.items, fresh.cells.items);
+        assert_eq!(reused.cells.macrocells.full, fresh.cells.macrocells.full);
+        assert_eq!(reused.sah_cost(), fresh.sah_cost());
+        check_invariants(&reused, &b, builder);
+    }
+}

@@ -9,47 +9,16 @@ use super::node::KdNode;
 use super::{lazy, KdTree, MAX_DEPTH};
 use crate::accel::hit::ObjHit;
 use crate::accel::isa::Isa;
-use crate::accel::kernels::{one_ray, TriBlock, LANES};
+use crate::accel::kernels::one_ray::{Kernel, Scalar};
+use crate::accel::kernels::LANES;
 use crate::accel::widen::widen_t;
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre};
 
-/// The triangle test of one ray against a block, in one instruction set.
-trait Kernel {
-    fn closest(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool;
-    fn any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool;
-}
-
-struct Scalar;
-impl Kernel for Scalar {
-    #[inline(always)]
-    fn closest(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
-        one_ray::closest_scalar(b, count, r, tnear, hit)
-    }
-    #[inline(always)]
-    fn any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
-        one_ray::any_scalar(b, count, r, tnear, tfar)
-    }
-}
-
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::*;
-
-    /// Only instantiated inside functions compiled with AVX2 (below).
-    pub(super) struct Avx2;
-    impl Kernel for Avx2 {
-        #[inline(always)]
-        fn closest(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
-            // SAFETY: only reached from the `target_feature` functions below.
-            unsafe { one_ray::closest_avx2(b, count, r, tnear, hit) }
-        }
-        #[inline(always)]
-        fn any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
-            // SAFETY: as above.
-            unsafe { one_ray::any_avx2(b, count, r, tnear, tfar) }
-        }
-    }
+    use crate::accel::kernels::one_ray::Avx2;
 
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn closest_avx2(

@@ -10,7 +10,7 @@ pub(crate) mod eight_rays;
 pub(crate) mod one_ray;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod simd;
-mod tri_block;
+pub(crate) mod tri_block;
 
 pub(crate) use tri_block::is_degenerate;
 pub(crate) use tri_block::TriBlock;

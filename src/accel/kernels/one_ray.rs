@@ -6,7 +6,7 @@
 use super::{TriBlock, LANES};
 use crate::accel::hit::ObjHit;
 use crate::geometry::intersect_triangle;
-use crate::math::RayPre;
+use crate::math::{RayPre, Vec3};
 
 /// Closest hit among the first `count` triangles of `b` with `tnear < t < hit.t`, as testing
 /// each lane in order finds it (ties keep the lower lane); updates `hit`.
@@ -47,6 +47,55 @@ pub(crate) fn any_scalar(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfa
 
 #[cfg(target_arch = "x86_64")]
 pub(crate) use x86::{any_avx2, closest_avx2};
+
+/// The test of one ray against a block in one instruction set, for traversals generic over
+/// it (each instantiated inside a function compiled for that set).
+pub(crate) trait Kernel {
+    fn closest(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool;
+    fn any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool;
+    /// Fills `b` with the triangles `ids` (at most eight) of `tris`, for engines that
+    /// gather a block per test instead of storing blocks (`TriBlock::gather`).
+    fn gather(b: &mut TriBlock, tris: &[[Vec3; 3]], ids: &[u32]);
+}
+
+pub(crate) struct Scalar;
+impl Kernel for Scalar {
+    #[inline(always)]
+    fn closest(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+        closest_scalar(b, count, r, tnear, hit)
+    }
+    #[inline(always)]
+    fn any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+        any_scalar(b, count, r, tnear, tfar)
+    }
+    #[inline(always)]
+    fn gather(b: &mut TriBlock, tris: &[[Vec3; 3]], ids: &[u32]) {
+        b.gather(tris, ids)
+    }
+}
+
+/// AVX2; only to be used inside functions compiled with AVX2 enabled.
+#[cfg(target_arch = "x86_64")]
+pub(crate) struct Avx2;
+#[cfg(target_arch = "x86_64")]
+impl Kernel for Avx2 {
+    #[inline(always)]
+    fn closest(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+        // SAFETY: `Avx2` is only instantiated inside `target_feature(enable = "avx2")`
+        // functions, which callers reach only on CPUs with AVX2.
+        unsafe { closest_avx2(b, count, r, tnear, hit) }
+    }
+    #[inline(always)]
+    fn any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+        // SAFETY: as above.
+        unsafe { any_avx2(b, count, r, tnear, tfar) }
+    }
+    #[inline(always)]
+    fn gather(b: &mut TriBlock, tris: &[[Vec3; 3]], ids: &[u32]) {
+        // SAFETY: as above.
+        unsafe { super::tri_block::gather_avx2(b, tris, ids) }
+    }
+}
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {

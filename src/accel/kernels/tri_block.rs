@@ -21,11 +21,51 @@ pub(crate) struct TriBlock {
 /// Whether a triangle has exactly zero area in double precision.
 #[inline]
 pub(crate) fn is_degenerate(t: &[Vec3; 3]) -> bool {
+    // Usually single precision settles it: a cross product above the bound on its own
+    // rounding (edges and products each round once: under 12 u |e1| |e2|; 2^-18 is five
+    // times that) cannot come from a zero one. Huge, tiny or near-flat triangles take the
+    // exact test.
+    let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
+    let scale = e1.abs().max_element() * e2.abs().max_element();
+    if scale.is_finite()
+        && scale > 1e-30
+        && e1.cross(e2).abs().max_element() > scale * (1.0 / 262144.0)
+    {
+        return false;
+    }
     let [a, b, c] = t.map(|p| p.as_dvec3());
     (b - a).cross(c - a) == glam::DVec3::ZERO
 }
 
 impl TriBlock {
+    /// No triangles (every lane unused).
+    pub(crate) const EMPTY: TriBlock = TriBlock {
+        v: [[[0.0; LANES]; 3]; 3],
+        prim: [u32::MAX; LANES],
+        degenerate: 0,
+    };
+
+    /// Writes triangle `prim`, `tri`, into `lane` (not marked degenerate: the caller's
+    /// triangles have area).
+    #[inline(always)]
+    pub(crate) fn put(&mut self, lane: usize, tri: &[Vec3; 3], prim: u32) {
+        for (vi, p) in tri.iter().enumerate() {
+            for a in 0..3 {
+                self.v[vi][a][lane] = p[a];
+            }
+        }
+        self.prim[lane] = prim;
+    }
+
+    /// Fills the block with the triangles `ids` (at most eight) of `tris`, lane by lane;
+    /// the lanes past them keep what they held (the kernels ignore lanes past a count).
+    #[inline(always)]
+    pub(crate) fn gather(&mut self, tris: &[[Vec3; 3]], ids: &[u32]) {
+        for (lane, &t) in ids.iter().enumerate() {
+            self.put(lane, &tris[t as usize], t);
+        }
+    }
+
     pub(crate) fn new(prims: &[u32], mesh: &TriangleMesh) -> Self {
         let mut b = TriBlock {
             v: [[[0.0; LANES]; 3]; 3],
@@ -69,5 +109,72 @@ impl TriBlock {
             )
         };
         [p(0), p(1), p(2)]
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) use x86::gather_avx2;
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use std::arch::x86_64::*;
+
+    use super::TriBlock;
+    use crate::math::Vec3;
+
+    /// [`TriBlock::gather`] with AVX2: the first eight floats of each triangle are loaded
+    /// as one vector and the eight vectors transposed in registers, so the block's rows are
+    /// written whole (the kernels' row loads then forward from these stores, where scalar
+    /// stores into a row would stall them). Lanes past `ids` get zeros.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2, and the caller must be compiled with it enabled.
+    #[inline(always)]
+    pub(crate) unsafe fn gather_avx2(b: &mut TriBlock, tris: &[[Vec3; 3]], ids: &[u32]) {
+        debug_assert!(ids.len() <= 8);
+        const _: () = assert!(std::mem::size_of::<[Vec3; 3]>() == 36);
+        let zero = _mm256_setzero_ps();
+        let mut rows = [zero; 8];
+        let mut last = [0f32; 8];
+        for (lane, &t) in ids.iter().enumerate() {
+            let tri = &tris[t as usize];
+            // Nine floats: the first eight as a vector, the ninth (v2.z) alone.
+            rows[lane] = _mm256_loadu_ps(tri.as_ptr() as *const f32);
+            last[lane] = tri[2].z;
+            b.prim[lane] = t;
+        }
+        let [r0, r1, r2, r3, r4, r5, r6, r7] = rows;
+        let t0 = _mm256_unpacklo_ps(r0, r1);
+        let t1 = _mm256_unpackhi_ps(r0, r1);
+        let t2 = _mm256_unpacklo_ps(r2, r3);
+        let t3 = _mm256_unpackhi_ps(r2, r3);
+        let t4 = _mm256_unpacklo_ps(r4, r5);
+        let t5 = _mm256_unpackhi_ps(r4, r5);
+        let t6 = _mm256_unpacklo_ps(r6, r7);
+        let t7 = _mm256_unpackhi_ps(r6, r7);
+        let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+        let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+        let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+        let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+        let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+        let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+        let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+        let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+        // Row f holds float f of every lane: v0.xyz, v1.xyz, v2.xy.
+        let f = [
+            _mm256_permute2f128_ps::<0x20>(u0, u4),
+            _mm256_permute2f128_ps::<0x20>(u1, u5),
+            _mm256_permute2f128_ps::<0x20>(u2, u6),
+            _mm256_permute2f128_ps::<0x20>(u3, u7),
+            _mm256_permute2f128_ps::<0x31>(u0, u4),
+            _mm256_permute2f128_ps::<0x31>(u1, u5),
+            _mm256_permute2f128_ps::<0x31>(u2, u6),
+            _mm256_permute2f128_ps::<0x31>(u3, u7),
+        ];
+        for (k, row) in f.iter().enumerate() {
+            _mm256_store_ps(b.v[k / 3][k % 3].as_mut_ptr(), *row);
+        }
+        _mm256_store_ps(b.v[2][2].as_mut_ptr(), _mm256_loadu_ps(last.as_ptr()));
+        b.degenerate = 0;
     }
 }

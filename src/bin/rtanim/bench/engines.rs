@@ -2,7 +2,7 @@
 //! one line of `ENGINES`; a combination the library does not support is found out when the
 //! first object is made (begin_object / set_build / set_update return an error) and skipped.
 
-use rtanim::{AccelKind, BuildKind, UpdateKind};
+use rtanim::{AccelKind, BuildKind, GridOptions, UpdateKind};
 
 use super::options::{build_name, update_name, Options};
 use super::scenario::MotionClass;
@@ -13,9 +13,22 @@ pub struct EngineSpec {
     pub builds: &'static [BuildKind],
     /// The update strategies to try on moving objects; `None`: all that suit the motion.
     pub updates: Option<&'static [UpdateKind]>,
+    /// For grids: the traversal options (`None`: the library's defaults).
+    pub grid: Option<GridOptions>,
 }
 
-use BuildKind::{BinnedSah, KdBinnedSah, KdExactSah, Morton, SpatialMedian, SweepSah};
+/// A grid with macrocells and mailboxing on or off (the reference's 7.3 comparisons).
+const fn grid_options(macrocells: bool, mailbox: bool) -> Option<GridOptions> {
+    Some(GridOptions {
+        cells_per_triangle: 0.0,
+        macrocells,
+        mailbox,
+    })
+}
+
+use BuildKind::{
+    BinnedSah, GridBounds, GridOverlap, KdBinnedSah, KdExactSah, Morton, SpatialMedian, SweepSah,
+};
 
 pub const ENGINES: &[EngineSpec] = &[
     EngineSpec {
@@ -23,18 +36,35 @@ pub const ENGINES: &[EngineSpec] = &[
         kind: AccelKind::Bvh,
         builds: &[SweepSah, BinnedSah, SpatialMedian, Morton],
         updates: None,
+        grid: None,
     },
     EngineSpec {
         name: "kdtree",
         kind: AccelKind::KdTree,
         builds: &[KdExactSah, KdBinnedSah],
         updates: None,
+        grid: None,
     },
     EngineSpec {
         name: "grid",
         kind: AccelKind::Grid,
-        builds: &[BuildKind::Default],
+        builds: &[GridBounds, GridOverlap],
         updates: None,
+        grid: None,
+    },
+    EngineSpec {
+        name: "grid-nomacro",
+        kind: AccelKind::Grid,
+        builds: &[GridBounds],
+        updates: None,
+        grid: grid_options(false, true),
+    },
+    EngineSpec {
+        name: "grid-nomail",
+        kind: AccelKind::Grid,
+        builds: &[GridBounds],
+        updates: None,
+        grid: grid_options(true, false),
     },
     // AUTO chooses its own structure and strategy: one configuration, all defaults.
     EngineSpec {
@@ -42,6 +72,7 @@ pub const ENGINES: &[EngineSpec] = &[
         kind: AccelKind::Auto,
         builds: &[BuildKind::Default],
         updates: Some(&[UpdateKind::Default]),
+        grid: None,
     },
 ];
 

@@ -21,7 +21,8 @@ usage: rtanim bench [--scenario NAME[,NAME]] [--all] [--quick] [--scale TRIS] [-
   --passes N       trace passes per frame; the median pass is kept
   --csv DIR        per-frame and summary CSV files (default target/bench)
   --plots DIR      PNG plots (default target/bench/plots)
-  --engine LIST    rtanim engines: bvh, kdtree, grid, auto (default: all; unavailable ones
+  --engine LIST    rtanim engines: bvh, kdtree, grid, grid-nomacro, grid-nomail (grids without
+                   macrocells or mailboxing), auto (default: all; unavailable ones
                    are skipped and listed); `embree` in the list is the same as --embree
   --build LIST     only these builders: sweep, binned, median, morton (bvh), kd-exact,
                    kd-binned (kdtree), grid-bounds, grid-overlap (grid), default
@@ -64,7 +65,14 @@ pub const SCENARIOS: [&str; 5] = [
     "incoherent",
     "topology",
 ];
-pub const ENGINE_NAMES: [&str; 4] = ["bvh", "kdtree", "grid", "auto"];
+pub const ENGINE_NAMES: [&str; 6] = [
+    "bvh",
+    "kdtree",
+    "grid",
+    "grid-nomacro",
+    "grid-nomail",
+    "auto",
+];
 
 pub fn build_name(b: BuildKind) -> &'static str {
     match b {

@@ -85,6 +85,9 @@ impl RtanimPipe {
             let _ = self.scene.end_object();
             return Err(unsupported(&format!("build {}", self.cfg.build_label()), e));
         }
+        if let Some(g) = self.cfg.engine.grid {
+            self.scene.set_grid_options(id, g).map_err(failed)?;
+        }
         self.scene
             .push_triangles(&mesh.vertices, &mesh.triangles)
             .map_err(failed)?;
