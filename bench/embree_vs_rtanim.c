@@ -5,14 +5,19 @@
  * It exits non-zero only when an API call fails or an input cannot be read.
  *
  *   embree_vs_rtanim [--quick] [--runs N] [--size N] [--copies N] [--only LIST]
- *                    [--accel bvh,kd] [--robust] [--verbose] [--scenes DIR] [--ppm DIR]
+ *                    [--accel bvh,kd,grid] [--robust] [--verbose] [--scenes DIR] [--ppm DIR]
  *
  * Scenes: bunny.off, armadillo.off (from DIR) and "tiled": N copies of the bunny in a grid,
  * pushed as ONE rtanim object / ONE Embree geometry. See bench/README.md for what each row means.
- * rtanim traces each scene through a BVH object and a kd-tree object (RTA_ACCEL_KDTREE), each
- * with its engine's default builder; every Embree measurement is shared by both rows.
+ * rtanim traces each scene through a BVH object, a kd-tree object (RTA_ACCEL_KDTREE) and, with
+ * --accel bvh,kd,grid, a uniform grid object (RTA_ACCEL_GRID), each with its engine's default
+ * builder (--accel picks any of them; default bvh,kd: the grid's slow rays would more than
+ * double the full run's tracing time). Every Embree measurement is shared by all their rows,
+ * and each non-BVH row also gets its speed over the BVH row's on the same rays. The grid traces
+ * the primary rta_trace and 16x16 packet rows twice more, without macrocells and without
+ * mailboxing (rta_object_set_grid_options), to show what each is worth.
  *
- * Threads: both engines build with 2 threads (rta_context_new(2); rtcNewDevice("threads=2")).
+ * Threads: rtanim and Embree build with 2 threads (rta_context_new(2); rtcNewDevice("threads=2")).
  * All tracing runs single-threaded on the main thread, so ray rates are per core.
  */
 #define _POSIX_C_SOURCE 200809L
@@ -585,7 +590,7 @@ typedef struct {
 } Row;
 
 typedef struct {
-    Row rows[64];
+    Row rows[80];
     int n;
 } Table;
 
@@ -594,10 +599,11 @@ static void fmt_ratio(char *out, size_t n, double ratio) {
     else snprintf(out, n, "-");
 }
 
-/* `vs_bvh`: a kd-tree row's speed over the matching BVH row's (NAN on the other rows). */
+/* `vs_bvh`: a kd-tree or grid row's speed over the matching BVH row's (NAN on the BVH's rows
+ * and on the refit rows). */
 static void table_add(Table *t, const char *name, const char *rt, const char *em, double ratio,
                       double vs_bvh) {
-    if (t->n >= 64) die("table full");
+    if (t->n >= (int)(sizeof t->rows / sizeof t->rows[0])) die("table full");
     Row *r = &t->rows[t->n++];
     snprintf(r->name, sizeof r->name, "%s", name);
     snprintf(r->rt, sizeof r->rt, "%s", rt);
@@ -626,7 +632,7 @@ static void add_rate_row(Table *t, const char *name, size_t nrays, double rt_s, 
 
 static void table_print(const Table *t) {
     printf("| measurement | rtanim median | Embree median | ratio (rtanim speed / Embree speed) "
-           "| kd-tree speed / BVH speed |\n");
+           "| speed / BVH speed (kd-tree and grid rows) |\n");
     printf("| --- | ---: | ---: | ---: | ---: |\n");
     for (int i = 0; i < t->n; i++)
         printf("| %s | %s | %s | %s | %s |\n", t->rows[i].name, t->rows[i].rt, t->rows[i].em,
@@ -635,7 +641,7 @@ static void table_print(const Table *t) {
 
 /* Hit-count agreement lines, printed after the timing table of a scene. */
 typedef struct {
-    char lines[32][320];
+    char lines[64][320];
     int n;
 } Agree;
 
@@ -746,7 +752,7 @@ static double agree_hits(Agree *a, const char *what, const Result *rt, const Res
         if (rel > max_rel) max_rel = rel;
     }
     double same = n ? (double)(n - hitmiss - prim) / (double)n : 1.0;
-    if (a->n >= 32) return same;
+    if (a->n >= 64) return same;
     size_t unchecked = hitmiss + prim - checked;
     char extra[48] = "";
     if (unchecked) snprintf(extra, sizeof extra, " (+%zu unchecked)", unchecked);
@@ -783,7 +789,7 @@ static double agree_occ(Agree *a, const char *what, const Result *rt, const Resu
         }
     }
     double same = n ? (double)(n - diff) / (double)n : 1.0;
-    if (a->n >= 32) return same;
+    if (a->n >= 64) return same;
     char extra[48] = "";
     if (diff > checked) snprintf(extra, sizeof extra, " (+%zu unchecked)", diff - checked);
     snprintf(a->lines[a->n++], sizeof a->lines[0],
@@ -801,19 +807,20 @@ static void agree_print(const Agree *a) {
     for (int i = 0; i < a->n; i++) printf("%s\n", a->lines[i]);
 }
 
-/* The kd-tree rows against Embree (the share of equal answers, from agree_hits/agree_occ) and
- * against the BVH rows on the same rays: the two rtanim engines share their triangle kernel, so
- * any difference there points at a traversal, not at rounding. */
+/* The rows of one non-BVH engine (kd-tree or grid) against Embree (the share of equal answers,
+ * from agree_hits/agree_occ) and against the BVH rows on the same rays: the rtanim engines share
+ * their triangle kernel, so any difference there points at a traversal, not at rounding. */
 typedef struct {
-    char lines[16][320];
+    const char *engine;  /* "kd-tree", "grid" */
+    char lines[24][320];
     int n;
-    double min_same;  /* lowest share of equal answers with Embree over the kd-tree rows */
-} KdAgree;
+    double min_same;  /* lowest share of equal answers with Embree over the engine's rows */
+} OtherAgree;
 
-static void kd_agree(KdAgree *k, const char *what, const Result *kd, const Result *bvh,
-                     const RaySet *rs, int occlusion, double same_em) {
+static void other_agree(OtherAgree *k, const char *what, const Result *kd, const Result *bvh,
+                        const RaySet *rs, int occlusion, double same_em) {
     if (same_em < k->min_same) k->min_same = same_em;
-    if (k->n >= 16) return;
+    if (k->n >= (int)(sizeof k->lines / sizeof k->lines[0])) return;
     char *line = k->lines[k->n++];
     if (!bvh) {
         snprintf(line, sizeof k->lines[0], "| %s | %zu | %.3f%% | - | - | - |", what, rs->n,
@@ -845,10 +852,11 @@ static void kd_agree(KdAgree *k, const char *what, const Result *kd, const Resul
                  rs->n, 100.0 * same_em, hitmiss, prim, tdiff, max_rel);
 }
 
-static void kd_agree_print(const KdAgree *k) {
-    printf("| kd-tree rays | rays | same answer as Embree | hit/miss (occluded) differs from "
+static void other_agree_print(const OtherAgree *k) {
+    printf("| %s rays | rays | same answer as Embree | hit/miss (occluded) differs from "
            "the BVH row | prim differs from the BVH row | same prim, t differs from the BVH row "
-           "(max rel.) |\n");
+           "(max rel.) |\n",
+           k->engine);
     printf("| --- | ---: | ---: | ---: | ---: | ---: |\n");
     for (int i = 0; i < k->n; i++) printf("%s\n", k->lines[i]);
 }
@@ -856,13 +864,30 @@ static void kd_agree_print(const KdAgree *k) {
 /* ------------------------------------------------------------------------------------------ */
 /* Options                                                                                    */
 
+/* The rtanim engines: the BVH, which the "speed / BVH speed" column divides by, then the other
+ * engines, each with the same rows as the BVH and an agreement table of its own. */
+enum { ENG_BVH, ENG_KD, ENG_GRID, ENG_COUNT };
+static const char *const ENG_KEY[ENG_COUNT] = {"bvh", "kd", "grid"};   /* --accel */
+static const char *const ENG_NAME[ENG_COUNT] = {"BVH", "kd-tree", "grid"}; /* row labels */
+static const RtaAccel ENG_ACCEL[ENG_COUNT] = {RTA_ACCEL_BVH, RTA_ACCEL_KDTREE, RTA_ACCEL_GRID};
+/* The issue whose agreement target (at least 99.95% of rays) each non-BVH engine is held to. */
+static const int ENG_ISSUE[ENG_COUNT] = {0, 12, 13};
+
+/* The grid once more without each of its traversal options, on the primary rta_trace and 16x16
+ * packet rows only (rta_object_set_grid_options with the default density). */
+#define GRID_VARIANTS 2
+static const char *const GRID_VARIANT_NAME[GRID_VARIANTS] = {"grid without macrocells",
+                                                             "grid without mailboxing"};
+static const RtaGridFlags GRID_VARIANT_FLAGS[GRID_VARIANTS] = {RTA_GRID_MAILBOX,
+                                                               RTA_GRID_MACROCELLS};
+
 typedef struct {
     int runs;
     int size;
     int copies;
     int robust;
     int quick;
-    int bvh, kd;  /* which rtanim engines get rows (--accel) */
+    int accel[ENG_COUNT];  /* which rtanim engines get rows (--accel), by ENG_* */
     const char *scenes;
     const char *only;
     const char *ppm;
@@ -883,6 +908,8 @@ static const char *build_name(RtaBuild b) {
     if (b < sizeof bvh / sizeof bvh[0]) return bvh[b];
     if (b == RTA_BUILD_KD_EXACT_SAH) return "KD_EXACT_SAH";
     if (b == RTA_BUILD_KD_BINNED_SAH) return "KD_BINNED_SAH";
+    if (b == RTA_BUILD_GRID_BOUNDS) return "GRID_BOUNDS";
+    if (b == RTA_BUILD_GRID_OVERLAP) return "GRID_OVERLAP";
     return "?";
 }
 static const char *QUALITY_NAMES[] = {"LOW", "MEDIUM", "HIGH", "REFIT"};
@@ -940,12 +967,16 @@ static void write_ppm(const char *dir, const Mesh *m, const RaySet *prim, const 
     note("wrote %s", path);
 }
 
+/* `grid_flags`: RTA_GRID_* for a grid object (set with the default density before the build),
+ * or -1 to leave the object's defaults. */
 static RtaObjectId rt_add_mesh(RtaContext *ctx, const Mesh *m, RtaAccel accel, RtaMotion motion,
-                               RtaBuild b) {
+                               RtaBuild b, long grid_flags) {
     RtaObjectId id;
     g_rta_err_ctx = ctx;
     RTA_CHECK(rta_begin_object(ctx, accel, motion, &id));
     RTA_CHECK(rta_object_set_build(ctx, id, b));
+    if (grid_flags >= 0)
+        RTA_CHECK(rta_object_set_grid_options(ctx, id, 0.0f, (RtaGridFlags)grid_flags));
     RTA_CHECK(rta_push_triangles(ctx, m->v, m->nv, m->idx, m->nt));
     RTA_CHECK(rta_end_object(ctx));
     return id;
@@ -975,19 +1006,35 @@ static void engine_label(char *out, size_t n, const char *label, const char *eng
     snprintf(out, n, "%.*s, %s%s", (int)(colon - label), label, engine, colon);
 }
 
+/* One non-BVH rtanim context whose rows run_pairs adds beside the BVH's. */
+#define MAX_SLOTS 8
+typedef struct {
+    const char *name;   /* the engine in row labels: "kd-tree", "grid", "grid without macrocells" */
+    RtaContext *ctx;
+    unsigned pairs;     /* bit p set: the slot traces pair p (~0u: every pair) */
+    OtherAgree *agree;  /* the agreement table of its engine */
+    double med[16];     /* out: median time per pair (NAN where the slot does not trace) */
+} Slot;
+
 /* Runs the pairs `runs` times and adds rows and agreement lines. Per repetition and pair the
- * engines take turns (BVH, Embree, kd-tree), so a load spike hits all; the kd-tree row reuses
- * the very Embree measurement the BVH row is compared with. `bvh` or `kd` may be NULL (that
- * engine's rows are left out). */
-static void run_pairs(Engines *e, RtaContext *bvh, RtaContext *kd, const RaySet *rs,
-                      Pair *pairs, int np, int runs, Table *tab, Agree *ag, KdAgree *ka,
-                      Result *em_keep) {
-    double rt_t[16][64], em_t[16][64], kd_t[16][64];
-    Result rt_res[16], em_res[16], kd_res[16];
+ * engines take turns (BVH, Embree, then each slot in order), so a load spike hits all; every
+ * rtanim row of a pair reuses the very Embree measurement the BVH row is compared with. `bvh`
+ * may be NULL (its rows are left out, and the other rows' BVH ratios and comparisons with it). */
+static void run_pairs(Engines *e, RtaContext *bvh, Slot *slots, int ns, const RaySet *rs,
+                      Pair *pairs, int np, int runs, Table *tab, Agree *ag, Result *em_keep) {
+    double rt_t[16][64], em_t[16][64], sl_t[MAX_SLOTS][16][64];
+    Result rt_res[16], em_res[16], sl_res[MAX_SLOTS][16];
+    if (np > 16 || ns > MAX_SLOTS) die("run_pairs: too many pairs or slots");
+    memset(rt_res, 0, sizeof rt_res);
+    memset(em_res, 0, sizeof em_res);
+    memset(sl_res, 0, sizeof sl_res);
+    /* results only where a pair is traced (a shared Embree measurement keeps the previous
+     * pair's results) */
     for (int p = 0; p < np; p++) {
-        rt_res[p] = result_new(rs->n);
-        em_res[p] = result_new(rs->n);
-        kd_res[p] = result_new(rs->n);
+        if (bvh) rt_res[p] = result_new(rs->n);
+        if (!(pairs[p].em_shared_with_prev && p > 0)) em_res[p] = result_new(rs->n);
+        for (int s = 0; s < ns; s++)
+            if (slots[s].pairs >> p & 1u) sl_res[s][p] = result_new(rs->n);
     }
     for (int r = 0; r < runs; r++) {
         for (int p = 0; p < np; p++) {
@@ -1002,10 +1049,11 @@ static void run_pairs(Engines *e, RtaContext *bvh, RtaContext *kd, const RaySet 
             } else {
                 em_t[p][r] = q->em_fn(e, rs, q->em_order, 16, &em_res[p]);
             }
-            if (kd) {
-                e->rt = kd;
-                g_rta_err_ctx = kd;
-                kd_t[p][r] = q->rt_fn(e, rs, q->rt_order, q->rt_chunk, &kd_res[p]);
+            for (int s = 0; s < ns; s++) {
+                if (!(slots[s].pairs >> p & 1u)) continue;
+                e->rt = slots[s].ctx;
+                g_rta_err_ctx = slots[s].ctx;
+                sl_t[s][p][r] = q->rt_fn(e, rs, q->rt_order, q->rt_chunk, &sl_res[s][p]);
             }
         }
     }
@@ -1016,19 +1064,23 @@ static void run_pairs(Engines *e, RtaContext *bvh, RtaContext *kd, const RaySet 
         double bvh_med = bvh ? median(rt_t[p], runs) : NAN;
         char what[200];
         if (bvh) {
-            engine_label(what, sizeof what, pairs[p].label, "BVH");
+            engine_label(what, sizeof what, pairs[p].label, ENG_NAME[ENG_BVH]);
             add_rate_row(tab, what, rs->n, bvh_med, em_med, NAN);
             if (pairs[p].occlusion) agree_occ(ag, what, &rt_res[p], emr, rs);
             else agree_hits(ag, what, &rt_res[p], emr, rs);
         }
-        if (kd) {
-            double kd_med = median(kd_t[p], runs);
-            engine_label(what, sizeof what, pairs[p].label, "kd-tree");
-            add_rate_row(tab, what, rs->n, kd_med, em_med, bvh_med / kd_med);
-            double same = pairs[p].occlusion ? agree_occ(ag, what, &kd_res[p], emr, rs)
-                                             : agree_hits(ag, what, &kd_res[p], emr, rs);
-            kd_agree(ka, what, &kd_res[p], bvh ? &rt_res[p] : NULL, rs, pairs[p].occlusion,
-                     same);
+        for (int s = 0; s < ns; s++) {
+            Slot *sl = &slots[s];
+            sl->med[p] = NAN;
+            if (!(sl->pairs >> p & 1u)) continue;
+            const Result *res = &sl_res[s][p];
+            sl->med[p] = median(sl_t[s][p], runs);
+            engine_label(what, sizeof what, pairs[p].label, sl->name);
+            add_rate_row(tab, what, rs->n, sl->med[p], em_med, bvh_med / sl->med[p]);
+            double same = pairs[p].occlusion ? agree_occ(ag, what, res, emr, rs)
+                                             : agree_hits(ag, what, res, emr, rs);
+            other_agree(sl->agree, what, res, bvh ? &rt_res[p] : NULL, rs, pairs[p].occlusion,
+                        same);
         }
     }
     if (em_keep) {
@@ -1038,7 +1090,7 @@ static void run_pairs(Engines *e, RtaContext *bvh, RtaContext *kd, const RaySet 
     for (int p = 0; p < np; p++) {
         result_free(&rt_res[p]);
         result_free(&em_res[p]);
-        result_free(&kd_res[p]);
+        for (int s = 0; s < ns; s++) result_free(&sl_res[s][p]);
     }
 }
 
@@ -1052,11 +1104,14 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
     const size_t npix = (size_t)W * W;
     Table tab;
     Agree ag;
-    KdAgree ka;
+    OtherAgree oa[ENG_COUNT]; /* by ENG_*; the BVH's stays unused */
     memset(&tab, 0, sizeof tab);
     memset(&ag, 0, sizeof ag);
-    memset(&ka, 0, sizeof ka);
-    ka.min_same = 1.0;
+    memset(oa, 0, sizeof oa);
+    for (int g = 0; g < ENG_COUNT; g++) {
+        oa[g].engine = ENG_NAME[g];
+        oa[g].min_same = 1.0;
+    }
     const enum RTCSceneFlags base_flags = o->robust ? RTC_SCENE_FLAG_ROBUST : RTC_SCENE_FLAG_NONE;
     char label[200];
 
@@ -1068,29 +1123,34 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
     /* 1. Builds ------------------------------------------------------------------------ */
     RtaContext *bctx = rta_context_new(2);
     if (!bctx) die("rta_context_new: %s", rta_last_error(NULL));
-    /* The BVH's builders, then the kd-tree's (exact SAH, binned SAH). */
-    static const RtaBuild builds[6] = {RTA_BUILD_SWEEP_SAH,      RTA_BUILD_BINNED_SAH,
-                                       RTA_BUILD_SPATIAL_MEDIAN, RTA_BUILD_MORTON,
-                                       RTA_BUILD_KD_EXACT_SAH,   RTA_BUILD_KD_BINNED_SAH};
-    static const RtaAccel build_accel[6] = {RTA_ACCEL_BVH, RTA_ACCEL_BVH,    RTA_ACCEL_BVH,
-                                            RTA_ACCEL_BVH, RTA_ACCEL_KDTREE, RTA_ACCEL_KDTREE};
+    /* The BVH's builders, then the kd-tree's (exact SAH, binned SAH), then the grid's (by
+     * triangle bounds, by triangle-cell overlap; the default density). */
+#define NBUILDS 8
+    static const RtaBuild builds[NBUILDS] = {
+        RTA_BUILD_SWEEP_SAH,    RTA_BUILD_BINNED_SAH,    RTA_BUILD_SPATIAL_MEDIAN,
+        RTA_BUILD_MORTON,       RTA_BUILD_KD_EXACT_SAH,  RTA_BUILD_KD_BINNED_SAH,
+        RTA_BUILD_GRID_BOUNDS,  RTA_BUILD_GRID_OVERLAP};
+    static const int build_eng[NBUILDS] = {ENG_BVH, ENG_BVH, ENG_BVH,  ENG_BVH,
+                                           ENG_KD,  ENG_KD,  ENG_GRID, ENG_GRID};
     static const enum RTCBuildQuality qual[3] = {RTC_BUILD_QUALITY_LOW, RTC_BUILD_QUALITY_MEDIUM,
                                                  RTC_BUILD_QUALITY_HIGH};
     /* rtanim builder -> the Embree quality it is compared with (closest in kind: the exact kd
-     * SAH with perfect splits ~ HIGH, Embree's SAH with spatial splits). */
-    static const int pair_q[6] = {2, 1, 0, 0, 2, 1};
-    const int bin_bvh = 1; /* the kd builds' "kd/BVH" ratio is to the binned BVH build */
-    int use_b[6];
-    for (int b = 0; b < 6; b++) use_b[b] = build_accel[b] == RTA_ACCEL_BVH ? o->bvh : o->kd;
-    double bt[6][64], qt[3][64], lib_ms[6][64];
-    RtaObjectStats bst[6];
+     * SAH with perfect splits ~ HIGH, Embree's SAH with spatial splits; the grid's fastest
+     * build ~ LOW, its slower, tighter one ~ MEDIUM). */
+    static const int pair_q[NBUILDS] = {2, 1, 0, 0, 2, 1, 0, 1};
+    const int bin_bvh = 1; /* the other engines' "speed / BVH speed" is to the binned BVH build */
+    int use_b[NBUILDS];
+    for (int b = 0; b < NBUILDS; b++) use_b[b] = o->accel[build_eng[b]];
+    double bt[NBUILDS][64], qt[3][64], lib_ms[NBUILDS][64];
+    RtaObjectStats bst[NBUILDS];
     memset(bst, 0, sizeof bst);
     note("%s: builds (%d runs)", m->name, runs);
     for (int r = 0; r < runs; r++) {
-        for (int b = 0; b < 6; b++) {
+        for (int b = 0; b < NBUILDS; b++) {
             if (!use_b[b]) continue;
             double t0 = now_s();
-            RtaObjectId id = rt_add_mesh(bctx, m, build_accel[b], RTA_MOTION_STATIC, builds[b]);
+            RtaObjectId id = rt_add_mesh(bctx, m, ENG_ACCEL[build_eng[b]], RTA_MOTION_STATIC,
+                                         builds[b], -1);
             bt[b][r] = now_s() - t0;
             rt_stats(bctx, id, &bst[b]);
             lib_ms[b][r] = bst[b].last_update_ms;
@@ -1106,34 +1166,57 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
         }
     }
     rta_context_free(bctx);
-    for (int b = 0; b < 6; b++) {
+    for (int b = 0; b < NBUILDS; b++) {
         if (!use_b[b]) continue;
-        int kd_row = build_accel[b] == RTA_ACCEL_KDTREE;
-        snprintf(label, sizeof label, "build: rtanim %s%s vs Embree %s",
-                 kd_row ? "kd-tree " : "", build_name(builds[b]), QUALITY_NAMES[pair_q[b]]);
-        double vs_bvh = kd_row && o->bvh ? median(bt[bin_bvh], runs) / median(bt[b], runs) : NAN;
+        int other = build_eng[b] != ENG_BVH;
+        snprintf(label, sizeof label, "build: rtanim %s%s%s vs Embree %s",
+                 other ? ENG_NAME[build_eng[b]] : "", other ? " " : "", build_name(builds[b]),
+                 QUALITY_NAMES[pair_q[b]]);
+        double vs_bvh = other && o->accel[ENG_BVH]
+                            ? median(bt[bin_bvh], runs) / median(bt[b], runs)
+                            : NAN;
         add_time_row(&tab, label, median(bt[b], runs), median(qt[pair_q[b]], runs), vs_bvh);
     }
 
     /* 2. Tracing setup: each rtanim engine's default builder (BVH: binned SAH; kd-tree: exact
-     * SAH for static objects) vs Embree MEDIUM (its default). ---------------------------- */
+     * SAH and grid: triangle-cell overlap, for static objects) vs Embree MEDIUM (its default);
+     * then the grid without macrocells and without mailboxing. ------------------------------ */
     Engines e;
     memset(&e, 0, sizeof e);
-    RtaContext *tctx[2] = {NULL, NULL}; /* BVH, kd-tree */
-    RtaObjectStats tst[2];
+    /* by ENG_*, then the grid variants */
+    RtaContext *tctx[ENG_COUNT + GRID_VARIANTS];
+    RtaObjectStats tst[ENG_COUNT + GRID_VARIANTS];
+    memset(tctx, 0, sizeof tctx);
     memset(tst, 0, sizeof tst);
-    for (int k = 0; k < 2; k++) {
-        if (!(k ? o->kd : o->bvh)) continue;
+    for (int k = 0; k < ENG_COUNT + GRID_VARIANTS; k++) {
+        int eng = k < ENG_COUNT ? k : ENG_GRID;
+        if (!o->accel[eng]) continue;
         tctx[k] = rta_context_new(2);
         if (!tctx[k]) die("rta_context_new: %s", rta_last_error(NULL));
         g_rta_err_ctx = tctx[k];
-        RtaObjectId tid = rt_add_mesh(tctx[k], m, k ? RTA_ACCEL_KDTREE : RTA_ACCEL_BVH,
-                                      RTA_MOTION_STATIC, RTA_BUILD_DEFAULT);
+        RtaObjectId tid =
+            rt_add_mesh(tctx[k], m, ENG_ACCEL[eng], RTA_MOTION_STATIC, RTA_BUILD_DEFAULT,
+                        k < ENG_COUNT ? -1 : (long)GRID_VARIANT_FLAGS[k - ENG_COUNT]);
         RtaInstanceId tinst;
         RTA_CHECK(rta_load_identity(tctx[k]));
         RTA_CHECK(rta_instantiate(tctx[k], tid, &tinst));
         RTA_CHECK(rta_end_frame(tctx[k]));
         rt_stats(tctx[k], tid, &tst[k]);
+    }
+    /* The rows beside the BVH's: the other engines (every pair), then the grid variants (the
+     * primary pairs 0 and 3 only; they come last, so the secondary rays take the first
+     * `nfull`). */
+    Slot slots[MAX_SLOTS];
+    int nslots = 0, nfull = 0;
+    memset(slots, 0, sizeof slots);
+    for (int k = 0; k < ENG_COUNT + GRID_VARIANTS; k++) {
+        if (k == ENG_BVH || !tctx[k]) continue;
+        Slot *sl = &slots[nslots++];
+        sl->name = k < ENG_COUNT ? ENG_NAME[k] : GRID_VARIANT_NAME[k - ENG_COUNT];
+        sl->ctx = tctx[k];
+        sl->pairs = k < ENG_COUNT ? ~0u : (1u << 0) | (1u << 3);
+        sl->agree = &oa[k < ENG_COUNT ? k : ENG_GRID];
+        if (k < ENG_COUNT) nfull = nslots;
     }
     e.em = em_scene_shared(dev, m, RTC_BUILD_QUALITY_MEDIUM, base_flags);
     rtcCommitScene(e.em);
@@ -1189,7 +1272,23 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
                  W);
         pp[0].label = lbl0;
     }
-    run_pairs(&e, tctx[0], tctx[1], &prim, pp, 4, runs, &tab, &ag, &ka, &prim_em);
+    run_pairs(&e, tctx[ENG_BVH], slots, nslots, &prim, pp, 4, runs, &tab, &ag, &prim_em);
+    /* What the grid's traversal options are worth: the full grid's speed over each variant's,
+     * on primary rta_trace rows and 16x16 packets (read before the secondary rays reuse the
+     * slots' medians). */
+    double grid_gain[GRID_VARIANTS][2];
+    for (int v = 0; v < GRID_VARIANTS; v++) grid_gain[v][0] = grid_gain[v][1] = NAN;
+    {
+        const Slot *full = NULL;
+        for (int s = 0; s < nslots; s++)
+            if (slots[s].ctx == tctx[ENG_GRID]) full = &slots[s];
+        for (int s = 0; full && s < nslots; s++)
+            for (int v = 0; v < GRID_VARIANTS; v++)
+                if (slots[s].ctx == tctx[ENG_COUNT + v]) {
+                    grid_gain[v][0] = slots[s].med[0] / full->med[0];
+                    grid_gain[v][1] = slots[s].med[3] / full->med[3];
+                }
+    }
 
     /* Secondary rays: one per pixel whose primary ray hit (Embree's rtcIntersect1 answer),
      * in Morton order of the pixels so consecutive rays stay close; same arrays for both. */
@@ -1258,7 +1357,7 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
             {"shadow: rta_occluded_packet 256 vs rtcOccluded16", rt_occluded_pkt, 256, ord_sec,
              em_occluded16, ord_sec, 1, 1},
         };
-        run_pairs(&e, tctx[0], tctx[1], &shadow, sp, 4, runs, &tab, &ag, &ka, NULL);
+        run_pairs(&e, tctx[ENG_BVH], slots, nfull, &shadow, sp, 4, runs, &tab, &ag, NULL);
         note("%s: diffuse rays", m->name);
         Pair dp[3] = {
             {"diffuse: rta_trace (1024 per call) vs rtcIntersect1", rt_trace1, 1024, ord_sec,
@@ -1268,20 +1367,20 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
             {"diffuse: rta_trace_packet 256 vs rtcIntersect16", rt_trace_pkt, 256, ord_sec,
              em_intersect16, ord_sec, 0, 1},
         };
-        run_pairs(&e, tctx[0], tctx[1], &diffuse, dp, 3, runs, &tab, &ag, &ka, NULL);
+        run_pairs(&e, tctx[ENG_BVH], slots, nfull, &diffuse, dp, 3, runs, &tab, &ag, NULL);
     }
-    for (int k = 0; k < 2; k++)
+    for (int k = 0; k < ENG_COUNT + GRID_VARIANTS; k++)
         if (tctx[k]) rta_context_free(tctx[k]);
     e.rt = NULL;
     rtcReleaseScene(e.em);
 
-    /* 4. Refit (BVH only: kd-trees rebuild instead) ------------------------------------- */
+    /* 4. Refit (BVH only: kd-trees and grids rebuild instead) ---------------------------- */
     RtaObjectStats rst0, rst1;
     double t_first = NAN;
     memset(&rst0, 0, sizeof rst0);
     memset(&rst1, 0, sizeof rst1);
     float *def[2] = {NULL, NULL};
-    if (o->bvh) {
+    if (o->accel[ENG_BVH]) {
         note("%s: refit (%d runs)", m->name, runs);
         for (int i = 0; i < 2; i++) {
             def[i] = xmalloc(3 * (size_t)m->nv * sizeof(float));
@@ -1291,7 +1390,7 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
         if (!rctx) die("rta_context_new: %s", rta_last_error(NULL));
         g_rta_err_ctx = rctx;
         RtaObjectId rid =
-            rt_add_mesh(rctx, m, RTA_ACCEL_BVH, RTA_MOTION_DEFORMABLE, RTA_BUILD_DEFAULT);
+            rt_add_mesh(rctx, m, RTA_ACCEL_BVH, RTA_MOTION_DEFORMABLE, RTA_BUILD_DEFAULT, -1);
         RTA_CHECK(rta_object_set_update(rctx, rid, RTA_UPDATE_REFIT));
         RtaInstanceId rinst;
         RTA_CHECK(rta_load_identity(rctx));
@@ -1372,31 +1471,38 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
 
     /* Print the scene --------------------------------------------------------------------- */
     printf("\n### %s: %u triangles, %u vertices\n\n", m->name, m->nt, m->nv);
-    char tracing[160] = "";
-    if (o->bvh) snprintf(tracing, sizeof tracing, "BVH %s", build_name(tst[0].build));
-    if (o->kd)
-        snprintf(tracing + strlen(tracing), sizeof tracing - strlen(tracing), "%skd-tree %s",
-                 o->bvh ? ", " : "", build_name(tst[1].build));
+    char tracing[256] = "";
+    for (int g = 0; g < ENG_COUNT; g++)
+        if (o->accel[g])
+            snprintf(tracing + strlen(tracing), sizeof tracing - strlen(tracing), "%s%s %s",
+                     tracing[0] ? ", " : "", ENG_NAME[g], build_name(tst[g].build));
     printf("%dx%d pinhole camera, %zu primary hits (%.1f%%); %d runs, medians. Tracing: rtanim "
-           "%s (each engine's default builder), Embree MEDIUM quality%s.\n\n",
+           "%s (each engine's default builder%s), Embree MEDIUM quality%s.\n\n",
            W, W, nsec, 100.0 * (double)nsec / (double)npix, runs, tracing,
+           o->accel[ENG_GRID] ? "; the grid also without macrocells and without mailboxing on "
+                                "the primary rta_trace and 16x16 packet rows"
+                              : "",
            o->robust ? ", RTC_SCENE_FLAG_ROBUST" : "");
     table_print(&tab);
-    printf("\nrtanim builders (SAH cost under rtanim's shared cost model, the same for both "
-           "engines; lower is better):\n\n");
+    printf("\nrtanim builders (SAH cost under rtanim's shared cost model, the same for all "
+           "engines; lower is better%s):\n\n",
+           o->accel[ENG_GRID] ? "; the grid's weights each cell's cost by the chance a ray "
+                                "enters it"
+                              : "");
     printf("| rtanim builder | SAH cost | build, begin..end_object (median) | of which library "
            "build time (median of last_update_ms) | structure + mesh memory |\n");
     printf("| --- | ---: | ---: | ---: | ---: |\n");
-    for (int b = 0; b < 6; b++)
+    for (int b = 0; b < NBUILDS; b++)
         if (use_b[b])
-            printf("| %s%s | %.2f | %.2f ms | %.2f ms | %.1f MiB |\n",
-                   build_accel[b] == RTA_ACCEL_KDTREE ? "kd-tree " : "", build_name(builds[b]),
-                   bst[b].sah_cost, median(bt[b], runs) * 1e3, median(lib_ms[b], runs),
+            printf("| %s%s%s | %.2f | %.2f ms | %.2f ms | %.1f MiB |\n",
+                   build_eng[b] != ENG_BVH ? ENG_NAME[build_eng[b]] : "",
+                   build_eng[b] != ENG_BVH ? " " : "", build_name(builds[b]), bst[b].sah_cost,
+                   median(bt[b], runs) * 1e3, median(lib_ms[b], runs),
                    (double)bst[b].memory_bytes / 1048576.0);
     printf("\nEmbree builds: LOW %.2f ms, MEDIUM %.2f ms, HIGH %.2f ms (medians of "
            "rtcCommitScene).",
            median(qt[0], runs) * 1e3, median(qt[1], runs) * 1e3, median(qt[2], runs) * 1e3);
-    if (o->bvh)
+    if (o->accel[ENG_BVH])
         printf(" Refit object: SAH cost %.2f at build, %.2f after the last refit; Embree's first "
                "(building) commit of the REFIT geometry took %.2f ms.",
                rst0.sah_cost, rst1.sah_cost, t_first * 1e3);
@@ -1408,15 +1514,31 @@ static void bench_scene(const Mesh *m, RTCDevice dev, const Opts *o) {
            "checked.\n\n",
            BF_CAP);
     agree_print(&ag);
-    if (o->kd) {
-        printf("\nkd-tree rows, from the same last runs: the share of rays with Embree's answer "
+    for (int g = 0; g < ENG_COUNT; g++) {
+        if (g == ENG_BVH || !o->accel[g]) continue;
+        printf("\n%s rows%s, from the same last runs: the share of rays with Embree's answer "
                "(hit/miss and triangle, or occlusion; ties count as differences), and how they "
-               "differ from the BVH rows on the same rays (both engines use the same triangle "
-               "test, so any difference is the traversal's).\n\n");
-        kd_agree_print(&ka);
-        printf("\nLowest kd-tree agreement with Embree: %.3f%% (issue 12 target: at least "
+               "differ from the BVH rows on the same rays (all engines use the same triangle "
+               "test, so any difference is the traversal's).\n\n",
+               ENG_NAME[g], g == ENG_GRID ? " (with the variants without macrocells and without "
+                                            "mailboxing)"
+                                          : "");
+        other_agree_print(&oa[g]);
+        printf("\nLowest %s agreement with Embree: %.3f%% (issue %d target: at least "
                "99.95%%)%s.\n",
-               100.0 * ka.min_same, ka.min_same < 0.9995 ? ": below the target" : "");
+               ENG_NAME[g], 100.0 * oa[g].min_same, ENG_ISSUE[g],
+               oa[g].min_same < 0.9995 ? ": below the target" : "");
+    }
+    if (o->accel[ENG_GRID]) {
+        char mc[2][24], mb[2][24];
+        for (int i = 0; i < 2; i++) {
+            fmt_ratio(mc[i], sizeof mc[i], grid_gain[0][i]);
+            fmt_ratio(mb[i], sizeof mb[i], grid_gain[1][i]);
+        }
+        printf("\nGrid traversal options, primary rays (the default grid's speed over the speed "
+               "without the option, same rays, medians): macrocells %s on rta_trace, %s on "
+               "16x16 packets; mailboxing %s on rta_trace, %s on 16x16 packets.\n",
+               mc[0], mc[1], mb[0], mb[1]);
     }
     fflush(stdout);
 
@@ -1482,15 +1604,17 @@ static void report_peak_rss(void) {
 static void usage(void) {
     fprintf(stderr,
             "usage: embree_vs_rtanim [--quick] [--runs N] [--size N] [--copies N]\n"
-            "                        [--only bunny,armadillo,tiled] [--accel bvh,kd] [--robust]\n"
-            "                        [--verbose] [--scenes DIR] [--ppm DIR]\n"
+            "                        [--only bunny,armadillo,tiled] [--accel bvh,kd,grid]\n"
+            "                        [--robust] [--verbose] [--scenes DIR] [--ppm DIR]\n"
             "  --quick      3 runs, a 256x256 image, 4 bunny copies (under a minute)\n"
             "  --runs N     repetitions per measurement, median reported (default 5, max 64)\n"
             "  --size N     image side in pixels (default 1024)\n"
             "  --copies N   bunny copies in the tiled scene (default 28: 2.1M triangles)\n"
             "  --only LIST  comma-separated subset of bunny, armadillo, tiled\n"
-            "  --accel LIST rtanim engines with rows: bvh, kd (default both; with one of them the\n"
-            "               kd/BVH ratios are left out, and the refit rows need bvh)\n"
+            "  --accel LIST rtanim engines with rows: any of bvh, kd, grid (default bvh,kd; all\n"
+            "               three: bvh,kd,grid). Without bvh the speed / BVH speed ratios are\n"
+            "               left out and there are no refit rows; grid adds its rows without\n"
+            "               macrocells and without mailboxing\n"
             "  --robust     RTC_SCENE_FLAG_ROBUST on the Embree scenes\n"
             "  --verbose    print the first disagreeing rays of each row to stderr, with a\n"
             "               double-precision brute-force answer (slow on the big scene)\n"
@@ -1501,7 +1625,7 @@ static void usage(void) {
 
 int main(int argc, char **argv) {
     g_start = now_s();
-    Opts o = {5, 1024, 28, 0, 0, 1, 1, NULL, NULL, NULL};
+    Opts o = {5, 1024, 28, 0, 0, {1, 1, 0}, NULL, NULL, NULL}; /* --accel bvh,kd */
     int runs_set = 0, size_set = 0, copies_set = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -1518,14 +1642,16 @@ int main(int argc, char **argv) {
         else if (!strcmp(a, "--accel") && i + 1 < argc) {
             char buf[64];
             snprintf(buf, sizeof buf, "%s", argv[++i]);
-            o.bvh = o.kd = 0;
+            int any = 0;
+            memset(o.accel, 0, sizeof o.accel);
             for (char *save = NULL, *t = strtok_r(buf, ",", &save); t;
                  t = strtok_r(NULL, ",", &save)) {
-                if (!strcmp(t, "bvh")) o.bvh = 1;
-                else if (!strcmp(t, "kd")) o.kd = 1;
-                else usage();
+                int g = 0;
+                while (g < ENG_COUNT && strcmp(t, ENG_KEY[g]) != 0) g++;
+                if (g == ENG_COUNT) usage();
+                o.accel[g] = any = 1;
             }
-            if (!o.bvh && !o.kd) usage();
+            if (!any) usage();
         }
         else if (!strcmp(a, "--scenes") && i + 1 < argc) o.scenes = argv[++i];
         else if (!strcmp(a, "--ppm") && i + 1 < argc) o.ppm = argv[++i];
@@ -1560,9 +1686,18 @@ int main(int argc, char **argv) {
            ev / 10000, (ev / 100) % 100, ev % 100, ev, n16 ? "yes" : "no", task_name);
     printf("- rtanim %s (header %d.%d.%d), rta_context_new(2)\n", rta_version(),
            RTA_VERSION_MAJOR, RTA_VERSION_MINOR, RTA_VERSION_PATCH);
-    printf("- rtanim engines: %s%s%s, each with its default builder for tracing\n",
-           o.bvh ? "BVH" : "", o.bvh && o.kd ? " and " : "", o.kd ? "kd-tree" : "");
-    printf("- both engines build with 2 threads; all tracing is single-threaded on the main "
+    char engines[64] = "";
+    int left = 0; /* engines still to list */
+    for (int g = 0; g < ENG_COUNT; g++) left += o.accel[g];
+    for (int g = 0; g < ENG_COUNT; g++)
+        if (o.accel[g]) {
+            left--;
+            snprintf(engines + strlen(engines), sizeof engines - strlen(engines), "%s%s",
+                     !engines[0] ? "" : left ? ", " : " and ", ENG_NAME[g]);
+        }
+    printf("- rtanim engines: %s, each with its default builder for tracing%s\n", engines,
+           o.accel[ENG_GRID] ? " (and the grid without macrocells, without mailboxing)" : "");
+    printf("- rtanim and Embree build with 2 threads; all tracing is single-threaded on the main "
            "thread (per-core ray rates)\n");
     printf("- %d runs per measurement, median reported; %dx%d image; tiled scene of %d bunny "
            "copies%s%s\n",
