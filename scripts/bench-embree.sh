@@ -3,13 +3,14 @@
 #
 # Usage: scripts/bench-embree.sh [--quick] [extra args for the bench program]
 #   --quick   3 runs, 256x256 image, 4 bunny copies: under a minute on the 2-core machines
-#   extra     passed on, e.g. --runs 9, --only bunny,tiled, --accel kd, --robust, --verbose,
-#             --ppm DIR (bench/README.md lists them)
+#   extra     passed on, e.g. --runs 9, --only bunny,tiled, --accel bvh,kd,grid (any of bvh, kd,
+#             grid; default bvh,kd), --robust, --verbose, --ppm DIR (bench/README.md lists them)
 #
 # Installs Debian's libembree-dev (Embree 3.13.5) when /usr/include/embree3/rtcore.h is missing
 # (needs root, as on the project machines), builds the release library, compiles the bench
 # against target/release/librtanim.a, finds the meshes with scripts/scenes.sh and runs it.
-# rtanim's rows come in pairs, BVH and kd-tree, on the same rays as one Embree measurement.
+# rtanim's rows come in groups, BVH, kd-tree and (with --accel bvh,kd,grid) grid, on the same
+# rays as one Embree measurement; the grid adds rows without macrocells and without mailboxing.
 # The Markdown tables go to stdout and to target/bench/embree-vs-rtanim[-quick].md; progress
 # goes to stderr. CARGO_TARGET_DIR, when set, replaces target/ in these paths. A benchmark, never a test: it exits non-zero only if something fails to
 # build or run, never because of a timing.
