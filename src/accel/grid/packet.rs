@@ -61,30 +61,69 @@ fn single<const ANY: bool>(g: &Grid, q: &mut PacketQuery, i: usize) {
     }
 }
 
-/// The packet's frustum along major axis `k` travelled in direction `sign`: every member
-/// ray's line, at travel distance `w >= 0` past the plane `k = kref`, has its coordinate on
-/// axis `axes[j]` within `[a_min[j] + w s_min[j], a_max[j] + w s_max[j]]`.
-struct Frustum {
-    k: usize,
-    axes: [usize; 2],
-    sign: f32,
-    kref: f32,
+/// Where a set of rays runs on the frustum's two cross axes: each ray's line, at travel
+/// distance `w >= 0` past the frustum's reference plane, has its coordinate on cross axis
+/// `j` within `[a_min[j] + w s_min[j], a_max[j] + w s_max[j]]`.
+#[derive(Clone, Copy)]
+struct Bounds {
     a_min: [f32; 2],
     a_max: [f32; 2],
     s_min: [f32; 2],
     s_max: [f32; 2],
 }
 
-impl Frustum {
-    /// The frustum's extent on its two cross axes over travel distances `w0..w1`, widened
-    /// by the rounding of its own terms.
+impl Bounds {
+    const EMPTY: Bounds = Bounds {
+        a_min: [f32::INFINITY; 2],
+        a_max: [f32::NEG_INFINITY; 2],
+        s_min: [f32::INFINITY; 2],
+        s_max: [f32::NEG_INFINITY; 2],
+    };
+
+    #[inline(always)]
+    fn add(&mut self, j: usize, at: f32, slope: f32) {
+        self.a_min[j] = self.a_min[j].min(at);
+        self.a_max[j] = self.a_max[j].max(at);
+        self.s_min[j] = self.s_min[j].min(slope);
+        self.s_max[j] = self.s_max[j].max(slope);
+    }
+}
+
+/// The packet's frustum along major axis `k` travelled in direction `sign`, from the plane
+/// `k = kref` on, over cross axes `axes`: the bounds of all its rays, and of each group of
+/// eight (triangles are culled against both).
+struct Frustum {
+    k: usize,
+    axes: [usize; 2],
+    sign: f32,
+    kref: f32,
+    all: Bounds,
+    groups: [Bounds; PACKET_MAX / 8],
+}
+
+impl Bounds {
+    /// Both bounds' rays.
+    #[inline(always)]
+    fn union(&self, o: &Bounds) -> Bounds {
+        let f = |a: [f32; 2], b: [f32; 2], m: fn(f32, f32) -> f32| [m(a[0], b[0]), m(a[1], b[1])];
+        Bounds {
+            a_min: f(self.a_min, o.a_min, f32::min),
+            a_max: f(self.a_max, o.a_max, f32::max),
+            s_min: f(self.s_min, o.s_min, f32::min),
+            s_max: f(self.s_max, o.s_max, f32::max),
+        }
+    }
+
+    /// The rays' extent on the two cross axes over travel distances `w0..w1`, widened by
+    /// the rounding of its own terms.
     #[inline(always)]
     fn extent(&self, w0: f32, w1: f32) -> [(f32, f32); 2] {
+        let b = self;
         [0, 1].map(|j| {
-            let lo = self.a_min[j] + (w0 * self.s_min[j]).min(w1 * self.s_min[j]);
-            let hi = self.a_max[j] + (w0 * self.s_max[j]).max(w1 * self.s_max[j]);
-            let err = (self.a_min[j].abs().max(self.a_max[j].abs())
-                + w1 * self.s_min[j].abs().max(self.s_max[j].abs()))
+            let lo = b.a_min[j] + (w0 * b.s_min[j]).min(w1 * b.s_min[j]);
+            let hi = b.a_max[j] + (w0 * b.s_max[j]).max(w1 * b.s_max[j]);
+            let err = (b.a_min[j].abs().max(b.a_max[j].abs())
+                + w1 * b.s_min[j].abs().max(b.s_max[j].abs()))
                 * (8.0 * f32::EPSILON);
             (lo - err, hi + err)
         })
@@ -184,10 +223,8 @@ unsafe fn walk<const ANY: bool>(
         axes,
         sign,
         kref,
-        a_min: [f32::INFINITY; 2],
-        a_max: [f32::NEG_INFINITY; 2],
-        s_min: [f32::INFINITY; 2],
-        s_max: [f32::NEG_INFINITY; 2],
+        all: Bounds::EMPTY,
+        groups: [Bounds::EMPTY; PACKET_MAX / 8],
     };
     for (gi, &mask) in rays.iter().enumerate() {
         let mut m = mask;
@@ -198,10 +235,8 @@ unsafe fn walk<const ANY: bool>(
             for (j, &a) in axes.iter().enumerate() {
                 let slope = q.dir[a][i] * q.inv_dir[k][i];
                 let at = q.org[a][i] + back * q.dir[a][i];
-                f.a_min[j] = f.a_min[j].min(at);
-                f.a_max[j] = f.a_max[j].max(at);
-                f.s_min[j] = f.s_min[j].min(sign * slope);
-                f.s_max[j] = f.s_max[j].max(sign * slope);
+                f.all.add(j, at, sign * slope);
+                f.groups[gi].add(j, at, sign * slope);
             }
         }
     }
@@ -211,7 +246,7 @@ unsafe fn walk<const ANY: bool>(
     // Too wide a frustum (incoherent rays) visits more cells per slice than the rays would
     // alone: about one each.
     let cells = |w: f32| -> f32 {
-        let e = f.extent(w, w);
+        let e = f.all.extent(w, w);
         (0..2)
             .map(|j| (e[j].1 - e[j].0) * s.inv_cell[axes[j]] + 1.0)
             .product()
@@ -241,7 +276,14 @@ unsafe fn walk<const ANY: bool>(
         let far = s.lo[k] + (slice + positive as i64) as f32 * s.cell[k];
         let w0 = (sign * (near - kref)).max(0.0);
         let w1 = (sign * (far - kref)).max(0.0);
-        let ext = f.extent(w0, w1);
+        // The slice's overlap box covers the groups still searching only.
+        let mut searching = Bounds::EMPTY;
+        for (gi, &l) in live.iter().enumerate() {
+            if l != 0 {
+                searching = searching.union(&f.groups[gi]);
+            }
+        }
+        let ext = searching.extent(w0, w1);
         let range = [0, 1].map(|j| {
             let a = axes[j];
             let top = (s.dims[a] - 1) as f32;
@@ -338,8 +380,49 @@ impl Pending {
     }
 }
 
-/// Culls the pending triangles outside the frustum (all three vertices beyond one of its
-/// four planes), tests the others against every live ray, and empties the block.
+/// The lanes of `b` outside `bounds` (all three vertices beyond one of its four planes), as
+/// a mask; `w` holds the vertices' travel distances past the frustum's reference plane.
+#[inline(always)]
+unsafe fn outside(b: &TriBlock, f: &Frustum, bounds: &Bounds, w: &[__m256; 3]) -> __m256 {
+    let mut outside = _mm256_setzero_ps();
+    for (j, &a) in f.axes.iter().enumerate() {
+        let (lo_a, lo_s) = (
+            _mm256_set1_ps(bounds.a_min[j]),
+            _mm256_set1_ps(bounds.s_min[j]),
+        );
+        let (hi_a, hi_s) = (
+            _mm256_set1_ps(bounds.a_max[j]),
+            _mm256_set1_ps(bounds.s_max[j]),
+        );
+        let mut below = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+        let mut above = below;
+        for (vi, wv) in w.iter().enumerate() {
+            let u = _mm256_load_ps(b.v[vi][a].as_ptr());
+            let lo = _mm256_add_ps(lo_a, _mm256_mul_ps(*wv, lo_s));
+            let hi = _mm256_add_ps(hi_a, _mm256_mul_ps(*wv, hi_s));
+            // A margin for the rounding of the planes and of the vertex.
+            let abs = |x| _mm256_andnot_ps(_mm256_set1_ps(-0.0), x);
+            let err = _mm256_mul_ps(
+                _mm256_add_ps(abs(u), _mm256_max_ps(abs(lo), abs(hi))),
+                _mm256_set1_ps(16.0 * f32::EPSILON),
+            );
+            below = _mm256_and_ps(
+                below,
+                _mm256_cmp_ps::<_CMP_LT_OQ>(u, _mm256_sub_ps(lo, err)),
+            );
+            above = _mm256_and_ps(
+                above,
+                _mm256_cmp_ps::<_CMP_GT_OQ>(u, _mm256_add_ps(hi, err)),
+            );
+        }
+        outside = _mm256_or_ps(outside, _mm256_or_ps(below, above));
+    }
+    outside
+}
+
+/// Culls the pending triangles outside the packet's frustum, then per group of eight rays
+/// those outside the group's, tests the rest against the group's live rays, and empties
+/// the block.
 #[target_feature(enable = "avx2")]
 unsafe fn test<const ANY: bool>(
     q: &mut PacketQuery,
@@ -353,11 +436,6 @@ unsafe fn test<const ANY: bool>(
     p.count = 0;
     gather_avx2(&mut p.block, &g.tris, &p.ids[..count]);
     let b = &mut p.block;
-    // Lanes past `count` are culled with the rest.
-    let mut outside = _mm256_castsi256_ps(_mm256_cmpgt_epi32(
-        _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
-        _mm256_set1_epi32(count as i32 - 1),
-    ));
     let kref = _mm256_set1_ps(f.kref);
     let sign = _mm256_set1_ps(f.sign);
     let w = [0, 1, 2].map(|vi| {
@@ -366,42 +444,26 @@ unsafe fn test<const ANY: bool>(
             _mm256_sub_ps(_mm256_load_ps(b.v[vi][f.k].as_ptr()), kref),
         )
     });
-    for (j, &a) in f.axes.iter().enumerate() {
-        let (lo_a, lo_s) = (_mm256_set1_ps(f.a_min[j]), _mm256_set1_ps(f.s_min[j]));
-        let (hi_a, hi_s) = (_mm256_set1_ps(f.a_max[j]), _mm256_set1_ps(f.s_max[j]));
-        let mut below = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
-        let mut above = below;
-        for (vi, wv) in w.iter().enumerate() {
-            let u = _mm256_load_ps(b.v[vi][a].as_ptr());
-            // A margin for the rounding of the plane and of the vertex.
-            let err = _mm256_mul_ps(
-                _mm256_add_ps(
-                    _mm256_andnot_ps(_mm256_set1_ps(-0.0), u),
-                    _mm256_andnot_ps(
-                        _mm256_set1_ps(-0.0),
-                        _mm256_add_ps(lo_a, _mm256_mul_ps(*wv, lo_s)),
-                    ),
-                ),
-                _mm256_set1_ps(16.0 * f32::EPSILON),
-            );
-            let lo = _mm256_sub_ps(_mm256_add_ps(lo_a, _mm256_mul_ps(*wv, lo_s)), err);
-            let hi = _mm256_add_ps(_mm256_add_ps(hi_a, _mm256_mul_ps(*wv, hi_s)), err);
-            below = _mm256_and_ps(below, _mm256_cmp_ps::<_CMP_LT_OQ>(u, lo));
-            above = _mm256_and_ps(above, _mm256_cmp_ps::<_CMP_GT_OQ>(u, hi));
-        }
-        outside = _mm256_or_ps(outside, _mm256_or_ps(below, above));
-    }
-    let culled = _mm256_movemask_ps(outside) as u8;
-    if culled == 0xFF {
+    // Lanes past `count` are culled with the rest.
+    let unused = _mm256_castsi256_ps(_mm256_cmpgt_epi32(
+        _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        _mm256_set1_epi32(count as i32 - 1),
+    ));
+    let packet = _mm256_or_ps(unused, outside(b, f, &f.all, &w));
+    if _mm256_movemask_ps(packet) == 0xFF {
         return;
     }
-    // The kernel skips lanes flagged degenerate: culled triangles take that flag.
-    b.degenerate = culled;
     let tv: Translated = [[L8([0.0; 8]), L8([0.0; 8]), L8([0.0; 8])]; 3];
     for gi in 0..live.len() {
         if live[gi] == 0 {
             continue;
         }
+        let culled = _mm256_movemask_ps(_mm256_or_ps(packet, outside(b, f, &f.groups[gi], &w)));
+        if culled == 0xFF {
+            continue;
+        }
+        // The kernel skips lanes flagged degenerate: culled triangles take that flag.
+        b.degenerate = culled as u8;
         for (perm, &class) in classes[gi].iter().enumerate() {
             let mask = class & live[gi];
             if mask == 0 {
