@@ -8,7 +8,9 @@ use rayon::prelude::*;
 use super::macrocells::{Macrocells, MACRO};
 use super::overlap::may_overlap;
 use super::resolution::{CellRange, Shape};
+use crate::accel::kernels::is_degenerate;
 use crate::error::{Error, Result};
+use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, Vec3};
 
 /// Cell lists in compressed rows: cell `c` holds `items[start[c]..start[c + 1]]`.
@@ -32,7 +34,7 @@ pub(super) struct Scratch {
     pub(super) items: Vec<u32>,
     pub(super) full: Vec<u8>,
     ranges: Vec<CellRange>,
-    /// Per bucketing task, per slab: the triangles (positions in `live`) reaching the slab.
+    /// Per bucketing task, per slab: the triangles reaching the slab.
     buckets: Vec<Vec<Vec<u32>>>,
 }
 
@@ -55,17 +57,18 @@ pub(super) fn refill<T: Copy>(v: &mut Vec<T>, n: usize, x: T) -> Result<()> {
     Ok(())
 }
 
-/// Fills the cells of `shape` with the triangles `live` of `tris`, by bounds or, with
-/// `overlap`, only where the triangle itself reaches a cell, in the memory of `scratch`.
-/// Two passes over each slab's triangles, count then place, with nothing locked and
-/// nothing written twice.
+/// Copies the triangles of `mesh` into `tris` and fills the cells of `shape` with those
+/// that have area, by bounds or, with `overlap`, only where the triangle itself reaches a
+/// cell, in the memory of `scratch`. One pass over the triangles copies them and buckets
+/// them by slab; then two over each slab's, count and place, with nothing locked and
+/// nothing written twice. Also returns the bounds of the triangles with area.
 pub(super) fn fill(
     shape: &Shape,
-    tris: &[[Vec3; 3]],
-    live: &[u32],
+    mesh: &TriangleMesh,
+    tris: &mut [[Vec3; 3]],
     overlap: bool,
     mut scratch: Scratch,
-) -> Result<(Cells, Scratch)> {
+) -> Result<(Cells, Scratch, Aabb)> {
     let [nx, ny, nz] = shape.dims;
     let layer = nx as usize * ny as usize;
     // Slabs of whole macrocell layers: a few per thread, so that slabs of uneven density
@@ -77,42 +80,53 @@ pub(super) fn fill(
     // The slab of each layer (a table: a division per triangle costs more).
     let slab_of: Vec<u16> = (0..nz).map(|z| (z / per_slab) as u16).collect();
 
-    // 1. Bucket: each task computes its triangles' cell ranges and lists them (by position
-    //    in `live`) per slab they reach.
+    // 1. Each task copies its triangles, computes the cell ranges of those with area (the
+    //    others are never hit: they stay out of the cells) and lists them per slab they reach.
     let mut ranges = std::mem::take(&mut scratch.ranges);
-    refill(&mut ranges, live.len(), [0; 6])?;
+    refill(&mut ranges, mesh.len(), [0; 6])?;
     let mut buckets = std::mem::take(&mut scratch.buckets);
-    let tasks = live.len().div_ceil(CHUNK);
+    let tasks = mesh.len().div_ceil(CHUNK);
     buckets.resize_with(tasks, Vec::new);
     for b in &mut buckets {
         b.resize_with(slabs, Vec::new);
         b.iter_mut().for_each(Vec::clear);
     }
-    ranges
+    let bounds = ranges
         .par_chunks_mut(CHUNK)
-        .zip(live.par_chunks(CHUNK))
+        .zip(tris.par_chunks_mut(CHUNK))
         .zip(buckets.par_iter_mut())
         .enumerate()
-        .try_for_each(|(chunk, ((ranges, live), b))| -> Result<()> {
-            for (j, (r, &t)) in ranges.iter_mut().zip(live).enumerate() {
-                *r = shape.cell_range(&tris[t as usize]);
-                let i = (chunk * CHUNK + j) as u32;
-                let (s0, s1) = (slab_of[r[2] as usize], slab_of[r[5] as usize]);
+        .map(|(chunk, ((ranges, tris), b))| -> Result<Aabb> {
+            let mut bounds = Aabb::EMPTY;
+            for (j, (r, slot)) in ranges.iter_mut().zip(tris).enumerate() {
+                let t = (chunk * CHUNK + j) as u32;
+                // Worked on from registers, then stored: reading back the stored copy would
+                // stall on store forwarding.
+                let tri = mesh.triangle(t);
+                *slot = tri;
+                if is_degenerate(&tri) {
+                    continue;
+                }
+                bounds = bounds.union(self::bounds(&tri));
+                let range = shape.cell_range(&tri);
+                *r = range;
+                let (s0, s1) = (slab_of[range[2] as usize], slab_of[range[5] as usize]);
                 for slab in &mut b[s0 as usize..=s1 as usize] {
                     if slab.len() == slab.capacity() {
                         slab.try_reserve(slab.len().max(64))?;
                     }
-                    slab.push(i);
+                    slab.push(t);
                 }
             }
-            Ok(())
-        })?;
+            Ok(bounds)
+        })
+        .try_reduce(|| Aabb::EMPTY, |a, b| Ok(a.union(b)))?;
     let (ranges_ref, buckets_ref) = (&ranges, &buckets);
+    let tris = &*tris;
 
     let slabs_of = Slabs {
         shape,
         tris,
-        live,
         ranges: ranges_ref,
         buckets: buckets_ref,
         per_slab,
@@ -195,14 +209,13 @@ pub(super) fn fill(
         buckets,
         ..Scratch::default()
     };
-    Ok((cells, scratch))
+    Ok((cells, scratch, bounds))
 }
 
 /// What the passes over one slab's triangles share.
 struct Slabs<'a> {
     shape: &'a Shape,
     tris: &'a [[Vec3; 3]],
-    live: &'a [u32],
     ranges: &'a [CellRange],
     buckets: &'a [Vec<Vec<u32>>],
     per_slab: u32,
@@ -223,9 +236,8 @@ impl Slabs<'_> {
         );
         let base = z0 as usize * layer;
         for bucket in self.buckets {
-            for &i in &bucket[s] {
-                let r = self.ranges[i as usize];
-                let t = self.live[i as usize];
+            for &t in &bucket[s] {
+                let r = self.ranges[t as usize];
                 // Exclusive bounds, z cut to the slab: plain counted loops (inclusive ranges
                 // and iterator adaptors cost a check per step).
                 let (x0, x1) = (r[0] as usize, r[3] as usize + 1);

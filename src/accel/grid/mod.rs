@@ -15,7 +15,6 @@ mod traverse;
 use rayon::prelude::*;
 
 use super::isa::Isa;
-use super::kernels::is_degenerate;
 use super::{Accel, BuildCtx, ObjHit, PacketQuery};
 use crate::error::{Error, Result};
 use crate::geometry::TriangleMesh;
@@ -33,9 +32,7 @@ pub struct Grid {
     cells: Cells,
     /// The mesh's triangles, copied so that a cell's triangles are read without indirection.
     tris: Vec<[Vec3; 3]>,
-    /// The triangles with area (in the cells), and the build's other buffers: kept for the
-    /// next rebuild's reuse.
-    live: Vec<u32>,
+    /// The build's other buffers, kept for the next rebuild's reuse.
     scratch: Scratch,
     /// Bounds of the triangles (the grid's box is slightly larger).
     bounds: Aabb,
@@ -57,56 +54,36 @@ impl Grid {
         }
     }
 
-    /// Builds over `mesh` on the current pool, in the memory of `tris`, `live` and
-    /// `scratch` (an older grid's, or empty).
+    /// Builds over `mesh` on the current pool, in the memory of `tris` and `scratch` (an
+    /// older grid's, or empty).
     fn build_reusing(
         mesh: &TriangleMesh,
         ctx: &BuildCtx,
         overlap: bool,
         mut tris: Vec<[Vec3; 3]>,
-        mut live: Vec<u32>,
         scratch: Scratch,
     ) -> Result<Self> {
-        // One pass copies the triangles, finds the zero-area ones (never hit: they stay out
-        // of the cells) and bounds the others.
-        build::refill(&mut tris, mesh.len(), [Vec3::ZERO; 3])?;
-        let chunks: Vec<(Vec<u32>, Aabb)> = tris
-            .par_chunks_mut(build::CHUNK)
-            .enumerate()
-            .map(|(k, out)| {
-                let mut live = Vec::new();
-                let mut b = Aabb::EMPTY;
-                for (j, slot) in out.iter_mut().enumerate() {
-                    let t = (k * build::CHUNK + j) as u32;
-                    *slot = mesh.triangle(t);
-                    if !is_degenerate(slot) {
-                        live.push(t);
-                        b = b.union(build::bounds(slot));
-                    }
-                }
-                (live, b)
-            })
-            .collect();
-        live.clear();
-        live.try_reserve(mesh.len())?;
-        let mut bounds = Aabb::EMPTY;
-        for (l, b) in &chunks {
-            live.extend_from_slice(l);
-            bounds = bounds.union(*b);
-        }
+        // The grid spans the vertices (a pass over fewer, contiguous points): the fill then
+        // needs no pass of its own over the triangles before it can place them.
+        let span = mesh
+            .vertices
+            .par_chunks(4096)
+            .map(Aabb::from_points)
+            .reduce(|| Aabb::EMPTY, Aabb::union);
         let density = match ctx.grid.cells_per_triangle {
             d if d > 0.0 => d,
             _ => DEFAULT_DENSITY,
         };
-        let shape = if live.is_empty() {
+        let shape = if span.is_empty() {
             Shape::fit(&Aabb::new(Vec3::ZERO, Vec3::ZERO), 0, 1.0)
         } else {
-            Shape::fit(&bounds, live.len(), density)
+            Shape::fit(&span, mesh.len(), density)
         };
-        let (cells, scratch) = build::fill(&shape, &tris, &live, overlap, scratch)?;
+        build::refill(&mut tris, mesh.len(), [Vec3::ZERO; 3])?;
+        let (cells, scratch, bounds) = build::fill(&shape, mesh, &mut tris, overlap, scratch)?;
         // Each cell is entered by a ray through the box with probability area(cell) /
         // area(box) (reference 6.1), then pays its blocks.
-        let sah = if live.is_empty() {
+        let sah = if bounds.is_empty() {
             0.0
         } else {
             let cell = Aabb::new(Vec3::ZERO, shape.cell).area_f64();
@@ -116,7 +93,6 @@ impl Grid {
             shape,
             cells,
             tris,
-            live,
             scratch,
             bounds,
             options: ctx.grid,
@@ -156,16 +132,8 @@ impl Accel for Grid {
                 "a grid object holds fewer than 2^32 - 1 triangles",
             ));
         }
-        ctx.pool.install(|| {
-            Self::build_reusing(
-                mesh,
-                ctx,
-                overlap,
-                Vec::new(),
-                Vec::new(),
-                Scratch::default(),
-            )
-        })
+        ctx.pool
+            .install(|| Self::build_reusing(mesh, ctx, overlap, Vec::new(), Scratch::default()))
     }
 
     /// A rebuild in the memory of this (older, unused) grid: nothing allocated once the
@@ -179,13 +147,10 @@ impl Accel for Grid {
         scratch.start = std::mem::take(&mut self.cells.start);
         scratch.items = std::mem::take(&mut self.cells.items);
         scratch.full = std::mem::take(&mut self.cells.macrocells.full);
-        let (tris, live) = (
-            std::mem::take(&mut self.tris),
-            std::mem::take(&mut self.live),
-        );
+        let tris = std::mem::take(&mut self.tris);
         *self = ctx
             .pool
-            .install(|| Self::build_reusing(mesh, ctx, overlap, tris, live, scratch))?;
+            .install(|| Self::build_reusing(mesh, ctx, overlap, tris, scratch))?;
         Ok(true)
     }
 
@@ -258,7 +223,6 @@ impl Accel for Grid {
             + self.cells.items.capacity() * 4
             + self.cells.macrocells.memory_bytes()
             + self.tris.capacity() * std::mem::size_of::<[Vec3; 3]>()
-            + self.live.capacity() * 4
             + self.scratch.memory_bytes()
     }
 

@@ -1,6 +1,8 @@
 //! The grid's shape: about `density` cells per triangle, cells as near cubical as the
 //! bounds allow (reference 7.1; Ize et al. 2006 use a few cells per triangle).
 
+use glam::Vec3A;
+
 use crate::math::{Aabb, Vec3};
 
 /// Cells per axis the traversal's integer steps and the macrocell indices hold comfortably.
@@ -90,19 +92,17 @@ impl Shape {
     /// grid, as `[lo_x, lo_y, lo_z, hi_x, hi_y, hi_z]`.
     #[inline(always)]
     pub(super) fn cell_range(&self, t: &[Vec3; 3]) -> CellRange {
-        let lo = t[0].min(t[1]).min(t[2]);
-        let hi = t[0].max(t[1]).max(t[2]);
-        let f0 = (lo - self.lo) * self.inv_cell - Vec3::splat(PAD);
-        let f1 = (hi - self.lo) * self.inv_cell + Vec3::splat(PAD);
-        let top = self.top;
-        [
-            cell_coord(f0.x, top.x) as u16,
-            cell_coord(f0.y, top.y) as u16,
-            cell_coord(f0.z, top.z) as u16,
-            cell_coord(f1.x, top.x) as u16,
-            cell_coord(f1.y, top.y) as u16,
-            cell_coord(f1.z, top.z) as u16,
-        ]
+        // Three lanes at a time (`Vec3A`): plain `Vec3` arithmetic stays scalar.
+        let [a, b, c] = t.map(Vec3A::from);
+        let (lo, hi) = (a.min(b).min(c), a.max(b).max(c));
+        let (origin, inv) = (Vec3A::from(self.lo), Vec3A::from(self.inv_cell));
+        let pad = Vec3A::splat(PAD);
+        let top = Vec3A::from(self.top);
+        let f0 = ((lo - origin) * inv - pad).max(Vec3A::ZERO).min(top);
+        let f1 = ((hi - origin) * inv + pad).max(Vec3A::ZERO).min(top);
+        // SAFETY: clamped to `[0, top]` (`max` and `min` drop NaN), and `top` fits a u16.
+        let c = |x: f32| unsafe { x.to_int_unchecked::<i32>() as u16 };
+        [c(f0.x), c(f0.y), c(f0.z), c(f1.x), c(f1.y), c(f1.z)]
     }
 }
 

@@ -1,6 +1,7 @@
 use super::macrocells::MACRO;
 use super::resolution::PAD;
 use super::*;
+use crate::accel::kernels::is_degenerate;
 use crate::accel::testing::{brute, overlaps, pool, random_mesh, room_mesh, Rng};
 use glam::DVec3;
 
