@@ -65,7 +65,7 @@ pub(super) fn refill<T: Copy>(v: &mut Vec<T>, n: usize, x: T) -> Result<()> {
 pub(super) fn fill(
     shape: &Shape,
     mesh: &TriangleMesh,
-    tris: &mut [[Vec3; 3]],
+    tris: &mut Vec<[Vec3; 3]>,
     overlap: bool,
     mut scratch: Scratch,
 ) -> Result<(Cells, Scratch, Aabb)> {
@@ -91,9 +91,13 @@ pub(super) fn fill(
         b.resize_with(slabs, Vec::new);
         b.iter_mut().for_each(Vec::clear);
     }
+    // The copies go straight into `tris`' memory (filling it first would write it twice).
+    tris.clear();
+    tris.try_reserve(mesh.len())?;
+    let copies = &mut tris.spare_capacity_mut()[..mesh.len()];
     let bounds = ranges
         .par_chunks_mut(CHUNK)
-        .zip(tris.par_chunks_mut(CHUNK))
+        .zip(copies.par_chunks_mut(CHUNK))
         .zip(buckets.par_iter_mut())
         .enumerate()
         .map(|(chunk, ((ranges, tris), b))| -> Result<Aabb> {
@@ -103,7 +107,7 @@ pub(super) fn fill(
                 // Worked on from registers, then stored: reading back the stored copy would
                 // stall on store forwarding.
                 let tri = mesh.triangle(t);
-                *slot = tri;
+                slot.write(tri);
                 if is_degenerate(&tri) {
                     continue;
                 }
@@ -121,8 +125,11 @@ pub(super) fn fill(
             Ok(bounds)
         })
         .try_reduce(|| Aabb::EMPTY, |a, b| Ok(a.union(b)))?;
+    // SAFETY: the pass wrote every one of the first `mesh.len()` slots (each iteration writes
+    // its slot before anything else).
+    unsafe { tris.set_len(mesh.len()) };
     let (ranges_ref, buckets_ref) = (&ranges, &buckets);
-    let tris = &*tris;
+    let tris = &tris[..];
 
     let slabs_of = Slabs {
         shape,

@@ -79,7 +79,6 @@ impl Grid {
         } else {
             Shape::fit(&span, mesh.len(), density)
         };
-        build::refill(&mut tris, mesh.len(), [Vec3::ZERO; 3])?;
         let (cells, scratch, bounds) = build::fill(&shape, mesh, &mut tris, overlap, scratch)?;
         // Each cell is entered by a ray through the box with probability area(cell) /
         // area(box) (reference 6.1), then pays its blocks.
