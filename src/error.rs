@@ -81,6 +81,15 @@ pub(crate) fn try_vec<T>(n: usize) -> Result<Vec<T>> {
     Ok(v)
 }
 
+/// `v` holding `n` copies of `x`, in the memory it has (grown fallibly when too small):
+/// buffers reused from one build to the next.
+pub(crate) fn try_refill<T: Copy>(v: &mut Vec<T>, n: usize, x: T) -> Result<()> {
+    v.clear();
+    v.try_reserve(n)?;
+    v.resize(n, x);
+    Ok(())
+}
+
 /// A copy of `s` (exact capacity).
 pub(crate) fn try_copy<T: Clone>(s: &[T]) -> Result<Vec<T>> {
     let mut v = try_vec(s.len())?;

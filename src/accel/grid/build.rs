@@ -9,7 +9,7 @@ use super::macrocells::{Macrocells, MACRO};
 use super::overlap::may_overlap;
 use super::resolution::{CellRange, Shape};
 use crate::accel::kernels::is_degenerate;
-use crate::error::{Error, Result};
+use crate::error::{try_refill as refill, Error, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, Vec3};
 
@@ -47,14 +47,6 @@ impl Scratch {
             .sum();
         self.ranges.capacity() * std::mem::size_of::<CellRange>() + buckets
     }
-}
-
-/// `v` with `n` elements of `x`, in the memory it has (grown fallibly if too small).
-pub(super) fn refill<T: Copy>(v: &mut Vec<T>, n: usize, x: T) -> Result<()> {
-    v.clear();
-    v.try_reserve(n)?;
-    v.resize(n, x);
-    Ok(())
 }
 
 /// Copies the triangles of `mesh` into `tris` and fills the cells of `shape` with those

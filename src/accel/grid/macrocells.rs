@@ -2,7 +2,7 @@
 //! them holds a triangle, so that a ray crosses an empty block in one step.
 
 use super::resolution::Shape;
-use crate::error::Result;
+use crate::error::{try_refill, Result};
 
 /// Cells per macrocell along each axis.
 pub(super) const MACRO: u32 = 4;
@@ -18,7 +18,7 @@ impl Macrocells {
     pub(super) fn new(shape: &Shape, mut full: Vec<u8>) -> Result<Self> {
         let dims = shape.dims.map(|d| d.div_ceil(MACRO));
         let n = dims.iter().map(|&d| d as usize).product();
-        super::build::refill(&mut full, n, 0)?;
+        try_refill(&mut full, n, 0)?;
         Ok(Self { dims, full })
     }
 

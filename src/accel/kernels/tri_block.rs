@@ -21,18 +21,6 @@ pub(crate) struct TriBlock {
 /// Whether a triangle has exactly zero area in double precision.
 #[inline]
 pub(crate) fn is_degenerate(t: &[Vec3; 3]) -> bool {
-    // Usually single precision settles it: a cross product above the bound on its own
-    // rounding (edges and products each round once: under 12 u |e1| |e2|; 2^-18 is five
-    // times that) cannot come from a zero one. Huge, tiny or near-flat triangles take the
-    // exact test.
-    let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
-    let scale = e1.abs().max_element() * e2.abs().max_element();
-    if scale.is_finite()
-        && scale > 1e-30
-        && e1.cross(e2).abs().max_element() > scale * (1.0 / 262144.0)
-    {
-        return false;
-    }
     let [a, b, c] = t.map(|p| p.as_dvec3());
     (b - a).cross(c - a) == glam::DVec3::ZERO
 }
