@@ -74,6 +74,7 @@ RtaAccel = c_uint32
 RtaMotion = c_uint32
 RtaBuild = c_uint32
 RtaUpdate = c_uint32
+RtaGridFlags = c_uint32
 RtaObjectId = c_uint32
 RtaInstanceId = c_uint32
 
@@ -183,7 +184,7 @@ PROTOTYPES = {
     "rta_object_stats": (RtaStatus, [_ctx_p, RtaObjectId, POINTER(RtaObjectStats)]),
     "rta_object_background_failures": (RtaStatus, [_ctx_p, RtaObjectId, POINTER(ctypes.c_uint64)]),
     "rta_object_set_lazy_build": (RtaStatus, [_ctx_p, RtaObjectId, c_uint32]),
-    "rta_object_set_grid_options": (RtaStatus, [_ctx_p, RtaObjectId, c_float, c_uint32]),
+    "rta_object_set_grid_options": (RtaStatus, [_ctx_p, RtaObjectId, c_float, RtaGridFlags]),
     "rta_object_built_so_far": (
         RtaStatus,
         [_ctx_p, RtaObjectId, POINTER(ctypes.c_uint64), POINTER(ctypes.c_uint64)],
