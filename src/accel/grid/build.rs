@@ -1,7 +1,8 @@
 //! Filling a grid in parallel without locks, the sort-middle way of Ize et al. 2006
 //! (reference 7.1): each task buckets its share of the triangles by slab (a range of z
-//! layers, aligned to macrocells), then each slab counts, places and flags its own cells,
-//! which no other task writes.
+//! layers, aligned to macrocells), then each slab clears, counts, flags and places its own
+//! cells, which no other task writes. A rebuild clears only the cells of the macrocells the
+//! last frame filled.
 
 use rayon::prelude::*;
 
@@ -13,9 +14,17 @@ use crate::error::{try_refill as refill, Error, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, Vec3};
 
-/// Cell lists in compressed rows: cell `c` holds `items[start[c]..start[c + 1]]`.
+/// Where a cell's triangles lie in `Cells::items`. A cell outside every full macrocell has
+/// `count` 0 and a `start` left from an earlier frame (never read).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct Run {
+    pub(super) start: u32,
+    pub(super) count: u32,
+}
+
+/// The cells' lists: cell `c` holds `items[runs[c].start..][..runs[c].count]`.
 pub(super) struct Cells {
-    pub(super) start: Vec<u32>,
+    pub(super) runs: Vec<Run>,
     pub(super) items: Vec<u32>,
     pub(super) macrocells: Macrocells,
     /// Sum over cells of one step plus one test per block of eight triangles: the grid's
@@ -30,9 +39,12 @@ pub(super) const CHUNK: usize = 8 * 1024;
 /// to frame): each vector is resized, never shrunk.
 #[derive(Default)]
 pub(super) struct Scratch {
-    pub(super) start: Vec<u32>,
+    pub(super) runs: Vec<Run>,
     pub(super) items: Vec<u32>,
     pub(super) full: Vec<u8>,
+    /// The cell counts `runs` and `full` were last filled for: with the same, only the
+    /// cells of full macrocells need clearing (reference 7.1).
+    pub(super) dims: [u32; 3],
     ranges: Vec<CellRange>,
     /// Per bucketing task, per slab: the triangles reaching the slab.
     buckets: Vec<Vec<Vec<u32>>>,
@@ -132,22 +144,39 @@ pub(super) fn fill(
         overlap,
     };
 
-    // 2. Each slab counts its cells' triangles, then turns the counts into the end of each
-    //    cell's run in the slab's own numbering (an inclusive prefix sum).
-    let mut start = std::mem::take(&mut scratch.start);
-    refill(&mut start, shape.cells() + 1, 0)?;
+    // 2. Each slab clears the cells its last frame filled (those of the macrocells then
+    //    full: the others hold nothing), then counts its cells' triangles and flags their
+    //    macrocells. Only when the cell counts changed is everything cleared.
+    let mdims = shape.dims.map(|d| d.div_ceil(MACRO));
+    let macro_count = mdims.iter().map(|&d| d as usize).product();
+    let (mut runs, mut full) = (
+        std::mem::take(&mut scratch.runs),
+        std::mem::take(&mut scratch.full),
+    );
+    let same = scratch.dims == shape.dims && runs.len() == shape.cells();
+    if !same {
+        refill(&mut runs, shape.cells(), Run::default())?;
+        refill(&mut full, macro_count, 0)?;
+    }
     let slab_cells = per_slab as usize * layer;
-    let totals: Vec<u64> = start[..shape.cells()]
+    let macro_per_slab = mdims[0] as usize * mdims[1] as usize * (per_slab / MACRO) as usize;
+    let blocks_of = Macroblocks { shape, mdims };
+    let totals: Vec<u64> = runs
         .par_chunks_mut(slab_cells)
+        .zip(full.par_chunks_mut(macro_per_slab))
         .enumerate()
-        .map(|(s, counts)| {
-            slabs_of.each_cell(s, |c, _| counts[c] += 1);
-            let mut at = 0u64;
-            for n in counts.iter_mut() {
-                at += *n as u64;
-                *n = at.min(u32::MAX as u64) as u32;
+        .map(|(s, (runs, full))| {
+            if same {
+                blocks_of.each_full_cell(full, runs.len(), |c| runs[c].count = 0);
+                full.fill(0);
             }
-            at
+            let mut n = 0u64;
+            slabs_of.each_cell(s, |c, m, _| {
+                runs[c].count += 1;
+                full[m] = 1;
+                n += 1;
+            });
+            n
         })
         .collect();
     let total: u64 = totals.iter().sum();
@@ -157,11 +186,13 @@ pub(super) fn fill(
         ));
     }
 
-    // 3. Each slab places its items from the ends down (so that each end becomes its cell's
-    //    start) into its own range of `items`, and flags its macrocells.
+    // 3. Each slab gives the cells of its full macrocells their runs in its own range of
+    //    `items` (each run's end first), then places its items from the ends down, so that
+    //    each end becomes its run's start.
     let mut items = std::mem::take(&mut scratch.items);
-    refill(&mut items, total as usize, 0)?;
-    let mut macrocells = Macrocells::new(shape, std::mem::take(&mut scratch.full))?;
+    items.clear();
+    items.try_reserve(total as usize)?;
+    items.resize(total as usize, 0);
     let mut item_slices = Vec::with_capacity(slabs);
     let (mut rest, mut offset) = (items.as_mut_slice(), 0u32);
     for &n in &totals {
@@ -170,42 +201,37 @@ pub(super) fn fill(
         offset += n as u32;
         rest = tail;
     }
-    let macro_per_slab = macrocells.per_layer() * (per_slab / MACRO) as usize;
-    let cost_sum = start[..shape.cells()]
+    let blocks: u64 = runs
         .par_chunks_mut(slab_cells)
         .zip(item_slices.into_par_iter())
-        .zip(macrocells.full.par_chunks_mut(macro_per_slab))
+        .zip(full.par_chunks(macro_per_slab))
         .enumerate()
-        .map(|(s, ((ends, (offset, items)), full))| {
-            slabs_of.each_cell(s, |c, t| {
-                ends[c] -= 1;
-                items[ends[c] as usize] = t;
-            });
-            // `ends[c]` is now cell c's start in the slab; the next cell's start its end.
-            let (len, here) = (ends.len(), items.len() as u32);
+        .map(|(s, ((runs, (offset, items)), full))| {
+            let mut at = offset;
             let mut blocks = 0u64;
-            for c in 0..len {
-                let begin = ends[c];
-                let k = if c + 1 < len { ends[c + 1] } else { here } - begin;
-                if k != 0 {
-                    blocks += k.div_ceil(8) as u64;
-                    full[macrocells_local(shape, s as u32 * per_slab, c)] = 1;
-                }
-                ends[c] = begin + offset;
-            }
-            (len as u64 + blocks) as f64
+            blocks_of.each_full_cell(full, runs.len(), |c| {
+                let r = &mut runs[c];
+                at += r.count;
+                r.start = at;
+                blocks += r.count.div_ceil(8) as u64;
+            });
+            slabs_of.each_cell(s, |c, _, t| {
+                runs[c].start -= 1;
+                items[(runs[c].start - offset) as usize] = t;
+            });
+            blocks
         })
-        .sum::<f64>();
-    start[shape.cells()] = total as u32;
+        .sum();
     let cells = Cells {
-        start,
+        runs,
         items,
-        macrocells,
-        cost_sum,
+        macrocells: Macrocells { dims: mdims, full },
+        cost_sum: (shape.cells() as u64 + blocks) as f64,
     };
     let scratch = Scratch {
         ranges,
         buckets,
+        dims: shape.dims,
         ..Scratch::default()
     };
     Ok((cells, scratch, bounds))
@@ -222,10 +248,11 @@ struct Slabs<'a> {
 }
 
 impl Slabs<'_> {
-    /// `visit(cell, triangle)` for each cell of slab `s` each of its triangles reaches, cells
-    /// numbered from the slab's first; the same calls in the same order every time.
+    /// `visit(cell, macrocell, triangle)` for each cell of slab `s` each of its triangles
+    /// reaches, cells and macrocells numbered from the slab's first; the same calls in the
+    /// same order every time.
     #[inline(always)]
-    fn each_cell(&self, s: usize, mut visit: impl FnMut(usize, u32)) {
+    fn each_cell(&self, s: usize, mut visit: impl FnMut(usize, usize, u32)) {
         let shape = self.shape;
         let z0 = s as u32 * self.per_slab;
         let z1 = (z0 + self.per_slab).min(shape.dims[2]);
@@ -234,6 +261,16 @@ impl Slabs<'_> {
             shape.dims[0] as usize * shape.dims[1] as usize,
         );
         let base = z0 as usize * layer;
+        let mx = shape.dims[0].div_ceil(MACRO) as usize;
+        let mlayer = mx * shape.dims[1].div_ceil(MACRO) as usize;
+        let m = |x: usize, y: usize, z: usize| {
+            let (x, y, z) = (
+                x / MACRO as usize,
+                y / MACRO as usize,
+                (z - z0 as usize) / MACRO as usize,
+            );
+            x + mx * y + mlayer * z
+        };
         for bucket in self.buckets {
             for &t in &bucket[s] {
                 let r = self.ranges[t as usize];
@@ -245,7 +282,7 @@ impl Slabs<'_> {
                 let zb = (r[5] as u32 + 1).min(z1) as usize;
                 let single = x1 - x0 == 1 && y1 - y0 == 1 && r[2] == r[5];
                 if single {
-                    visit(za * layer - base + y0 * nx + x0, t);
+                    visit(za * layer - base + y0 * nx + x0, m(x0, y0, za), t);
                     continue;
                 }
                 let tri = &self.tris[t as usize];
@@ -259,7 +296,7 @@ impl Slabs<'_> {
                                     continue;
                                 }
                             }
-                            visit(row + x, t);
+                            visit(row + x, m(x, y, z), t);
                         }
                     }
                 }
@@ -268,17 +305,33 @@ impl Slabs<'_> {
     }
 }
 
-/// Index, within its slab's macrocells, of the macrocell of local cell `c` of the slab that
-/// starts at layer `z0`.
-#[inline]
-fn macrocells_local(shape: &Shape, z0: u32, c: usize) -> usize {
-    let [nx, ny, _] = shape.dims;
-    let x = (c % nx as usize) as u32;
-    let y = ((c / nx as usize) % ny as usize) as u32;
-    let z = (c / (nx as usize * ny as usize)) as u32 + z0;
-    let (mx, my) = (nx.div_ceil(MACRO) as usize, ny.div_ceil(MACRO) as usize);
-    let mz_local = ((z - z0) / MACRO) as usize;
-    (x / MACRO) as usize + mx * ((y / MACRO) as usize + my * mz_local)
+/// The cells of a slab's macrocells.
+struct Macroblocks<'a> {
+    shape: &'a Shape,
+    mdims: [u32; 3],
+}
+
+impl Macroblocks<'_> {
+    /// `visit(cell)` for each cell of each macrocell flagged in `full` (the flags of one slab
+    /// of `cells` cells), macrocell by macrocell, cells numbered from the slab's first.
+    #[inline(always)]
+    fn each_full_cell(&self, full: &[u8], cells: usize, mut visit: impl FnMut(usize)) {
+        let [nx, ny, _] = self.shape.dims.map(|d| d as usize);
+        let nz = cells / (nx * ny);
+        let (mx, my) = (self.mdims[0] as usize, self.mdims[1] as usize);
+        let m = MACRO as usize;
+        for (i, _) in full.iter().enumerate().filter(|(_, &f)| f != 0) {
+            let (bx, by, bz) = (i % mx * m, i / mx % my * m, i / (mx * my) * m);
+            for z in bz..(bz + m).min(nz) {
+                for y in by..(by + m).min(ny) {
+                    let row = (z * ny + y) * nx;
+                    for x in bx..(bx + m).min(nx) {
+                        visit(row + x);
+                    }
+                }
+            }
+        }
+    }
 }
 
 #[inline(always)]

@@ -1,9 +1,6 @@
 //! Macrocells (reference 7.3): blocks of `MACRO`^3 cells with one flag saying whether any of
 //! them holds a triangle, so that a ray crosses an empty block in one step.
 
-use super::resolution::Shape;
-use crate::error::{try_refill, Result};
-
 /// Cells per macrocell along each axis.
 pub(super) const MACRO: u32 = 4;
 
@@ -14,18 +11,6 @@ pub(super) struct Macrocells {
 }
 
 impl Macrocells {
-    /// All empty, for a grid of `shape`, in the memory of `full`.
-    pub(super) fn new(shape: &Shape, mut full: Vec<u8>) -> Result<Self> {
-        let dims = shape.dims.map(|d| d.div_ceil(MACRO));
-        let n = dims.iter().map(|&d| d as usize).product();
-        try_refill(&mut full, n, 0)?;
-        Ok(Self { dims, full })
-    }
-
-    pub(super) fn per_layer(&self) -> usize {
-        self.dims[0] as usize * self.dims[1] as usize
-    }
-
     /// Whether the block of macrocell coordinates `m` holds a triangle.
     #[inline(always)]
     pub(super) fn is_full(&self, m: [u32; 3]) -> bool {

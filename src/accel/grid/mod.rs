@@ -103,12 +103,13 @@ impl Grid {
     /// Triangles of cell `c` (an index inside the grid).
     #[inline(always)]
     fn cell(&self, c: usize) -> &[u32] {
-        debug_assert!(c + 1 < self.cells.start.len());
-        // SAFETY: `c` indexes a cell, and `fill` writes starts within `items`, in order.
+        debug_assert!(c < self.cells.runs.len());
+        // SAFETY: `c` indexes a cell, and `fill` gives every cell with triangles a run
+        // inside `items` (the others have count 0).
         unsafe {
-            let a = *self.cells.start.get_unchecked(c) as usize;
-            let b = *self.cells.start.get_unchecked(c + 1) as usize;
-            self.cells.items.get_unchecked(a..b)
+            let r = *self.cells.runs.get_unchecked(c);
+            let a = if r.count == 0 { 0 } else { r.start as usize };
+            self.cells.items.get_unchecked(a..a + r.count as usize)
         }
     }
 
@@ -143,7 +144,7 @@ impl Accel for Grid {
             return Ok(false);
         }
         let mut scratch = std::mem::take(&mut self.scratch);
-        scratch.start = std::mem::take(&mut self.cells.start);
+        scratch.runs = std::mem::take(&mut self.cells.runs);
         scratch.items = std::mem::take(&mut self.cells.items);
         scratch.full = std::mem::take(&mut self.cells.macrocells.full);
         let tris = std::mem::take(&mut self.tris);
@@ -218,7 +219,7 @@ impl Accel for Grid {
     }
 
     fn memory_bytes(&self) -> usize {
-        self.cells.start.capacity() * 4
+        self.cells.runs.capacity() * std::mem::size_of::<build::Run>()
             + self.cells.items.capacity() * 4
             + self.cells.macrocells.memory_bytes()
             + self.tris.capacity() * std::mem::size_of::<[Vec3; 3]>()

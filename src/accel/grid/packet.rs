@@ -149,7 +149,11 @@ unsafe fn run<const ANY: bool>(g: &Grid, q: &mut PacketQuery, first: usize) {
     let mut members = [0u32; PACKET_MAX / 8];
     let mut count = 0;
     for i in first..q.len {
-        if q.active(i) && q.parallel[i] & (1 << k) == 0 && (q.dir[k][i] > 0.0) == positive {
+        if q.active(i)
+            && q.parallel[i] & (1 << k) == 0
+            && (q.dir[k][i] > 0.0) == positive
+            && traverse::walkable(g, &q.ray(i), q.tnear[i], q.t[i])
+        {
             members[i / 8] |= 1 << (i % 8);
             count += 1;
         }

@@ -283,10 +283,47 @@ fn a_rebuild_in_place_equals_a_fresh_build() {
         assert!(reused.rebuild_in_place(&b, &ctx).unwrap());
         let fresh = Grid::build(&b, &ctx).unwrap();
         assert_eq!(reused.shape, fresh.shape);
-        assert_eq!(reused.cells.start, fresh.cells.start);
-        assert_eq!(reused.cells.items, fresh.cells.items);
+        for c in 0..fresh.shape.cells() {
+            assert_eq!(reused.cell(c), fresh.cell(c), "cell {c}");
+        }
         assert_eq!(reused.cells.macrocells.full, fresh.cells.macrocells.full);
         assert_eq!(reused.sah_cost(), fresh.sah_cost());
         check_invariants(&reused, &b, builder);
+    }
+}
+
+/// Rays whose direction dwarfs the grid along one axis (an instance scaled by 1e22: the
+/// fuzz target's finding) cross it within less than an ulp of `t`; the walk cannot place
+/// their cells, and they must still find what brute force finds, alone and in packets.
+#[test]
+fn rays_too_steep_for_the_walk_find_what_brute_force_finds() {
+    let mesh = random_mesh(300, 11);
+    let mut rng = Rng(12);
+    for options in all_options() {
+        let g = build(&mesh, BuildKind::GridBounds, options);
+        let mut hits = 0;
+        for p in 0..mesh.len() as u32 {
+            let [a, b, c] = mesh.triangle(p);
+            let target = (a + b + c) / 3.0;
+            let dir = Vec3::new(rng.next_f32() - 0.5, 1.2e23, 40.0 + rng.next_f32() * 30.0);
+            let r = RayPre::new(target + dir * 0.2, dir);
+            let (tnear, tfar) = (-0.35, 1.5);
+            let mut want: Option<f32> = None;
+            for q in 0..mesh.len() as u32 {
+                let [a, b, c] = mesh.triangle(q);
+                let limit = want.unwrap_or(tfar);
+                if let Some(h) = crate::geometry::intersect_triangle(&r, a, b, c, tnear, limit) {
+                    want = Some(h.t);
+                }
+            }
+            let mut h = ObjHit::miss(tfar);
+            assert_eq!(g.intersect(&mesh, &r, tnear, &mut h), want.is_some(), "{p}");
+            if let Some(t) = want {
+                hits += 1;
+                assert_eq!(h.t.to_bits(), t.to_bits(), "{p}");
+            }
+            assert_eq!(g.occluded(&mesh, &r, tnear, tfar), want.is_some(), "{p}");
+        }
+        assert!(hits > 100, "{hits}");
     }
 }

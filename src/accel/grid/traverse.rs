@@ -3,11 +3,12 @@
 //! per ray (a mailbox), and stopping in the cell where the closest hit lies (reference 7.3).
 
 use super::macrocells::MACRO;
-use super::resolution::cell_coord;
+use super::resolution::{cell_coord, PAD};
 use super::Grid;
 use crate::accel::isa::Isa;
 use crate::accel::kernels::one_ray::{Kernel, Scalar};
 use crate::accel::kernels::{TriBlock, LANES};
+use crate::accel::widen::{widen_exit, widen_t, WIDEN};
 use crate::accel::ObjHit;
 use crate::math::RayPre;
 
@@ -68,6 +69,118 @@ fn any_with<K: Kernel>(g: &Grid, r: &RayPre, tnear: f32, tfar: f32) -> bool {
     }
 }
 
+/// Whether single precision resolves the ray's cells along every axis it moves on: its
+/// boundary distances are far apart against their rounding, and its points within the
+/// interval are placed to a fraction of the triangles' padding. Rays of absurd direction
+/// against the grid (an instance scaled by 1e22, say) are not; they take `segment_box`.
+#[inline(always)]
+fn resolvable(g: &Grid, r: &RayPre, t0: f32, t1: f32) -> bool {
+    let s = &g.shape;
+    let t = t0.abs().max(t1.abs());
+    (0..3).all(|a| {
+        if r.parallel & (1 << a) != 0 {
+            return true;
+        }
+        let delta = (s.cell[a] * r.inv_dir[a]).abs();
+        let base = ((s.lo[a] - r.org[a]) * r.inv_dir[a]).abs();
+        let reach = r.org[a].abs() + (r.dir[a] * t).abs();
+        // Distances: a few ulps of the largest against a cell's crossing; points: an ulp
+        // of the largest coordinate against the padding.
+        delta >= t.max(base) * (1.0 / 16384.0) && reach * (1.0 / 4_194_304.0) <= s.cell[a] * PAD
+    })
+}
+
+/// The closest hit (or, for `ANY`, any hit) among the triangles of every cell of the box
+/// around the ray's segment `t0..t1`, widened by the rounding of its end points: the walk
+/// for rays `resolvable` refuses, slow but conservative.
+#[cold]
+#[inline(never)]
+fn segment_box<K: Kernel, const ANY: bool>(
+    g: &Grid,
+    r: &RayPre,
+    tnear: f32,
+    hit: &mut ObjHit,
+    t0: f32,
+    t1: f32,
+) -> bool {
+    let s = &g.shape;
+    let t = t0.abs().max(t1.abs());
+    let mut range = ([0u32; 3], [0u32; 3]);
+    for a in 0..3 {
+        let (p0, p1) = (r.org[a] + r.dir[a] * t0, r.org[a] + r.dir[a] * t1);
+        let err = (r.org[a].abs() + (r.dir[a] * t).abs()) * (1.0 / 1_048_576.0);
+        let (lo, hi) = (p0.min(p1) - err, p0.max(p1) + err);
+        let top = (s.dims[a] - 1) as f32;
+        range.0[a] = cell_coord((lo - s.lo[a]) * s.inv_cell[a] - PAD, top);
+        range.1[a] = cell_coord((hi - s.lo[a]) * s.inv_cell[a] + PAD, top);
+    }
+    let mut mail = Mailbox([u32::MAX; MAILBOX]);
+    let mut block = TriBlock::EMPTY;
+    let mut found = false;
+    let mut test = |ids: &[u32], hit: &mut ObjHit| {
+        K::gather(&mut block, &g.tris, ids);
+        if ANY {
+            K::any(&block, ids.len(), r, tnear, hit.t)
+        } else {
+            found |= K::closest(&block, ids.len(), r, tnear, hit);
+            false
+        }
+    };
+    for z in range.0[2]..=range.1[2] {
+        for y in range.0[1]..=range.1[1] {
+            for x in range.0[0]..=range.1[0] {
+                let (mut ids, mut n) = ([0u32; LANES], 0);
+                for &t in g.cell(s.index([x, y, z])) {
+                    if mail.seen(t) {
+                        continue;
+                    }
+                    ids[n] = t;
+                    n += 1;
+                    if n == LANES {
+                        if test(&ids, hit) {
+                            return true;
+                        }
+                        n = 0;
+                    }
+                }
+                if n > 0 && test(&ids[..n], hit) {
+                    return true;
+                }
+            }
+        }
+    }
+    found
+}
+
+/// The ray's interval inside the grid's box, widened at both ends (three roundings per slab
+/// distance, as the BVH's box tests allow for): rounding never loses the box. `None` when
+/// the ray misses it.
+#[inline(always)]
+fn clip(g: &Grid, r: &RayPre, tnear: f32, tfar: f32) -> Option<(f32, f32)> {
+    let b = g.shape.bounds();
+    let (mut t0, mut t1) = (tnear, widen_t(tfar));
+    for a in 0..3 {
+        if r.parallel & (1 << a) != 0 {
+            if !(r.org[a] >= b.min[a] && r.org[a] <= b.max[a]) {
+                return None;
+            }
+        } else {
+            let ta = (b.min[a] - r.org[a]) * r.inv_dir[a];
+            let tb = (b.max[a] - r.org[a]) * r.inv_dir[a];
+            let (enter, exit) = (ta.min(tb), ta.max(tb));
+            t0 = t0.max((enter * WIDEN).min(enter * (2.0 - WIDEN)));
+            t1 = t1.min(widen_exit(exit));
+        }
+    }
+    (t0 <= t1).then_some((t0, t1))
+}
+
+/// Whether the walk can place the ray's cells (`resolvable` over its interval in the
+/// grid's box; true for a ray that misses the box). Packets trace the others ray by ray.
+pub(super) fn walkable(g: &Grid, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+    clip(g, r, tnear, tfar).is_none_or(|(t0, t1)| resolvable(g, r, t0, t1))
+}
+
 /// Triangles a ray remembers having tested, by the low bits of their index: a cache that
 /// forgets under collisions, so a triangle is at worst tested again (Havran's hashed
 /// mailbox; per ray, so concurrent rays share nothing).
@@ -96,25 +209,13 @@ fn walk<K: Kernel, const ANY: bool, const MACRO_SKIP: bool, const MAIL: bool>(
     hit: &mut ObjHit,
 ) -> bool {
     let s = &g.shape;
-    let b = s.bounds();
     let (org, dir, inv) = (r.org.to_array(), r.dir.to_array(), r.inv_dir.to_array());
-    let (lo, bmin, bmax) = (s.lo.to_array(), b.min.to_array(), b.max.to_array());
-    // The ray's interval inside the grid's box.
-    let (mut t0, mut t1) = (tnear, hit.t);
-    for a in 0..3 {
-        if r.parallel & (1 << a) != 0 {
-            if !(org[a] >= bmin[a] && org[a] <= bmax[a]) {
-                return false;
-            }
-        } else {
-            let ta = (bmin[a] - org[a]) * inv[a];
-            let tb = (bmax[a] - org[a]) * inv[a];
-            t0 = t0.max(ta.min(tb));
-            t1 = t1.min(ta.max(tb));
-        }
-    }
-    if t0 > t1 {
+    let lo = s.lo.to_array();
+    let Some((t0, t1)) = clip(g, r, tnear, hit.t) else {
         return false;
+    };
+    if !resolvable(g, r, t0, t1) {
+        return segment_box::<K, ANY>(g, r, tnear, hit, t0, t1);
     }
     let mut w = Walker {
         g,

@@ -7,13 +7,11 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::OnceLock;
 
-use super::tree::{Plan, Ref};
-use super::{build_binned, build_exact, layout, KdTree};
+use super::tree::Ref;
+use super::KdTree;
 use crate::accel::hit::ObjHit;
-use crate::error::Result;
 use crate::geometry::{intersect_triangle, TriangleMesh};
 use crate::math::{Aabb, RayPre};
-use crate::types::BuildKind;
 
 /// Cells of a lazy build hold at most this many triangles: a 256th of the object, within
 /// these bounds (smaller cells build less of what rays do not reach; larger ones cost fewer
@@ -40,6 +38,17 @@ impl LazyCell {
             cell,
             tree: OnceLock::new(),
         }
+    }
+
+    /// The subtree, built by `build` from the cell's triangles and box if no ray reached the
+    /// cell before (`None` if that build failed).
+    pub(super) fn tree_or(
+        &self,
+        build: impl FnOnce(&[Ref], Aabb) -> Option<KdTree>,
+    ) -> Option<&KdTree> {
+        self.tree
+            .get_or_init(|| build(&self.refs, self.cell))
+            .as_ref()
     }
 
     /// Whether a ray has reached the cell (and built it).
@@ -74,51 +83,21 @@ impl Progress {
             references: AtomicU64::new(references as u64),
         }
     }
-}
 
-impl KdTree {
-    /// The subtree of lazy cell `i`, built now if no ray reached the cell before.
-    #[cold]
-    pub(super) fn cell_tree(&self, i: usize, mesh: &TriangleMesh) -> Option<&KdTree> {
-        let c = &self.lazy[i];
-        c.tree
-            .get_or_init(|| {
-                let t = build_cell(c, mesh, self.cell_build).ok()?;
-                self.progress
-                    .nodes
-                    .fetch_add(t.nodes.len() as u64, Ordering::Relaxed);
-                self.progress
-                    .references
-                    .fetch_add(t.references as u64, Ordering::Relaxed);
-                Some(t)
-            })
-            .as_ref()
+    /// Counts a cell's subtree as built.
+    pub(super) fn add(&self, nodes: usize, references: usize) {
+        self.nodes.fetch_add(nodes as u64, Ordering::Relaxed);
+        self.references
+            .fetch_add(references as u64, Ordering::Relaxed);
     }
 
-    /// Nodes and triangle references built so far (all of them for an eager build).
-    pub(super) fn progress(&self) -> (u64, u64) {
+    /// Nodes and triangle references built so far.
+    pub(super) fn get(&self) -> (u64, u64) {
         (
-            self.progress.nodes.load(Ordering::Relaxed),
-            self.progress.references.load(Ordering::Relaxed),
+            self.nodes.load(Ordering::Relaxed),
+            self.references.load(Ordering::Relaxed),
         )
     }
-}
-
-/// A cell's subtree, on the calling (tracing) thread, without rayon: that thread may belong
-/// to no pool, and builds never use rayon's global one.
-fn build_cell(c: &LazyCell, mesh: &TriangleMesh, build: BuildKind) -> Result<KdTree> {
-    let tree = match build {
-        BuildKind::KdExactSah => build_exact::build(mesh, &c.refs, c.cell, false)?,
-        _ => {
-            let plan = Plan {
-                lazy_max: 0,
-                clip: true,
-                parallel: false,
-            };
-            build_binned::build(mesh, c.refs.clone(), c.cell, plan)?
-        }
-    };
-    layout::lay_out(tree, c.cell, mesh, build)
 }
 
 /// The closest hit among a cell's triangles, one by one (a cell whose build failed).

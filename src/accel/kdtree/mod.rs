@@ -9,6 +9,7 @@ mod cost;
 mod events;
 mod layout;
 mod lazy;
+mod lazy_build;
 mod node;
 #[cfg(target_arch = "x86_64")]
 mod packet;
