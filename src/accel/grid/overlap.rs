@@ -8,13 +8,22 @@ use crate::math::Vec3;
 
 /// Whether `tri` may overlap the box `center ± half`; false only when it surely does not.
 pub(super) fn may_overlap(tri: &[Vec3; 3], center: Vec3, half: Vec3) -> bool {
-    let v = tri.map(|p| p - center);
     // Translating rounds each coordinate by half an ulp of the larger of the two; the
     // dot products below add a few ulps of their operands.
     let reach = tri
         .iter()
         .fold(center.abs(), |m, p| m.max(p.abs()))
         .max_element();
+    // Everything scaled by a power of two (exact) to magnitudes about 1: the products of
+    // three coordinates below would overflow for triangles 1e13 across, and underflow for
+    // tiny ones. A scale out of range keeps the triangle (conservative).
+    let m = reach.max(half.max_element());
+    if !(m.is_normal() && m < f32::MAX / 4.0) {
+        return true;
+    }
+    let scale = f32::from_bits((254 - (m.to_bits() >> 23)) << 23);
+    let v = tri.map(|p| (p - center) * scale);
+    let (reach, half) = (reach * scale, half * scale);
     let h = half * (1.0 + 4.0 * PAD) + Vec3::splat(reach * 4.0 * f32::EPSILON);
     let tol = |axis: Vec3| reach * 16.0 * f32::EPSILON * axis.abs().element_sum();
     let separated = |axis: Vec3| {
@@ -71,6 +80,33 @@ mod tests {
             }
         }
         assert!(overlaps > 300, "{overlaps}");
+    }
+
+    /// Huge and tiny triangles (whose cross products would overflow or underflow single
+    /// precision unscaled: the fuzz target's finding) overlap as the same triangle at unit
+    /// scale does.
+    #[test]
+    fn the_test_holds_at_every_scale() {
+        let tri = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ];
+        for s in [1e-30f32, 1e-12, 1.0, 1e12, 1e18, 1e30] {
+            let t = tri.map(|p| p * s);
+            assert!(
+                may_overlap(&t, Vec3::new(0.2, 0.2, 0.0) * s, Vec3::splat(0.1 * s)),
+                "{s}"
+            );
+            assert!(
+                !may_overlap(&t, Vec3::new(0.2, 0.2, 0.5) * s, Vec3::splat(0.1 * s)),
+                "{s}"
+            );
+            assert!(
+                !may_overlap(&t, Vec3::new(0.8, 0.8, 0.0) * s, Vec3::splat(0.1 * s)),
+                "{s}"
+            );
+        }
     }
 
     /// And it does separate: a triangle far from the box along its normal, or beside it.
