@@ -1,6 +1,7 @@
 use std::cell::RefCell;
 use std::ops::{Deref, DerefMut};
 
+use crate::accel::hit::ObjHit;
 #[cfg(target_arch = "x86_64")]
 use crate::accel::isa::Isa;
 use crate::accel::packet_stats::PacketStats;
@@ -55,6 +56,62 @@ impl PacketQuery {
         self.u[i] = u;
         self.v[i] = v;
         self.prim[i] = prim;
+    }
+
+    /// Ray `i` traced alone for its closest hit by `trace` (a single-ray traversal:
+    /// `trace(ray, tnear, hit)`), the hit recorded.
+    #[inline]
+    pub(crate) fn closest_alone(
+        &mut self,
+        i: usize,
+        trace: impl FnOnce(&RayPre, f32, &mut ObjHit) -> bool,
+    ) {
+        let mut h = ObjHit::miss(self.t[i]);
+        if trace(&self.ray(i), self.tnear[i], &mut h) {
+            self.record(i, h.t, h.u, h.v, h.prim);
+        }
+    }
+
+    /// Ray `i` tested alone for occlusion by `test(ray, tnear, tfar)`; occluded rays get
+    /// `t = -inf`.
+    #[inline]
+    pub(crate) fn occluded_alone(
+        &mut self,
+        i: usize,
+        test: impl FnOnce(&RayPre, f32, f32) -> bool,
+    ) {
+        if test(&self.ray(i), self.tnear[i], self.t[i]) {
+            self.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
+        }
+    }
+
+    /// Rays `first..len` traced one by one with `trace` (`closest_alone`), for engines
+    /// without a packet traversal on this CPU.
+    pub(crate) fn closest_each(
+        &mut self,
+        first: usize,
+        mut trace: impl FnMut(&RayPre, f32, &mut ObjHit) -> bool,
+    ) {
+        self.stats.fallback_packets += 1;
+        for i in first..self.len {
+            if self.active(i) {
+                self.closest_alone(i, &mut trace);
+            }
+        }
+    }
+
+    /// Rays `first..len` tested one by one with `test` (`occluded_alone`).
+    pub(crate) fn occluded_each(
+        &mut self,
+        first: usize,
+        mut test: impl FnMut(&RayPre, f32, f32) -> bool,
+    ) {
+        self.stats.fallback_packets += 1;
+        for i in first..self.len {
+            if self.active(i) {
+                self.occluded_alone(i, &mut test);
+            }
+        }
     }
 
     /// Ray `i`'s origin and direction.

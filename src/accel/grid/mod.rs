@@ -188,15 +188,7 @@ impl Accel for Grid {
             unsafe { packet::closest(self, q, first) };
             return;
         }
-        q.stats.fallback_packets += 1;
-        for i in first..q.len {
-            if q.active(i) {
-                let mut h = ObjHit::miss(q.t[i]);
-                if traverse::closest(self, &q.ray(i), q.tnear[i], &mut h) {
-                    q.record(i, h.t, h.u, h.v, h.prim);
-                }
-            }
-        }
+        q.closest_each(first, |r, tnear, h| traverse::closest(self, r, tnear, h));
     }
 
     fn occluded_packet(&self, _mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
@@ -206,12 +198,7 @@ impl Accel for Grid {
             unsafe { packet::any(self, q, first) };
             return;
         }
-        q.stats.fallback_packets += 1;
-        for i in first..q.len {
-            if q.active(i) && traverse::any(self, &q.ray(i), q.tnear[i], q.t[i]) {
-                q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
-            }
-        }
+        q.occluded_each(first, |r, tnear, tfar| traverse::any(self, r, tnear, tfar));
     }
 
     fn sah_cost(&self) -> f32 {

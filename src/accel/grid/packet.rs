@@ -12,7 +12,6 @@ use std::arch::x86_64::*;
 use super::macrocells::MACRO;
 use super::resolution::{cell_coord, PAD};
 use super::{traverse, Grid};
-use crate::accel::hit::ObjHit;
 use crate::accel::kernels::eight_rays::{block_rays8, Translated};
 use crate::accel::kernels::simd::L8;
 use crate::accel::kernels::tri_block::gather_avx2;
@@ -48,16 +47,10 @@ pub(super) unsafe fn any(g: &Grid, q: &mut PacketQuery, first: usize) {
 /// Ray `i` alone, with the single-ray traversal.
 #[inline(always)]
 fn single<const ANY: bool>(g: &Grid, q: &mut PacketQuery, i: usize) {
-    let ray = &q.ray(i);
     if ANY {
-        if traverse::any(g, ray, q.tnear[i], q.t[i]) {
-            q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
-        }
+        q.occluded_alone(i, |r, tnear, tfar| traverse::any(g, r, tnear, tfar));
     } else {
-        let mut h = ObjHit::miss(q.t[i]);
-        if traverse::closest(g, ray, q.tnear[i], &mut h) {
-            q.record(i, h.t, h.u, h.v, h.prim);
-        }
+        q.closest_alone(i, |r, tnear, h| traverse::closest(g, r, tnear, h));
     }
 }
 

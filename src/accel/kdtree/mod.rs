@@ -181,15 +181,9 @@ impl Accel for KdTree {
             unsafe { packet::closest(self, mesh, q, first) };
             return;
         }
-        q.stats.fallback_packets += 1;
-        for i in first..q.len {
-            if q.active(i) {
-                let mut h = ObjHit::miss(q.t[i]);
-                if traverse::closest(self, mesh, &q.ray(i), q.tnear[i], &mut h) {
-                    q.record(i, h.t, h.u, h.v, h.prim);
-                }
-            }
-        }
+        q.closest_each(first, |r, tnear, h| {
+            traverse::closest(self, mesh, r, tnear, h)
+        });
     }
 
     fn occluded_packet(&self, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize) {
@@ -199,12 +193,9 @@ impl Accel for KdTree {
             unsafe { packet::any(self, mesh, q, first) };
             return;
         }
-        q.stats.fallback_packets += 1;
-        for i in first..q.len {
-            if q.active(i) && traverse::any(self, mesh, &q.ray(i), q.tnear[i], q.t[i]) {
-                q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
-            }
-        }
+        q.occluded_each(first, |r, tnear, tfar| {
+            traverse::any(self, mesh, r, tnear, tfar)
+        });
     }
 
     fn sah_cost(&self) -> f32 {

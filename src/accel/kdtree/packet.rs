@@ -99,16 +99,10 @@ unsafe fn run<const ANY: bool>(t: &KdTree, mesh: &TriangleMesh, q: &mut PacketQu
 /// Ray `i` alone, with the single-ray traversal.
 #[inline(always)]
 unsafe fn single<const ANY: bool>(t: &KdTree, mesh: &TriangleMesh, q: &mut PacketQuery, i: usize) {
-    let ray = &q.ray(i);
     if ANY {
-        if traverse::any(t, mesh, ray, q.tnear[i], q.t[i]) {
-            q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
-        }
+        q.occluded_alone(i, |r, tnear, tfar| traverse::any(t, mesh, r, tnear, tfar));
     } else {
-        let mut h = ObjHit::miss(q.t[i]);
-        if traverse::closest(t, mesh, ray, q.tnear[i], &mut h) {
-            q.record(i, h.t, h.u, h.v, h.prim);
-        }
+        q.closest_alone(i, |r, tnear, h| traverse::closest(t, mesh, r, tnear, h));
     }
 }
 
