@@ -63,6 +63,8 @@ typedef enum {
  */
 typedef struct RtaContext RtaContext;
 
+typedef uint32_t RtaObjectId;
+
 /*
  One ray; hits are reported for `tnear < t < tfar`.
  */
@@ -91,6 +93,25 @@ typedef struct {
   uint32_t object_id;
   uint32_t instance_id;
 } RtaHit;
+
+/*
+ A hit filter: returns non-zero to accept the candidate `hit` of `ray`, 0 to reject it (the
+ triangle is then as if absent for this ray). `ray` is the ray as traced, in world space,
+ with `tfar` set to the candidate's distance; `hit` is the candidate as the call would
+ report it. Called for closest-hit and occlusion rays and packets, from every thread that
+ traces, concurrently; a candidate may be offered more than once, so the answer must
+ depend only on the arguments and `user_data`. A filter may trace (nested `rta_trace`
+ calls on any context); it must not free the context it is called from.
+ */
+typedef uint32_t (*RtaFilterFn)(void *user_data, const RtaRay *ray, const RtaHit *hit);
+
+/*
+ Called with the status and message of every call on the context that fails, on the
+ failing call's thread, once the call is done with the context (so it may call rtanim,
+ `rta_last_error` included; one that fails calls the callback again). `message` is valid
+ during the callback only.
+ */
+typedef void (*RtaErrorFn)(void *user_data, RtaStatus status, const char *message);
 
 /*
  Up to `RTA_PACKET_MAX` rays, structure of arrays. `count` is 1..=RTA_PACKET_MAX; only the
@@ -134,8 +155,6 @@ typedef uint32_t RtaAccel;
  Expected motion of an object (`RTA_MOTION_*`), as an integer for the same reason.
  */
 typedef uint32_t RtaMotion;
-
-typedef uint32_t RtaObjectId;
 
 /*
  How an object's structure is built (`RTA_BUILD_*`). Each engine supports its own builders
@@ -260,6 +279,32 @@ extern "C" {
 #endif // __cplusplus
 
 /*
+ Gives `object` a hit filter (`RtaFilterFn`), or removes it (`filter` NULL). Frames from the
+ next `rta_end_frame` on use it; frames committed before keep the filter they had. Applies
+ to every instance of the object, for single rays, packets and occlusion alike. Rays
+ through a filtered object are traced one by one inside it (each candidate is a call).
+
+ # Safety
+ `ctx` is a live context; `filter`, if not NULL, may be called with `user_data` from any
+ thread until no frame committed with it is traced any more.
+ */
+RtaStatus rta_object_set_filter(RtaContext *ctx,
+                                RtaObjectId object,
+                                RtaFilterFn filter,
+                                void *user_data);
+
+/*
+ Sets the context's error callback (`RtaErrorFn`), or removes it (`callback` NULL): from
+ now on, every call on the context that fails calls it with its status and message (which
+ `rta_last_error` keeps as well).
+
+ # Safety
+ `ctx` is a live context; `callback`, if not NULL, may be called with `user_data` from any
+ thread that calls into the context.
+ */
+RtaStatus rta_set_error_callback(RtaContext *ctx, RtaErrorFn callback, void *user_data);
+
+/*
  Commits the edits made since the last frame: applies vertex updates, builds the top level
  and makes the new frame the one tracing calls see. Frames being traced stay valid. A failure
  changes nothing: the committed frame and the pending edits stay as they were, and the call
@@ -285,6 +330,20 @@ RtaStatus rta_trace(const RtaContext *ctx,
                     uint32_t flags);
 
 /*
+ `rta_trace` for rays of mask `ray_mask`: an instance whose mask (`rta_set_instance_mask`)
+ shares no bit with it is invisible to them.
+
+ # Safety
+ `ctx` is a live context; `rays` and `hits` hold `count` elements.
+ */
+RtaStatus rta_trace_masked(const RtaContext *ctx,
+                           const RtaRay *rays,
+                           RtaHit *hits,
+                           size_t count,
+                           uint32_t flags,
+                           uint32_t ray_mask);
+
+/*
  For each of `count` rays, 1 if anything lies within `(tnear, tfar)`, else 0.
 
  # Safety
@@ -297,6 +356,19 @@ RtaStatus rta_occluded(const RtaContext *ctx,
                        uint32_t flags);
 
 /*
+ `rta_occluded` for rays of mask `ray_mask` (as `rta_trace_masked`).
+
+ # Safety
+ `ctx` is a live context; `rays` and `occluded` hold `count` elements.
+ */
+RtaStatus rta_occluded_masked(const RtaContext *ctx,
+                              const RtaRay *rays,
+                              uint8_t *occluded,
+                              size_t count,
+                              uint32_t flags,
+                              uint32_t ray_mask);
+
+/*
  Closest hits of a packet of rays traced together; writes entries `0..count` of `out`.
 
  # Safety
@@ -305,12 +377,34 @@ RtaStatus rta_occluded(const RtaContext *ctx,
 RtaStatus rta_trace_packet(const RtaContext *ctx, const RtaPacket *packet, RtaPacketHit *out);
 
 /*
+ `rta_trace_packet` for rays of mask `ray_mask` (as `rta_trace_masked`).
+
+ # Safety
+ `ctx` is a live context; `packet` is readable and `out` writable.
+ */
+RtaStatus rta_trace_packet_masked(const RtaContext *ctx,
+                                  const RtaPacket *packet,
+                                  RtaPacketHit *out,
+                                  uint32_t ray_mask);
+
+/*
  Occlusion of a packet of rays traced together; writes `occluded[0..count]` (1 or 0).
 
  # Safety
  `ctx` is a live context; `packet` is readable and `occluded` holds `RTA_PACKET_MAX` bytes.
  */
 RtaStatus rta_occluded_packet(const RtaContext *ctx, const RtaPacket *packet, uint8_t *occluded);
+
+/*
+ `rta_occluded_packet` for rays of mask `ray_mask` (as `rta_trace_masked`).
+
+ # Safety
+ `ctx` is a live context; `packet` is readable and `occluded` holds `RTA_PACKET_MAX` bytes.
+ */
+RtaStatus rta_occluded_packet_masked(const RtaContext *ctx,
+                                     const RtaPacket *packet,
+                                     uint8_t *occluded,
+                                     uint32_t ray_mask);
 
 /*
  Creates a context whose builds run on `build_threads` threads of its own (0: one per core).
@@ -568,6 +662,17 @@ RtaStatus rta_instantiate(RtaContext *ctx, RtaObjectId object, RtaInstanceId *ou
  `ctx` is a live context; `m` points to 12 floats.
  */
 RtaStatus rta_set_transform(RtaContext *ctx, RtaInstanceId instance, const float *m);
+
+/*
+ Sets an instance's 32-bit mask from the next frame on (all ones until set): rays traced
+ with a mask (`rta_trace_masked` and the other `_masked` calls) skip the instance when
+ `ray_mask & mask == 0`; rays traced without one have mask all ones, so a mask of 0 hides
+ the instance from every ray.
+
+ # Safety
+ `ctx` is a live context.
+ */
+RtaStatus rta_set_instance_mask(RtaContext *ctx, RtaInstanceId instance, uint32_t mask);
 
 /*
  Removes an instance from the next frame on. Its id is never reused.

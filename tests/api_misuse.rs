@@ -931,9 +931,37 @@ fn null_context_every_entry_point() {
                 "rta_object_set_grid_options",
                 Box::new(|| rta_object_set_grid_options(n, fx.obj_b, 0.0, RTA_GRID_DEFAULT)),
             ),
+            (
+                "rta_trace_masked",
+                Box::new(move || rta_trace_masked(n, rays.as_ptr(), h, 3, 0, 1)),
+            ),
+            (
+                "rta_occluded_masked",
+                Box::new(move || rta_occluded_masked(n, rays.as_ptr(), o, 3, 0, 1)),
+            ),
+            (
+                "rta_trace_packet_masked",
+                Box::new(|| rta_trace_packet_masked(n, &*packet, po, 1)),
+            ),
+            (
+                "rta_occluded_packet_masked",
+                Box::new(|| rta_occluded_packet_masked(n, &*packet, o, 1)),
+            ),
+            (
+                "rta_set_instance_mask",
+                Box::new(|| rta_set_instance_mask(n, fx.inst[0], 0)),
+            ),
+            (
+                "rta_object_set_filter",
+                Box::new(|| rta_object_set_filter(n, fx.obj_a, None, null_mut())),
+            ),
+            (
+                "rta_set_error_callback",
+                Box::new(move || rta_set_error_callback(n, None, null_mut())),
+            ),
         ]
     };
-    assert_eq!(calls.len(), 29, "every entry point that takes a context");
+    assert_eq!(calls.len(), 36, "every entry point that takes a context");
     for (name, call) in &calls {
         expect_fail_null(&format!("{name}(NULL, ...)"), call);
     }

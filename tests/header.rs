@@ -36,6 +36,12 @@ fn header_exports_only_prefixed_names() {
     for line in text.lines() {
         let name = if let Some(rest) = line.strip_prefix("#define ") {
             rest.split_whitespace().next()
+        } else if let Some(pointer) = line
+            .strip_prefix("typedef")
+            .and_then(|l| l.split_once("(*"))
+        {
+            // A function pointer type: `typedef R (*Name)(args);`.
+            pointer.1.split(')').next()
         } else if line.starts_with("typedef") {
             line.trim_end_matches(';').split_whitespace().last()
         } else {

@@ -23,6 +23,8 @@ pub(crate) use packet_stats::PacketCounters;
 pub use packet_stats::PacketStats;
 pub use sah::{SahCosts, SAH};
 
+pub(crate) use kernels::one_ray::Accept;
+
 use crate::error::Result;
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre};
@@ -93,6 +95,28 @@ pub trait Accel: Send + Sync {
 
     /// Whether anything lies in `(tnear, tfar)`; stops at the first hit.
     fn occluded(&self, mesh: &TriangleMesh, ray: &RayPre, tnear: f32, tfar: f32) -> bool;
+
+    /// `intersect` through a hit filter: each candidate hit the plain test would take goes to
+    /// `accept` first, and a rejected one is as if its triangle were absent. A candidate may
+    /// be offered more than once (a triangle in several leaves or cells).
+    fn intersect_filtered(
+        &self,
+        mesh: &TriangleMesh,
+        ray: &RayPre,
+        tnear: f32,
+        hit: &mut ObjHit,
+        accept: &mut Accept,
+    ) -> bool;
+
+    /// `occluded` through a hit filter: true once `accept` takes a candidate.
+    fn occluded_filtered(
+        &self,
+        mesh: &TriangleMesh,
+        ray: &RayPre,
+        tnear: f32,
+        tfar: f32,
+        accept: &mut Accept,
+    ) -> bool;
 
     /// Closest hits for the packet's rays `first..len` (rays with `t = -inf` are inactive).
     fn intersect_packet(&self, mesh: &TriangleMesh, q: &mut PacketQuery, first: usize);

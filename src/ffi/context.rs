@@ -7,6 +7,8 @@ use std::ffi::{c_char, CString};
 use std::sync::{Arc, Mutex, MutexGuard, Weak};
 use std::thread::ThreadId;
 
+use super::callbacks::ErrorCallback;
+use super::guard::RtaStatus;
 use super::messages::to_cstring;
 use crate::error::Error;
 use crate::scene::{FrameSource, Scene};
@@ -23,6 +25,8 @@ pub struct RtaContext {
     pub(crate) frames: FrameSource,
     /// Touched only on failure, by `rta_last_error` and when a thread that failed exits.
     errors: Arc<Messages>,
+    /// Called on failure (`rta_set_error_callback`).
+    error_callback: Mutex<Option<ErrorCallback>>,
 }
 
 // Every entry point takes the context by shared reference from any thread, and tracing runs
@@ -67,6 +71,7 @@ impl RtaContext {
             scene: Mutex::new(scene),
             frames,
             errors: Arc::new(Mutex::new(HashMap::new())),
+            error_callback: Mutex::new(None),
         }
     }
 
@@ -94,6 +99,25 @@ impl RtaContext {
                 l.retain(|m| m.strong_count() > 0);
                 l.push(Arc::downgrade(&self.errors));
             });
+        }
+    }
+
+    pub(crate) fn set_error_callback(&self, callback: Option<ErrorCallback>) {
+        *self
+            .error_callback
+            .lock()
+            .unwrap_or_else(|e| e.into_inner()) = callback;
+    }
+
+    /// Hands a failure to the error callback, if there is one; called once the failing call
+    /// is done with the context (no lock held), after `set_error`.
+    pub(crate) fn report(&self, status: RtaStatus) {
+        let callback = *self
+            .error_callback
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        if let Some(cb) = callback {
+            cb.call(status, self.error_ptr());
         }
     }
 

@@ -58,6 +58,24 @@ pub unsafe extern "C" fn rta_trace(
     count: usize,
     flags: u32,
 ) -> RtaStatus {
+    // SAFETY: the caller's contract, passed on.
+    unsafe { rta_trace_masked(ctx, rays, hits, count, flags, u32::MAX) }
+}
+
+/// `rta_trace` for rays of mask `ray_mask`: an instance whose mask (`rta_set_instance_mask`)
+/// shares no bit with it is invisible to them.
+///
+/// # Safety
+/// `ctx` is a live context; `rays` and `hits` hold `count` elements.
+#[no_mangle]
+pub unsafe extern "C" fn rta_trace_masked(
+    ctx: *const RtaContext,
+    rays: *const RtaRay,
+    hits: *mut RtaHit,
+    count: usize,
+    flags: u32,
+    ray_mask: u32,
+) -> RtaStatus {
     with_context(ctx, |c| {
         check_flags(flags, RTA_TRACE_COHERENT, "flags")?;
         // SAFETY: sizes are the caller's contract.
@@ -68,11 +86,16 @@ pub unsafe extern "C" fn rta_trace(
         let rays = unsafe { c_slice(rays, count, "rays")? };
         let hits = unsafe { c_slice_mut(hits, count, "hits")? };
         c.frames.with(|f| {
+            let t = f.with_mask(ray_mask);
             if flags & RTA_TRACE_COHERENT != 0 {
-                trace_coherent(f, rays, hits)
+                t.intersect_coherent_by(
+                    rays.len(),
+                    |i| Ray::from(&rays[i]),
+                    |i, h| hits[i] = RtaHit::from(&h),
+                )
             } else {
                 for (r, h) in rays.iter().zip(hits.iter_mut()) {
-                    *h = RtaHit::from(&f.intersect(&Ray::from(r)));
+                    *h = RtaHit::from(&t.intersect(&Ray::from(r)));
                 }
                 Ok(())
             }
@@ -92,6 +115,23 @@ pub unsafe extern "C" fn rta_occluded(
     count: usize,
     flags: u32,
 ) -> RtaStatus {
+    // SAFETY: the caller's contract, passed on.
+    unsafe { rta_occluded_masked(ctx, rays, occluded, count, flags, u32::MAX) }
+}
+
+/// `rta_occluded` for rays of mask `ray_mask` (as `rta_trace_masked`).
+///
+/// # Safety
+/// `ctx` is a live context; `rays` and `occluded` hold `count` elements.
+#[no_mangle]
+pub unsafe extern "C" fn rta_occluded_masked(
+    ctx: *const RtaContext,
+    rays: *const RtaRay,
+    occluded: *mut u8,
+    count: usize,
+    flags: u32,
+    ray_mask: u32,
+) -> RtaStatus {
     with_context(ctx, |c| {
         check_flags(flags, RTA_TRACE_COHERENT, "flags")?;
         // SAFETY: sizes are the caller's contract.
@@ -101,31 +141,19 @@ pub unsafe extern "C" fn rta_occluded(
         let rays = unsafe { c_slice(rays, count, "rays")? };
         let out = unsafe { c_slice_mut(occluded, count, "occluded")? };
         c.frames.with(|f| {
+            let t = f.with_mask(ray_mask);
             if flags & RTA_TRACE_COHERENT != 0 {
-                occluded_coherent(f, rays, out)
+                // Rays and results are converted one by one as the frame reads and writes
+                // them, so the call needs no buffer whatever its size.
+                t.occluded_coherent_by(rays.len(), |i| Ray::from(&rays[i]), |i, o| out[i] = o as u8)
             } else {
                 for (r, o) in rays.iter().zip(out.iter_mut()) {
-                    *o = f.occluded(&Ray::from(r)) as u8;
+                    *o = t.occluded(&Ray::from(r)) as u8;
                 }
                 Ok(())
             }
         })
     })
-}
-
-/// `RTA_TRACE_COHERENT`: grouped into packets by the frame (see `Frame::intersect_coherent`);
-/// rays and hits are converted one by one as the frame reads and writes them, so the call
-/// needs no buffer whatever its size.
-fn trace_coherent(f: &crate::Frame, rays: &[RtaRay], hits: &mut [RtaHit]) -> Result<()> {
-    f.intersect_coherent_by(
-        rays.len(),
-        |i| Ray::from(&rays[i]),
-        |i, h| hits[i] = RtaHit::from(&h),
-    )
-}
-
-fn occluded_coherent(f: &crate::Frame, rays: &[RtaRay], out: &mut [u8]) -> Result<()> {
-    f.occluded_coherent_by(rays.len(), |i| Ray::from(&rays[i]), |i, o| out[i] = o as u8)
 }
 
 thread_local! {
@@ -198,11 +226,27 @@ pub unsafe extern "C" fn rta_trace_packet(
     packet: *const RtaPacket,
     out: *mut RtaPacketHit,
 ) -> RtaStatus {
+    // SAFETY: the caller's contract, passed on.
+    unsafe { rta_trace_packet_masked(ctx, packet, out, u32::MAX) }
+}
+
+/// `rta_trace_packet` for rays of mask `ray_mask` (as `rta_trace_masked`).
+///
+/// # Safety
+/// `ctx` is a live context; `packet` is readable and `out` writable.
+#[no_mangle]
+pub unsafe extern "C" fn rta_trace_packet_masked(
+    ctx: *const RtaContext,
+    packet: *const RtaPacket,
+    out: *mut RtaPacketHit,
+    ray_mask: u32,
+) -> RtaStatus {
     with_context(ctx, |c| {
         with_packets(|rays, hits| {
             unsafe { read_packet(packet, rays)? };
             non_null(out, "out")?;
-            c.frames.with(|f| f.intersect_packet_soa(rays, hits))?;
+            c.frames
+                .with(|f| f.with_mask(ray_mask).intersect_packet_soa(rays, hits))?;
             let n = rays.count;
             fn put<T>(from: &[T; RTA_PACKET_MAX], to: *mut [T; RTA_PACKET_MAX], n: usize) {
                 // SAFETY: `to` is inside the writable `out` (any alignment: bytes are
@@ -242,14 +286,31 @@ pub unsafe extern "C" fn rta_occluded_packet(
     packet: *const RtaPacket,
     occluded: *mut u8,
 ) -> RtaStatus {
+    // SAFETY: the caller's contract, passed on.
+    unsafe { rta_occluded_packet_masked(ctx, packet, occluded, u32::MAX) }
+}
+
+/// `rta_occluded_packet` for rays of mask `ray_mask` (as `rta_trace_masked`).
+///
+/// # Safety
+/// `ctx` is a live context; `packet` is readable and `occluded` holds `RTA_PACKET_MAX` bytes.
+#[no_mangle]
+pub unsafe extern "C" fn rta_occluded_packet_masked(
+    ctx: *const RtaContext,
+    packet: *const RtaPacket,
+    occluded: *mut u8,
+    ray_mask: u32,
+) -> RtaStatus {
     with_context(ctx, |c| {
         with_packets(|rays, _| {
             unsafe { read_packet(packet, rays)? };
             let n = rays.count;
             let out = unsafe { c_slice_mut(occluded, n, "occluded")? };
             let mut occ = [false; RTA_PACKET_MAX];
-            c.frames
-                .with(|f| f.occluded_packet_soa(rays, &mut occ[..n]))?;
+            c.frames.with(|f| {
+                f.with_mask(ray_mask)
+                    .occluded_packet_soa(rays, &mut occ[..n])
+            })?;
             for (o, &b) in out.iter_mut().zip(&occ[..n]) {
                 *o = b as u8;
             }

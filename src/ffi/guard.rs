@@ -51,7 +51,9 @@ pub(crate) fn with_context(
             // Inside the boundary too: recording the message touches thread-locals, which a
             // call made during the thread's teardown may find gone.
             let _ = catch_unwind(AssertUnwindSafe(|| c.set_error(&e)));
-            e.status.into()
+            let status = e.status.into();
+            c.report(status);
+            status
         }
     }
 }

@@ -2,6 +2,7 @@
 //! its pointers and integers, converts to the safe API's types, calls it inside a panic
 //! boundary and maps the outcome to an [`RtaStatus`] with a message for `rta_last_error`.
 
+mod callbacks;
 mod context;
 mod frame;
 mod guard;
@@ -12,6 +13,7 @@ mod transforms;
 mod types;
 mod version;
 
+pub use callbacks::*;
 pub use context::*;
 pub use frame::*;
 pub use guard::RtaStatus;

@@ -143,6 +143,22 @@ pub unsafe extern "C" fn rta_set_transform(
     })
 }
 
+/// Sets an instance's 32-bit mask from the next frame on (all ones until set): rays traced
+/// with a mask (`rta_trace_masked` and the other `_masked` calls) skip the instance when
+/// `ray_mask & mask == 0`; rays traced without one have mask all ones, so a mask of 0 hides
+/// the instance from every ray.
+///
+/// # Safety
+/// `ctx` is a live context.
+#[no_mangle]
+pub unsafe extern "C" fn rta_set_instance_mask(
+    ctx: *mut RtaContext,
+    instance: RtaInstanceId,
+    mask: u32,
+) -> RtaStatus {
+    with_context(ctx, |c| c.scene().set_instance_mask(instance, mask))
+}
+
 /// Removes an instance from the next frame on. Its id is never reused.
 ///
 /// # Safety

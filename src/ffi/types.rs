@@ -175,6 +175,21 @@ impl From<&RtaRay> for Ray {
     }
 }
 
+impl From<&Ray> for RtaRay {
+    fn from(r: &Ray) -> RtaRay {
+        RtaRay {
+            org_x: r.org.x,
+            org_y: r.org.y,
+            org_z: r.org.z,
+            tnear: r.tnear,
+            dir_x: r.dir.x,
+            dir_y: r.dir.y,
+            dir_z: r.dir.z,
+            tfar: r.tfar,
+        }
+    }
+}
+
 /// Result for one ray. A miss has `t = INFINITY` and all ids `RTA_INVALID_ID`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]

@@ -8,7 +8,8 @@ use std::sync::Arc;
 use glam::{Affine3A, Vec3};
 use rayon::prelude::*;
 
-use super::frame::{Frame, FrameInstance, FrameSource};
+use super::filter::HitFilter;
+use super::frame::{Frame, FrameInstance, FrameSource, ALL};
 use super::matrix_stack::{check_matrix, MatrixStack};
 use super::object::{NewVersion, ObjectGeom, ObjectSlot};
 use crate::accel::engine::{engine, Engine};
@@ -53,6 +54,8 @@ pub struct ObjectStats {
 struct InstanceSlot {
     object: ObjectId,
     transform: Affine3A,
+    /// Rays whose mask shares no bit with it skip the instance (`set_instance_mask`).
+    mask: u32,
 }
 
 struct OpenObject {
@@ -63,6 +66,7 @@ struct OpenObject {
     build: BuildKind,
     lazy: bool,
     grid: GridOptions,
+    filter: Option<Arc<dyn HitFilter>>,
     vertices: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
 }
@@ -203,6 +207,7 @@ impl Scene {
             build: BuildKind::Default,
             lazy: false,
             grid: GridOptions::default(),
+            filter: None,
             vertices: Vec::new(),
             triangles: Vec::new(),
         });
@@ -288,6 +293,7 @@ impl Scene {
         let mut slot = ObjectSlot::new(engine, open.motion, open.build, geom, ms);
         slot.lazy = open.lazy;
         slot.grid = open.grid;
+        slot.filter = open.filter;
         self.objects.push(Some(slot));
         Ok(open.id)
     }
@@ -349,6 +355,19 @@ impl Scene {
             slot.grid = options;
             slot.rebuild_requested = true;
         }
+        Ok(())
+    }
+
+    /// Gives an object a hit filter, or removes it (`None`), from the next `end_frame` on
+    /// (frames committed before keep the filter they had): every candidate hit on the
+    /// object's triangles goes to it, and only those it accepts count.
+    pub fn set_filter(&mut self, id: ObjectId, filter: Option<Arc<dyn HitFilter>>) -> Result<()> {
+        if let Some(o) = self.open.as_mut().filter(|o| o.id == id) {
+            o.filter = filter;
+            return Ok(());
+        }
+        self.object(id)?;
+        self.objects[id as usize].as_mut().expect("checked").filter = filter;
         Ok(())
     }
 
@@ -463,6 +482,7 @@ impl Scene {
         self.instances.push(Some(InstanceSlot {
             object,
             transform: self.matrices.current(),
+            mask: ALL,
         }));
         Ok(id as InstanceId)
     }
@@ -471,6 +491,13 @@ impl Scene {
         self.instance_mut(id)?;
         check_matrix(&m, "transform")?;
         self.instance_mut(id)?.transform = m;
+        Ok(())
+    }
+
+    /// Sets an instance's mask (all ones until set), from the next `end_frame` on: a ray
+    /// traced with mask `m` skips the instance when `m & mask == 0`.
+    pub fn set_instance_mask(&mut self, id: InstanceId, mask: u32) -> Result<()> {
+        self.instance_mut(id)?.mask = mask;
         Ok(())
     }
 
@@ -545,7 +572,17 @@ impl Scene {
                 .enumerate()
                 .filter_map(|(id, s)| s.as_ref().map(|s| (id, s)))
                 .map(|(id, s)| {
-                    FrameInstance::new(geom_of(s.object), s.object, id as InstanceId, s.transform)
+                    let filter = self.objects[s.object as usize]
+                        .as_ref()
+                        .and_then(|o| o.filter.clone());
+                    FrameInstance::new(
+                        geom_of(s.object),
+                        s.object,
+                        id as InstanceId,
+                        s.transform,
+                        s.mask,
+                        filter,
+                    )
                 }),
         );
         // The asynchronous rebuilds' thread is started before the frame is published: past

@@ -4,6 +4,7 @@
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
+use super::filter::HitFilter;
 use crate::accel::engine::Engine;
 use crate::accel::{Accel, BuildCtx};
 use crate::error::{try_copy, Error, Result};
@@ -41,6 +42,8 @@ pub(crate) struct ObjectSlot {
     pub lazy: bool,
     /// A grid object's options (`Scene::set_grid_options`).
     pub grid: GridOptions,
+    /// The hit filter frames committed from now on give the object (`Scene::set_filter`).
+    pub filter: Option<Arc<dyn HitFilter>>,
     pub update: UpdateKind,
     pub rebuild_threshold: f32,
     pub geom: Arc<ObjectGeom>,
@@ -88,6 +91,7 @@ impl ObjectSlot {
             build,
             lazy: false,
             grid: GridOptions::default(),
+            filter: None,
             update: UpdateKind::Default,
             rebuild_threshold: DEFAULT_REBUILD_THRESHOLD,
             geom: Arc::new(geom),

@@ -689,9 +689,20 @@ impl Ctx {
 
     /// `rta_trace` with `flags` (e.g. `RTA_TRACE_COHERENT`).
     pub fn trace_with(&self, rays: &[RtaRay], flags: u32) -> Vec<RtaHit> {
+        self.trace_masked(rays, flags, None)
+    }
+
+    /// `rta_trace_masked` with `mask`, or `rta_trace` for `None`.
+    pub fn trace_masked(&self, rays: &[RtaRay], flags: u32, mask: Option<u32>) -> Vec<RtaHit> {
         let mut hits = vec![miss_hit(); rays.len()];
+        let (r, h, n) = (rays.as_ptr(), hits.as_mut_ptr(), rays.len());
         self.ok(
-            unsafe { rta_trace(self.0, rays.as_ptr(), hits.as_mut_ptr(), rays.len(), flags) },
+            unsafe {
+                match mask {
+                    None => rta_trace(self.0, r, h, n, flags),
+                    Some(m) => rta_trace_masked(self.0, r, h, n, flags, m),
+                }
+            },
             "trace",
         );
         hits
@@ -702,9 +713,20 @@ impl Ctx {
     }
 
     pub fn occluded_with(&self, rays: &[RtaRay], flags: u32) -> Vec<u8> {
+        self.occluded_masked(rays, flags, None)
+    }
+
+    /// `rta_occluded_masked` with `mask`, or `rta_occluded` for `None`.
+    pub fn occluded_masked(&self, rays: &[RtaRay], flags: u32, mask: Option<u32>) -> Vec<u8> {
         let mut out = vec![2u8; rays.len()];
+        let (r, o, n) = (rays.as_ptr(), out.as_mut_ptr(), rays.len());
         self.ok(
-            unsafe { rta_occluded(self.0, rays.as_ptr(), out.as_mut_ptr(), rays.len(), flags) },
+            unsafe {
+                match mask {
+                    None => rta_occluded(self.0, r, o, n, flags),
+                    Some(m) => rta_occluded_masked(self.0, r, o, n, flags, m),
+                }
+            },
             "occluded",
         );
         out
@@ -712,12 +734,27 @@ impl Ctx {
 
     /// Traces `rays` in packets of `size` through `rta_trace_packet`.
     pub fn trace_packets(&self, rays: &[RtaRay], size: usize) -> Vec<RtaHit> {
+        self.trace_packets_masked(rays, size, None)
+    }
+
+    /// `trace_packets` through `rta_trace_packet_masked` with `mask` (`None`: the plain call).
+    pub fn trace_packets_masked(
+        &self,
+        rays: &[RtaRay],
+        size: usize,
+        mask: Option<u32>,
+    ) -> Vec<RtaHit> {
         let mut out = Vec::with_capacity(rays.len());
         for chunk in rays.chunks(size) {
             let p = packet(chunk);
             let mut ph: Box<RtaPacketHit> = Box::new(unsafe { std::mem::zeroed() });
             self.ok(
-                unsafe { rta_trace_packet(self.0, &*p, &mut *ph) },
+                unsafe {
+                    match mask {
+                        None => rta_trace_packet(self.0, &*p, &mut *ph),
+                        Some(m) => rta_trace_packet_masked(self.0, &*p, &mut *ph, m),
+                    }
+                },
                 "trace_packet",
             );
             for i in 0..chunk.len() {
@@ -738,12 +775,27 @@ impl Ctx {
     }
 
     pub fn occluded_packets(&self, rays: &[RtaRay], size: usize) -> Vec<u8> {
+        self.occluded_packets_masked(rays, size, None)
+    }
+
+    /// `occluded_packets` through `rta_occluded_packet_masked` with `mask` (`None`: plain).
+    pub fn occluded_packets_masked(
+        &self,
+        rays: &[RtaRay],
+        size: usize,
+        mask: Option<u32>,
+    ) -> Vec<u8> {
         let mut out = Vec::with_capacity(rays.len());
         for chunk in rays.chunks(size) {
             let p = packet(chunk);
             let mut occ = [2u8; RTA_PACKET_MAX];
             self.ok(
-                unsafe { rta_occluded_packet(self.0, &*p, occ.as_mut_ptr()) },
+                unsafe {
+                    match mask {
+                        None => rta_occluded_packet(self.0, &*p, occ.as_mut_ptr()),
+                        Some(m) => rta_occluded_packet_masked(self.0, &*p, occ.as_mut_ptr(), m),
+                    }
+                },
                 "occluded_packet",
             );
             out.extend_from_slice(&occ[..chunk.len()]);
@@ -795,3 +847,86 @@ pub fn fill_packet(p: &mut RtaPacket, rays: &[RtaRay]) {
 }
 
 pub const IDENTITY: [f32; 12] = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+
+// ----- every way of tracing, against the reference ---------------------------------------
+
+/// Traces `rays` every way the C API offers and checks each against the reference.
+pub fn check_all_paths(label: &str, ctx: &Ctx, tris: &[RefTri], rays: &[RtaRay]) {
+    check_all_paths_masked(label, ctx, tris, rays, None);
+}
+
+/// `check_all_paths` for rays of mask `mask` (through the `_masked` calls; `None`: the plain
+/// ones); `tris` holds the triangles such rays can see.
+pub fn check_all_paths_masked(
+    label: &str,
+    ctx: &Ctx,
+    tris: &[RefTri],
+    rays: &[RtaRay],
+    mask: Option<u32>,
+) {
+    let single = ctx.trace_masked(rays, 0, mask);
+    let a = compare(&format!("{label}: rta_trace"), tris, rays, &single);
+    assert!(
+        a.hits * 10 >= rays.len(),
+        "{label}: only {} of {} rays hit; the test would mean little",
+        a.hits,
+        rays.len()
+    );
+    let coherent = ctx.trace_masked(rays, RTA_TRACE_COHERENT, mask);
+    let grouped = [
+        (64, ctx.trace_packets_masked(rays, 64, mask)),
+        (256, ctx.trace_packets_masked(rays, 256, mask)),
+    ];
+    for (size, packed) in grouped.into_iter().chain([(0, coherent)]) {
+        let what = if size == 0 {
+            "rta_trace with RTA_TRACE_COHERENT".to_string()
+        } else {
+            format!("rta_trace_packet x{size}")
+        };
+        compare(&format!("{label}: {what}"), tris, rays, &packed);
+        // The closest distance is the minimum over all triangles the ray hits, whatever the
+        // traversal order, so it must agree bit for bit (the primitive only differs on exact ties).
+        for (i, (s, p)) in single.iter().zip(&packed).enumerate() {
+            assert_eq!(
+                s.t.to_bits(),
+                p.t.to_bits(),
+                "{label}: ray {i} packet t {} vs single {}",
+                p.t,
+                s.t
+            );
+            assert!(s.prim_id == p.prim_id || s.t == p.t);
+        }
+    }
+    // Shadow rays: cut each ray before or after its closest hit.
+    let cut: Vec<RtaRay> = rays
+        .iter()
+        .zip(&single)
+        .enumerate()
+        .map(|(i, (r, h))| {
+            let mut r = *r;
+            if h.t.is_finite() {
+                r.tfar = h.t * [0.5, 0.9, 1.1, 2.0][i % 4];
+            }
+            r
+        })
+        .collect();
+    let occ = ctx.occluded_masked(&cut, 0, mask);
+    compare_occlusion(&format!("{label}: rta_occluded"), tris, &cut, &occ);
+    for size in [64, 256] {
+        let occ_p = ctx.occluded_packets_masked(&cut, size, mask);
+        assert_eq!(
+            occ, occ_p,
+            "{label}: rta_occluded_packet x{size} differs from rta_occluded"
+        );
+    }
+    assert_eq!(
+        occ,
+        ctx.occluded_masked(&cut, RTA_TRACE_COHERENT, mask),
+        "{label}: rta_occluded with RTA_TRACE_COHERENT differs from rta_occluded"
+    );
+    let blocked = occ.iter().filter(|&&o| o == 1).count();
+    assert!(
+        blocked > 0 && blocked < cut.len(),
+        "{label}: occlusion cases must include both answers"
+    );
+}

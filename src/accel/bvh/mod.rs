@@ -47,7 +47,7 @@ pub fn build_with(kind: BuildKind, prim_bounds: &[Aabb]) -> Result<Built> {
 }
 pub use node::Node;
 
-use super::{Accel, BuildCtx, ObjHit, PacketQuery, SAH};
+use super::{Accel, Accept, BuildCtx, ObjHit, PacketQuery, SAH};
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre};
 
@@ -214,6 +214,28 @@ impl Accel for Bvh {
 
     fn occluded(&self, _mesh: &TriangleMesh, ray: &RayPre, tnear: f32, tfar: f32) -> bool {
         traverse_wide::any(self.isa, &self.wide, ray, tnear, tfar)
+    }
+
+    fn intersect_filtered(
+        &self,
+        _mesh: &TriangleMesh,
+        ray: &RayPre,
+        tnear: f32,
+        hit: &mut ObjHit,
+        accept: &mut Accept,
+    ) -> bool {
+        traverse_wide::closest_filtered(&self.wide, ray, tnear, hit, accept)
+    }
+
+    fn occluded_filtered(
+        &self,
+        _mesh: &TriangleMesh,
+        ray: &RayPre,
+        tnear: f32,
+        tfar: f32,
+        accept: &mut Accept,
+    ) -> bool {
+        traverse_wide::any_filtered(&self.wide, ray, tnear, tfar, accept)
     }
 
     /// DynBVH over the wide tree with AVX2 (`packet`); ray by ray through the wide

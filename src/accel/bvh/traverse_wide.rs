@@ -9,7 +9,8 @@ use super::built::WIDE_STACK;
 use super::wide::{is_leaf, leaf_range, WideBvh, WideNode, EMPTY, WIDTH};
 use crate::accel::hit::ObjHit;
 use crate::accel::isa::Isa;
-use crate::accel::kernels::{one_ray, TriBlock};
+use crate::accel::kernels::one_ray::{self, Accept, Filtered, Kernel};
+use crate::accel::kernels::TriBlock;
 use crate::accel::widen::{widen_exit, widen_t};
 use crate::math::RayPre;
 
@@ -41,17 +42,6 @@ pub(crate) trait BoxTest {
         tfar: f32,
         t: &mut [f32; WIDTH],
     ) -> u32;
-
-    /// Closest hit among the first `count` triangles of a leaf block (`kernels::one_ray`).
-    #[inline(always)]
-    fn leaf_closest(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
-        one_ray::closest_scalar(b, count, r, tnear, hit)
-    }
-
-    #[inline(always)]
-    fn leaf_any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
-        one_ray::any_scalar(b, count, r, tnear, tfar)
-    }
 }
 
 struct Scalar;
@@ -206,41 +196,23 @@ mod x86 {
                 )) as u32
             }
         }
-
-        #[inline(always)]
-        fn leaf_closest(
-            b: &TriBlock,
-            count: usize,
-            r: &RayPre,
-            tnear: f32,
-            hit: &mut ObjHit,
-        ) -> bool {
-            // SAFETY: as for `hits`.
-            unsafe { one_ray::closest_avx2(b, count, r, tnear, hit) }
-        }
-
-        #[inline(always)]
-        fn leaf_any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
-            // SAFETY: as for `hits`.
-            unsafe { one_ray::any_avx2(b, count, r, tnear, tfar) }
-        }
     }
 
     #[target_feature(enable = "avx2")]
     pub unsafe fn closest_avx2(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
         if r.parallel != 0 {
-            closest_with::<Avx2, true>(w, r, tnear, hit)
+            closest_with::<Avx2, _, true>(w, r, tnear, hit, &mut one_ray::Avx2)
         } else {
-            closest_with::<Avx2, false>(w, r, tnear, hit)
+            closest_with::<Avx2, _, false>(w, r, tnear, hit, &mut one_ray::Avx2)
         }
     }
 
     #[target_feature(enable = "avx2")]
     pub unsafe fn any_avx2(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
         if r.parallel != 0 {
-            any_with::<Avx2, true>(w, r, tnear, tfar)
+            any_with::<Avx2, _, true>(w, r, tnear, tfar, &mut one_ray::Avx2)
         } else {
-            any_with::<Avx2, false>(w, r, tnear, tfar)
+            any_with::<Avx2, _, false>(w, r, tnear, tfar, &mut one_ray::Avx2)
         }
     }
 }
@@ -271,8 +243,8 @@ pub fn closest(isa: Isa, w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) 
         // SAFETY: `Isa::Avx2` is only chosen when the CPU supports AVX2.
         Isa::Avx2 => unsafe { x86::closest_avx2(w, r, tnear, hit) },
         #[cfg(target_arch = "x86_64")]
-        Isa::Sse2 => closest_with::<x86::Sse2, true>(w, r, tnear, hit),
-        _ => closest_with::<Scalar, true>(w, r, tnear, hit),
+        Isa::Sse2 => closest_with::<x86::Sse2, _, true>(w, r, tnear, hit, &mut one_ray::Scalar),
+        _ => closest_with::<Scalar, _, true>(w, r, tnear, hit, &mut one_ray::Scalar),
     }
 }
 
@@ -283,9 +255,34 @@ pub fn any(isa: Isa, w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
         // SAFETY: as above.
         Isa::Avx2 => unsafe { x86::any_avx2(w, r, tnear, tfar) },
         #[cfg(target_arch = "x86_64")]
-        Isa::Sse2 => any_with::<x86::Sse2, true>(w, r, tnear, tfar),
-        _ => any_with::<Scalar, true>(w, r, tnear, tfar),
+        Isa::Sse2 => any_with::<x86::Sse2, _, true>(w, r, tnear, tfar, &mut one_ray::Scalar),
+        _ => any_with::<Scalar, _, true>(w, r, tnear, tfar, &mut one_ray::Scalar),
     }
+}
+
+/// `closest` for an object with a hit filter: every candidate goes to `accept`
+/// (`one_ray::Filtered`). The box test is SSE2 (or scalar): the filter's call dominates.
+pub fn closest_filtered(
+    w: &WideBvh,
+    r: &RayPre,
+    tnear: f32,
+    hit: &mut ObjHit,
+    accept: &mut Accept,
+) -> bool {
+    let mut k = Filtered { accept };
+    #[cfg(target_arch = "x86_64")]
+    return closest_with::<x86::Sse2, _, true>(w, r, tnear, hit, &mut k);
+    #[cfg(not(target_arch = "x86_64"))]
+    return closest_with::<Scalar, _, true>(w, r, tnear, hit, &mut k);
+}
+
+/// `any` for an object with a hit filter: true once `accept` takes a candidate.
+pub fn any_filtered(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32, accept: &mut Accept) -> bool {
+    let mut k = Filtered { accept };
+    #[cfg(target_arch = "x86_64")]
+    return any_with::<x86::Sse2, _, true>(w, r, tnear, tfar, &mut k);
+    #[cfg(not(target_arch = "x86_64"))]
+    return any_with::<Scalar, _, true>(w, r, tnear, tfar, &mut k);
 }
 
 #[inline(always)]
@@ -356,11 +353,12 @@ fn descend<const FAR: bool>(
 }
 
 #[inline(always)]
-fn closest_with<B: BoxTest, const PAR: bool>(
+fn closest_with<B: BoxTest, K: Kernel, const PAR: bool>(
     w: &WideBvh,
     r: &RayPre,
     tnear: f32,
     hit: &mut ObjHit,
+    k: &mut K,
 ) -> bool {
     if w.root == EMPTY {
         return false;
@@ -379,7 +377,7 @@ fn closest_with<B: BoxTest, const PAR: bool>(
     loop {
         if is_leaf(node) {
             let (block, count) = leaf_range(node);
-            if B::leaf_closest(w.block(block), count, r, tnear, hit) {
+            if k.closest(w.block(block), count, r, tnear, hit) {
                 found = true;
                 far = widen_t(hit.t).min(f32::MAX);
             }
@@ -408,7 +406,13 @@ fn closest_with<B: BoxTest, const PAR: bool>(
 }
 
 #[inline(always)]
-fn any_with<B: BoxTest, const PAR: bool>(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+fn any_with<B: BoxTest, K: Kernel, const PAR: bool>(
+    w: &WideBvh,
+    r: &RayPre,
+    tnear: f32,
+    tfar: f32,
+    k: &mut K,
+) -> bool {
     if w.root == EMPTY {
         return false;
     }
@@ -421,7 +425,7 @@ fn any_with<B: BoxTest, const PAR: bool>(w: &WideBvh, r: &RayPre, tnear: f32, tf
     loop {
         if is_leaf(node) {
             let (block, count) = leaf_range(node);
-            if B::leaf_any(w.block(block), count, r, tnear, tfar) {
+            if k.any(w.block(block), count, r, tnear, tfar) {
                 return true;
             }
         } else {

@@ -15,7 +15,8 @@ mod traverse;
 use rayon::prelude::*;
 
 use super::isa::Isa;
-use super::{Accel, BuildCtx, ObjHit, PacketQuery};
+use super::kernels::one_ray::Filtered;
+use super::{Accel, Accept, BuildCtx, ObjHit, PacketQuery};
 use crate::error::{Error, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre, Vec3};
@@ -178,6 +179,28 @@ impl Accel for Grid {
 
     fn occluded(&self, _mesh: &TriangleMesh, ray: &RayPre, tnear: f32, tfar: f32) -> bool {
         traverse::any(self, ray, tnear, tfar)
+    }
+
+    fn intersect_filtered(
+        &self,
+        _mesh: &TriangleMesh,
+        ray: &RayPre,
+        tnear: f32,
+        hit: &mut ObjHit,
+        accept: &mut Accept,
+    ) -> bool {
+        traverse::closest_with(self, ray, tnear, hit, &mut Filtered { accept })
+    }
+
+    fn occluded_filtered(
+        &self,
+        _mesh: &TriangleMesh,
+        ray: &RayPre,
+        tnear: f32,
+        tfar: f32,
+        accept: &mut Accept,
+    ) -> bool {
+        traverse::any_with(self, ray, tnear, tfar, &mut Filtered { accept })
     }
 
     /// Coherent grid traversal with AVX2 (`packet`), else ray by ray.

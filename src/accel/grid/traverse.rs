@@ -18,7 +18,7 @@ pub(super) fn closest(g: &Grid, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> boo
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2` is only chosen when the CPU supports AVX2.
         Isa::Avx2 => unsafe { x86::closest_avx2(g, r, tnear, hit) },
-        _ => closest_with::<Scalar>(g, r, tnear, hit),
+        _ => closest_with(g, r, tnear, hit, &mut Scalar),
     }
 }
 
@@ -28,7 +28,7 @@ pub(super) fn any(g: &Grid, r: &RayPre, tnear: f32, tfar: f32) -> bool {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
         Isa::Avx2 => unsafe { x86::any_avx2(g, r, tnear, tfar) },
-        _ => any_with::<Scalar>(g, r, tnear, tfar),
+        _ => any_with(g, r, tnear, tfar, &mut Scalar),
     }
 }
 
@@ -39,33 +39,39 @@ mod x86 {
 
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn closest_avx2(g: &Grid, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
-        closest_with::<Avx2>(g, r, tnear, hit)
+        closest_with(g, r, tnear, hit, &mut Avx2)
     }
 
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn any_avx2(g: &Grid, r: &RayPre, tnear: f32, tfar: f32) -> bool {
-        any_with::<Avx2>(g, r, tnear, tfar)
+        any_with(g, r, tnear, tfar, &mut Avx2)
     }
 }
 
 #[inline(always)]
-fn closest_with<K: Kernel>(g: &Grid, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+pub(super) fn closest_with<K: Kernel>(
+    g: &Grid,
+    r: &RayPre,
+    tnear: f32,
+    hit: &mut ObjHit,
+    k: &mut K,
+) -> bool {
     match (g.options.macrocells, g.options.mailbox) {
-        (true, true) => walk::<K, false, true, true>(g, r, tnear, hit),
-        (true, false) => walk::<K, false, true, false>(g, r, tnear, hit),
-        (false, true) => walk::<K, false, false, true>(g, r, tnear, hit),
-        (false, false) => walk::<K, false, false, false>(g, r, tnear, hit),
+        (true, true) => walk::<K, false, true, true>(g, r, tnear, hit, k),
+        (true, false) => walk::<K, false, true, false>(g, r, tnear, hit, k),
+        (false, true) => walk::<K, false, false, true>(g, r, tnear, hit, k),
+        (false, false) => walk::<K, false, false, false>(g, r, tnear, hit, k),
     }
 }
 
 #[inline(always)]
-fn any_with<K: Kernel>(g: &Grid, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+pub(super) fn any_with<K: Kernel>(g: &Grid, r: &RayPre, tnear: f32, tfar: f32, k: &mut K) -> bool {
     let mut hit = ObjHit::miss(tfar);
     match (g.options.macrocells, g.options.mailbox) {
-        (true, true) => walk::<K, true, true, true>(g, r, tnear, &mut hit),
-        (true, false) => walk::<K, true, true, false>(g, r, tnear, &mut hit),
-        (false, true) => walk::<K, true, false, true>(g, r, tnear, &mut hit),
-        (false, false) => walk::<K, true, false, false>(g, r, tnear, &mut hit),
+        (true, true) => walk::<K, true, true, true>(g, r, tnear, &mut hit, k),
+        (true, false) => walk::<K, true, true, false>(g, r, tnear, &mut hit, k),
+        (false, true) => walk::<K, true, false, true>(g, r, tnear, &mut hit, k),
+        (false, false) => walk::<K, true, false, false>(g, r, tnear, &mut hit, k),
     }
 }
 
@@ -102,6 +108,7 @@ fn segment_box<K: Kernel, const ANY: bool>(
     hit: &mut ObjHit,
     t0: f32,
     t1: f32,
+    k: &mut K,
 ) -> bool {
     let s = &g.shape;
     let t = t0.abs().max(t1.abs());
@@ -120,9 +127,9 @@ fn segment_box<K: Kernel, const ANY: bool>(
     let mut test = |ids: &[u32], hit: &mut ObjHit| {
         K::gather(&mut block, &g.tris, ids);
         if ANY {
-            K::any(&block, ids.len(), r, tnear, hit.t)
+            k.any(&block, ids.len(), r, tnear, hit.t)
         } else {
-            found |= K::closest(&block, ids.len(), r, tnear, hit);
+            found |= k.closest(&block, ids.len(), r, tnear, hit);
             false
         }
     };
@@ -207,6 +214,7 @@ fn walk<K: Kernel, const ANY: bool, const MACRO_SKIP: bool, const MAIL: bool>(
     r: &RayPre,
     tnear: f32,
     hit: &mut ObjHit,
+    k: &mut K,
 ) -> bool {
     let s = &g.shape;
     let (org, dir, inv) = (r.org.to_array(), r.dir.to_array(), r.inv_dir.to_array());
@@ -215,7 +223,7 @@ fn walk<K: Kernel, const ANY: bool, const MACRO_SKIP: bool, const MAIL: bool>(
         return false;
     };
     if !resolvable(g, r, t0, t1) {
-        return segment_box::<K, ANY>(g, r, tnear, hit, t0, t1);
+        return segment_box::<K, ANY>(g, r, tnear, hit, t0, t1, k);
     }
     let mut w = Walker {
         g,
@@ -233,6 +241,8 @@ fn walk<K: Kernel, const ANY: bool, const MACRO_SKIP: bool, const MAIL: bool>(
         mail: Mailbox([u32::MAX; MAILBOX]),
         block: TriBlock::EMPTY,
         found: false,
+        tnear,
+        t1,
     };
     for a in 0..3 {
         w.moving[a] = r.parallel & (1 << a) == 0;
@@ -246,7 +256,7 @@ fn walk<K: Kernel, const ANY: bool, const MACRO_SKIP: bool, const MAIL: bool>(
     let all = ([0; 3], s.dims.map(|d| d - 1));
     if !MACRO_SKIP {
         let c = w.cell_at(t0, all);
-        w.cells::<K, ANY, MAIL>(r, tnear, hit, c, all, t1);
+        w.cells::<K, ANY, MAIL>(r, hit, c, all, k);
         return w.found;
     }
     let top = g.cells.macrocells.dims.map(|d| d - 1);
@@ -267,7 +277,7 @@ fn walk<K: Kernel, const ANY: bool, const MACRO_SKIP: bool, const MAIL: bool>(
         if g.cells.macrocells.is_full(m) {
             let range = macro_range(m);
             let c = w.cell_at(t_in, range);
-            if w.cells::<K, ANY, MAIL>(r, tnear, hit, c, range, t1) {
+            if w.cells::<K, ANY, MAIL>(r, hit, c, range, k) {
                 return w.found;
             }
         }
@@ -299,6 +309,9 @@ struct Walker<'a> {
     mail: Mailbox,
     block: TriBlock,
     found: bool,
+    /// The ray's `tnear`, and the end of its interval inside the grid.
+    tnear: f32,
+    t1: f32,
 }
 
 /// Inclusive cell coordinates `(lo, hi)` of a box of cells.
@@ -341,11 +354,10 @@ impl Walker<'_> {
     fn cells<K: Kernel, const ANY: bool, const MAIL: bool>(
         &mut self,
         r: &RayPre,
-        tnear: f32,
         hit: &mut ObjHit,
         mut c: [u32; 3],
         range: Range,
-        t1: f32,
+        k: &mut K,
     ) -> bool {
         let s = &self.g.shape;
         let mut next = [f32::INFINITY; 3];
@@ -365,19 +377,19 @@ impl Walker<'_> {
                 ids[n] = t;
                 n += 1;
                 if n == LANES {
-                    if self.test::<K, ANY>(r, tnear, hit, &ids) {
+                    if self.test::<K, ANY>(r, hit, &ids, k) {
                         return true;
                     }
                     n = 0;
                 }
             }
-            if n > 0 && self.test::<K, ANY>(r, tnear, hit, &ids[..n]) {
+            if n > 0 && self.test::<K, ANY>(r, hit, &ids[..n], k) {
                 return true;
             }
             // A hit before this cell's exit is the closest: later cells lie beyond it (and
             // triangles reaching back into this cell, within the padding, are listed here).
             let t_exit = next[0].min(next[1]).min(next[2]);
-            if t_exit >= t1 || (!ANY && hit.t <= t_exit) {
+            if t_exit >= self.t1 || (!ANY && hit.t <= t_exit) {
                 return true;
             }
             let a = argmin(next);
@@ -400,17 +412,17 @@ impl Walker<'_> {
     fn test<K: Kernel, const ANY: bool>(
         &mut self,
         r: &RayPre,
-        tnear: f32,
         hit: &mut ObjHit,
         ids: &[u32],
+        k: &mut K,
     ) -> bool {
-        let n = ids.len();
+        let (n, tnear) = (ids.len(), self.tnear);
         K::gather(&mut self.block, &self.g.tris, ids);
         if ANY {
-            self.found = K::any(&self.block, n, r, tnear, hit.t);
+            self.found = k.any(&self.block, n, r, tnear, hit.t);
             self.found
         } else {
-            self.found |= K::closest(&self.block, n, r, tnear, hit);
+            self.found |= k.closest(&self.block, n, r, tnear, hit);
             false
         }
     }

@@ -10,7 +10,9 @@ use std::sync::OnceLock;
 use super::tree::Ref;
 use super::KdTree;
 use crate::accel::hit::ObjHit;
-use crate::geometry::{intersect_triangle, TriangleMesh};
+use crate::accel::kernels::one_ray::Kernel;
+use crate::accel::kernels::{TriBlock, LANES};
+use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre};
 
 /// Cells of a lazy build hold at most this many triangles: a 256th of the object, within
@@ -100,44 +102,46 @@ impl Progress {
     }
 }
 
-/// The closest hit among a cell's triangles, one by one (a cell whose build failed).
+/// The closest hit among a cell's triangles, block by block (a cell whose build failed).
 #[cold]
-pub(super) fn cell_closest(
+pub(super) fn cell_closest<K: Kernel>(
     t: &KdTree,
     i: usize,
     mesh: &TriangleMesh,
     r: &RayPre,
     tnear: f32,
     hit: &mut ObjHit,
+    k: &mut K,
 ) -> bool {
     let mut found = false;
-    for rf in &t.lazy[i].refs {
-        let [a, b, c] = mesh.triangle(rf.tri);
-        if let Some(h) = intersect_triangle(r, a, b, c, tnear, hit.t) {
-            *hit = ObjHit {
-                t: h.t,
-                u: h.u,
-                v: h.v,
-                prim: rf.tri,
-            };
-            found = true;
-        }
-    }
+    for_blocks(t, i, mesh, |b, n| found |= k.closest(b, n, r, tnear, hit));
     found
 }
 
-/// Whether one of a cell's triangles lies in `(tnear, tfar)`, one by one.
+/// Whether one of a cell's triangles lies in `(tnear, tfar)`, block by block.
 #[cold]
-pub(super) fn cell_any(
+pub(super) fn cell_any<K: Kernel>(
     t: &KdTree,
     i: usize,
     mesh: &TriangleMesh,
     r: &RayPre,
     tnear: f32,
     tfar: f32,
+    k: &mut K,
 ) -> bool {
-    t.lazy[i].refs.iter().any(|rf| {
-        let [a, b, c] = mesh.triangle(rf.tri);
-        intersect_triangle(r, a, b, c, tnear, tfar).is_some()
-    })
+    let mut hit = false;
+    for_blocks(t, i, mesh, |b, n| hit = hit || k.any(b, n, r, tnear, tfar));
+    hit
+}
+
+/// Hands a cell's triangles to `test` in blocks gathered from the mesh (what the cell's
+/// leaves would hold, degenerate lanes marked), so the caller's kernel tests them.
+fn for_blocks(t: &KdTree, i: usize, mesh: &TriangleMesh, mut test: impl FnMut(&TriBlock, usize)) {
+    let mut ids = [0u32; LANES];
+    for chunk in t.lazy[i].refs.chunks(LANES) {
+        for (id, rf) in ids.iter_mut().zip(chunk) {
+            *id = rf.tri;
+        }
+        test(&TriBlock::new(&ids[..chunk.len()], mesh), chunk.len());
+    }
 }

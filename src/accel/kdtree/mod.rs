@@ -21,8 +21,9 @@ mod traverse;
 mod tree;
 
 use super::isa::Isa;
+use super::kernels::one_ray::Filtered;
 use super::kernels::{is_degenerate, TriBlock, LANES};
-use super::{Accel, BuildCtx, ObjHit, PacketQuery};
+use super::{Accel, Accept, BuildCtx, ObjHit, PacketQuery};
 use crate::error::{try_vec, Error, Result};
 use crate::geometry::TriangleMesh;
 use crate::math::{Aabb, RayPre};
@@ -171,6 +172,28 @@ impl Accel for KdTree {
 
     fn occluded(&self, mesh: &TriangleMesh, ray: &RayPre, tnear: f32, tfar: f32) -> bool {
         traverse::any(self, mesh, ray, tnear, tfar)
+    }
+
+    fn intersect_filtered(
+        &self,
+        mesh: &TriangleMesh,
+        ray: &RayPre,
+        tnear: f32,
+        hit: &mut ObjHit,
+        accept: &mut Accept,
+    ) -> bool {
+        traverse::closest_with(self, mesh, ray, tnear, hit, &mut Filtered { accept })
+    }
+
+    fn occluded_filtered(
+        &self,
+        mesh: &TriangleMesh,
+        ray: &RayPre,
+        tnear: f32,
+        tfar: f32,
+        accept: &mut Accept,
+    ) -> bool {
+        traverse::any_with(self, mesh, ray, tnear, tfar, &mut Filtered { accept })
     }
 
     /// Groups of eight rays with AVX2 (`packet`), else ray by ray.

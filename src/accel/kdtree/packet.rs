@@ -14,6 +14,7 @@ use super::traverse::{self, SPLIT_MARGIN};
 use super::{lazy, KdTree, MAX_DEPTH};
 use crate::accel::hit::ObjHit;
 use crate::accel::kernels::eight_rays::{block_rays8, Translated};
+use crate::accel::kernels::one_ray::Scalar;
 use crate::accel::kernels::simd::{lane8, L8};
 use crate::accel::kernels::LANES;
 use crate::accel::packet::PacketQuery;
@@ -275,12 +276,28 @@ unsafe fn walk<const ANY: bool, const LAZY: bool>(
                         m &= m - 1;
                         let (i, ray) = (8 * g + l, q.ray(8 * g + l));
                         if ANY {
-                            if lazy::cell_any(t, n.cell(), mesh, &ray, q.tnear[i], q.t[i]) {
+                            if lazy::cell_any(
+                                t,
+                                n.cell(),
+                                mesh,
+                                &ray,
+                                q.tnear[i],
+                                q.t[i],
+                                &mut Scalar,
+                            ) {
                                 occluded |= 1 << l;
                             }
                         } else {
                             let mut h = ObjHit::miss(q.t[i]);
-                            if lazy::cell_closest(t, n.cell(), mesh, &ray, q.tnear[i], &mut h) {
+                            if lazy::cell_closest(
+                                t,
+                                n.cell(),
+                                mesh,
+                                &ray,
+                                q.tnear[i],
+                                &mut h,
+                                &mut Scalar,
+                            ) {
                                 q.record(i, h.t, h.u, h.v, h.prim);
                             }
                         }

@@ -28,7 +28,7 @@ mod x86 {
         tnear: f32,
         hit: &mut ObjHit,
     ) -> bool {
-        closest_with::<Avx2>(t, mesh, r, tnear, hit)
+        closest_with(t, mesh, r, tnear, hit, &mut Avx2)
     }
 
     #[target_feature(enable = "avx2")]
@@ -39,7 +39,7 @@ mod x86 {
         tnear: f32,
         tfar: f32,
     ) -> bool {
-        any_with::<Avx2>(t, mesh, r, tnear, tfar)
+        any_with(t, mesh, r, tnear, tfar, &mut Avx2)
     }
 }
 
@@ -55,7 +55,7 @@ pub(super) fn closest(
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2` is only chosen when the CPU supports AVX2.
         Isa::Avx2 => unsafe { x86::closest_avx2(t, mesh, r, tnear, hit) },
-        _ => closest_with::<Scalar>(t, mesh, r, tnear, hit),
+        _ => closest_with(t, mesh, r, tnear, hit, &mut Scalar),
     }
 }
 
@@ -65,7 +65,7 @@ pub(super) fn any(t: &KdTree, mesh: &TriangleMesh, r: &RayPre, tnear: f32, tfar:
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
         Isa::Avx2 => unsafe { x86::any_avx2(t, mesh, r, tnear, tfar) },
-        _ => any_with::<Scalar>(t, mesh, r, tnear, tfar),
+        _ => any_with(t, mesh, r, tnear, tfar, &mut Scalar),
     }
 }
 
@@ -237,12 +237,13 @@ fn descend<const PAR: bool>(
 }
 
 #[inline(always)]
-fn closest_with<K: Kernel>(
+pub(super) fn closest_with<K: Kernel>(
     t: &KdTree,
     mesh: &TriangleMesh,
     r: &RayPre,
     tnear: f32,
     hit: &mut ObjHit,
+    k: &mut K,
 ) -> bool {
     let Some((tmin, tmax)) = enter(&t.bounds, r, tnear, widen_t(hit.t)) else {
         return false;
@@ -250,10 +251,10 @@ fn closest_with<K: Kernel>(
     let kr = KdRay::new(r);
     let at = Start { tnear, tmin, tmax };
     match (r.parallel != 0, !t.lazy.is_empty()) {
-        (true, true) => closest_from::<K, true, true>(t, mesh, &kr, r, at, hit),
-        (true, false) => closest_from::<K, true, false>(t, mesh, &kr, r, at, hit),
-        (false, true) => closest_from::<K, false, true>(t, mesh, &kr, r, at, hit),
-        (false, false) => closest_from::<K, false, false>(t, mesh, &kr, r, at, hit),
+        (true, true) => closest_from::<K, true, true>(t, mesh, &kr, r, at, hit, k),
+        (true, false) => closest_from::<K, true, false>(t, mesh, &kr, r, at, hit, k),
+        (false, true) => closest_from::<K, false, true>(t, mesh, &kr, r, at, hit, k),
+        (false, false) => closest_from::<K, false, false>(t, mesh, &kr, r, at, hit, k),
     }
 }
 
@@ -276,6 +277,7 @@ fn closest_from<K: Kernel, const PAR: bool, const LAZY: bool>(
     r: &RayPre,
     at: Start,
     hit: &mut ObjHit,
+    k: &mut K,
 ) -> bool {
     let Start {
         tnear,
@@ -291,13 +293,13 @@ fn closest_from<K: Kernel, const PAR: bool, const LAZY: bool>(
             if LAZY && leaf.is_lazy() {
                 let cell = Start { tnear, tmin, tmax };
                 found |= match t.cell_tree(leaf.cell(), mesh) {
-                    Some(sub) => closest_from::<K, PAR, false>(sub, mesh, kr, r, cell, hit),
-                    None => lazy::cell_closest(t, leaf.cell(), mesh, r, tnear, hit),
+                    Some(sub) => closest_from::<K, PAR, false>(sub, mesh, kr, r, cell, hit, k),
+                    None => lazy::cell_closest(t, leaf.cell(), mesh, r, tnear, hit, k),
                 };
             } else {
                 let mut left = leaf.triangles();
                 for b in t.leaf_blocks(leaf) {
-                    found |= K::closest(b, left.min(LANES), r, tnear, hit);
+                    found |= k.closest(b, left.min(LANES), r, tnear, hit);
                     left = left.saturating_sub(LANES);
                 }
             }
@@ -317,17 +319,24 @@ fn closest_from<K: Kernel, const PAR: bool, const LAZY: bool>(
 }
 
 #[inline(always)]
-fn any_with<K: Kernel>(t: &KdTree, mesh: &TriangleMesh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+pub(super) fn any_with<K: Kernel>(
+    t: &KdTree,
+    mesh: &TriangleMesh,
+    r: &RayPre,
+    tnear: f32,
+    tfar: f32,
+    k: &mut K,
+) -> bool {
     let Some((tmin, tmax)) = enter(&t.bounds, r, tnear, widen_t(tfar)) else {
         return false;
     };
     let kr = KdRay::new(r);
     let at = Start { tnear, tmin, tmax };
     match (r.parallel != 0, !t.lazy.is_empty()) {
-        (true, true) => any_from::<K, true, true>(t, mesh, &kr, r, at, tfar),
-        (true, false) => any_from::<K, true, false>(t, mesh, &kr, r, at, tfar),
-        (false, true) => any_from::<K, false, true>(t, mesh, &kr, r, at, tfar),
-        (false, false) => any_from::<K, false, false>(t, mesh, &kr, r, at, tfar),
+        (true, true) => any_from::<K, true, true>(t, mesh, &kr, r, at, tfar, k),
+        (true, false) => any_from::<K, true, false>(t, mesh, &kr, r, at, tfar, k),
+        (false, true) => any_from::<K, false, true>(t, mesh, &kr, r, at, tfar, k),
+        (false, false) => any_from::<K, false, false>(t, mesh, &kr, r, at, tfar, k),
     }
 }
 
@@ -339,6 +348,7 @@ fn any_from<K: Kernel, const PAR: bool, const LAZY: bool>(
     r: &RayPre,
     at: Start,
     tfar: f32,
+    k: &mut K,
 ) -> bool {
     let Start {
         tnear,
@@ -352,8 +362,8 @@ fn any_from<K: Kernel, const PAR: bool, const LAZY: bool>(
         if LAZY && leaf.is_lazy() {
             let cell = Start { tnear, tmin, tmax };
             let hit = match t.cell_tree(leaf.cell(), mesh) {
-                Some(sub) => any_from::<K, PAR, false>(sub, mesh, kr, r, cell, tfar),
-                None => lazy::cell_any(t, leaf.cell(), mesh, r, tnear, tfar),
+                Some(sub) => any_from::<K, PAR, false>(sub, mesh, kr, r, cell, tfar, k),
+                None => lazy::cell_any(t, leaf.cell(), mesh, r, tnear, tfar, k),
             };
             if hit {
                 return true;
@@ -361,7 +371,7 @@ fn any_from<K: Kernel, const PAR: bool, const LAZY: bool>(
         } else {
             let mut left = leaf.triangles();
             for b in t.leaf_blocks(leaf) {
-                if K::any(b, left.min(LANES), r, tnear, tfar) {
+                if k.any(b, left.min(LANES), r, tnear, tfar) {
                     return true;
                 }
                 left = left.saturating_sub(LANES);

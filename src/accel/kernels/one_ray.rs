@@ -48,11 +48,19 @@ pub(crate) fn any_scalar(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfa
 #[cfg(target_arch = "x86_64")]
 pub(crate) use x86::{any_avx2, closest_avx2};
 
-/// The test of one ray against a block in one instruction set, for traversals generic over
-/// it (each instantiated inside a function compiled for that set).
+/// The test of one ray against a block, as a traversal runs it at each leaf or cell: one
+/// instruction set's plain test (each instantiated inside a function compiled for that set),
+/// or a filter's (`Filtered`), which carries the caller's callback.
 pub(crate) trait Kernel {
-    fn closest(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool;
-    fn any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool;
+    fn closest(
+        &mut self,
+        b: &TriBlock,
+        count: usize,
+        r: &RayPre,
+        tnear: f32,
+        hit: &mut ObjHit,
+    ) -> bool;
+    fn any(&mut self, b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool;
     /// Fills `b` with the triangles `ids` (at most eight) of `tris`, for engines that
     /// gather a block per test instead of storing blocks (`TriBlock::gather`).
     fn gather(b: &mut TriBlock, tris: &[[Vec3; 3]], ids: &[u32]);
@@ -61,14 +69,97 @@ pub(crate) trait Kernel {
 pub(crate) struct Scalar;
 impl Kernel for Scalar {
     #[inline(always)]
-    fn closest(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+    fn closest(
+        &mut self,
+        b: &TriBlock,
+        count: usize,
+        r: &RayPre,
+        tnear: f32,
+        hit: &mut ObjHit,
+    ) -> bool {
         closest_scalar(b, count, r, tnear, hit)
     }
     #[inline(always)]
-    fn any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+    fn any(&mut self, b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
         any_scalar(b, count, r, tnear, tfar)
     }
     #[inline(always)]
+    fn gather(b: &mut TriBlock, tris: &[[Vec3; 3]], ids: &[u32]) {
+        b.gather(tris, ids)
+    }
+}
+
+/// A candidate hit handed to a filter: accepted (`true`) or rejected.
+pub(crate) type Accept<'a> = dyn FnMut(&ObjHit) -> bool + 'a;
+
+/// The kernel of objects with a hit filter: every hit the plain test would consider (inside
+/// `(tnear, hit.t)`) goes to `accept`, nearest first within a block, and only accepted ones
+/// count, so a rejected triangle is as if absent. Lane by lane in scalar code, with the plain
+/// test's formula: filtered and plain objects find the same candidates.
+pub(crate) struct Filtered<'a, 'f> {
+    pub(crate) accept: &'a mut Accept<'f>,
+}
+
+impl Filtered<'_, '_> {
+    /// The block's hits in `(tnear, tfar)`, nearest first (equal distances by lane).
+    #[inline]
+    fn candidates(
+        b: &TriBlock,
+        count: usize,
+        r: &RayPre,
+        tnear: f32,
+        tfar: f32,
+    ) -> ([ObjHit; LANES], usize) {
+        let mut c = [ObjHit::miss(tfar); LANES];
+        let mut n = 0;
+        for lane in (0..count.min(LANES)).filter(|&l| b.degenerate & (1 << l) == 0) {
+            let [v0, v1, v2] = b.triangle(lane);
+            if let Some(h) = intersect_triangle(r, v0, v1, v2, tnear, tfar) {
+                let hit = ObjHit {
+                    t: h.t,
+                    u: h.u,
+                    v: h.v,
+                    prim: b.prim[lane],
+                };
+                // Insertion by distance; the stable order keeps lanes for ties.
+                let mut j = n;
+                while j > 0 && c[j - 1].t > hit.t {
+                    c[j] = c[j - 1];
+                    j -= 1;
+                }
+                c[j] = hit;
+                n += 1;
+            }
+        }
+        (c, n)
+    }
+}
+
+impl Kernel for Filtered<'_, '_> {
+    fn closest(
+        &mut self,
+        b: &TriBlock,
+        count: usize,
+        r: &RayPre,
+        tnear: f32,
+        hit: &mut ObjHit,
+    ) -> bool {
+        let (c, n) = Self::candidates(b, count, r, tnear, hit.t);
+        // Nearest first: the first accepted one is the block's closest.
+        for cand in &c[..n] {
+            if (self.accept)(cand) {
+                *hit = *cand;
+                return true;
+            }
+        }
+        false
+    }
+
+    fn any(&mut self, b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+        let (c, n) = Self::candidates(b, count, r, tnear, tfar);
+        c[..n].iter().any(|cand| (self.accept)(cand))
+    }
+
     fn gather(b: &mut TriBlock, tris: &[[Vec3; 3]], ids: &[u32]) {
         b.gather(tris, ids)
     }
@@ -80,13 +171,20 @@ pub(crate) struct Avx2;
 #[cfg(target_arch = "x86_64")]
 impl Kernel for Avx2 {
     #[inline(always)]
-    fn closest(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
+    fn closest(
+        &mut self,
+        b: &TriBlock,
+        count: usize,
+        r: &RayPre,
+        tnear: f32,
+        hit: &mut ObjHit,
+    ) -> bool {
         // SAFETY: `Avx2` is only instantiated inside `target_feature(enable = "avx2")`
         // functions, which callers reach only on CPUs with AVX2.
         unsafe { closest_avx2(b, count, r, tnear, hit) }
     }
     #[inline(always)]
-    fn any(b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+    fn any(&mut self, b: &TriBlock, count: usize, r: &RayPre, tnear: f32, tfar: f32) -> bool {
         // SAFETY: as above.
         unsafe { any_avx2(b, count, r, tnear, tfar) }
     }
