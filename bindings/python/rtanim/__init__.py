@@ -10,8 +10,9 @@ scenes. See bindings/python/README.md; the C contract is include/rtanim.h.
         hits = ctx.trace([[0.25, 0.25, 0]], [[0, 0, -1]])
         print(hits.t, hits.prim_id, hits.normal)
 
-The shared library is found through $RTANIM_LIB, then <repo>/target/{release,debug}, then
-ctypes.util.find_library("rtanim") and the system loader; ``rtanim.library_path`` says which.
+The shared library is the one a wheel bundles (``pip install bindings/python`` builds it); without
+one (a source checkout), $RTANIM_LIB, then <repo>/target/{release,debug}, then
+ctypes.util.find_library("rtanim") and the system loader. ``rtanim.library_path`` says which.
 """
 
 from . import _lib
@@ -25,7 +26,19 @@ from .arrays import (
     as_rays,
     make_rays,
 )
-from .context import Accel, Context, Instance, Motion, Object
+from .context import (
+    C_API,
+    Accel,
+    Build,
+    BuiltSoFar,
+    Context,
+    GridFlags,
+    Instance,
+    Motion,
+    Object,
+    ObjectStats,
+    Update,
+)
 from .errors import (
     Internal,
     InvalidArgument,
@@ -49,12 +62,17 @@ PACKET_COMMON_ORIGIN = _lib.RTA_PACKET_COMMON_ORIGIN
 
 def version() -> str:
     """The loaded library's version, from ``rta_version()`` ("MAJOR.MINOR.PATCH")."""
-    return _lib.lib.rta_version().decode("ascii", "replace")
+    raw: bytes = _lib.lib.rta_version()
+    return raw.decode("ascii", "replace")
 
 
 __all__ = [
     "Accel",
+    "Build",
+    "BuiltSoFar",
+    "C_API",
     "Context",
+    "GridFlags",
     "HIT_DTYPE",
     "Hits",
     "INVALID_ID",
@@ -64,6 +82,7 @@ __all__ = [
     "InvalidOperation",
     "Motion",
     "Object",
+    "ObjectStats",
     "OutOfMemory",
     "PACKET_COMMON_ORIGIN",
     "PACKET_MAX",
@@ -72,6 +91,7 @@ __all__ = [
     "Status",
     "TRACE_COHERENT",
     "UnknownId",
+    "Update",
     "VERSION_MAJOR",
     "VERSION_MINOR",
     "VERSION_PATCH",

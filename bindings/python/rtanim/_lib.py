@@ -14,6 +14,7 @@ import sys
 import warnings
 from ctypes import POINTER, c_char_p, c_float, c_int, c_size_t, c_uint8, c_uint32
 from pathlib import Path
+from typing import Any, Dict, Iterator, List, Optional, Tuple
 
 __all__ = [
     "lib",
@@ -82,7 +83,7 @@ RtaInstanceId = c_uint32
 class RtaContext(ctypes.Structure):
     """Opaque handle; only ever used through a pointer."""
 
-    _fields_ = []
+    _fields_ = ()
 
 
 class RtaRay(ctypes.Structure):
@@ -164,7 +165,7 @@ _u32_p = POINTER(c_uint32)
 _u8_p = POINTER(c_uint8)
 
 # name -> (restype, argtypes), in header order. `const T *` and `T *` are the same to ctypes.
-PROTOTYPES = {
+PROTOTYPES: Dict[str, Tuple[Any, List[Any]]] = {
     "rta_context_new": (_ctx_p, [c_uint32]),
     "rta_context_free": (None, [_ctx_p]),
     "rta_last_error": (c_char_p, [_ctx_p]),
@@ -214,10 +215,11 @@ else:
 
 # bindings/python/rtanim/_lib.py -> the repository root, when the package runs from a checkout
 # (PYTHONPATH=bindings/python or `pip install -e bindings/python`).
-_REPO = Path(__file__).resolve().parent.parent.parent.parent
+_HERE = Path(__file__).resolve().parent
+_REPO = _HERE.parent.parent.parent
 
 
-def _candidates():
+def _candidates() -> Iterator[Tuple[str, Optional[str], bool]]:
     """(description, what to pass to CDLL or None, final?) in the order they are tried."""
     env = os.environ.get("RTANIM_LIB")
     if env:
@@ -244,8 +246,8 @@ def _candidates():
     yield f"the system loader ({_FILE})", _FILE, False
 
 
-def _load():
-    tried = []
+def _load() -> Tuple[ctypes.CDLL, str]:
+    tried: List[str] = []
     for what, target, final in _candidates():
         if target is None:
             why = " (the package is not in a source checkout)" if what.startswith("<repo>") else ""
@@ -265,7 +267,7 @@ def _load():
     )
 
 
-def _declare(handle, path):
+def _declare(handle: ctypes.CDLL, path: str) -> None:
     missing = [name for name in PROTOTYPES if not hasattr(handle, name)]
     if missing:
         raise ImportError(
@@ -279,7 +281,7 @@ def _declare(handle, path):
         f.argtypes = argtypes
 
 
-def _check_version(handle, path):
+def _check_version(handle: ctypes.CDLL, path: str) -> str:
     raw = handle.rta_version()
     text = raw.decode("ascii", "replace") if raw else ""
     try:

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import ctypes
 
+from typing import Any, Iterator, Mapping, Optional, Tuple, Union
+
 import numpy as np
+from numpy.typing import ArrayLike, DTypeLike, NDArray
 
 from . import _lib
 from .errors import InvalidArgument
@@ -64,18 +67,22 @@ HIT_DTYPE = np.dtype(
 )
 
 
-def _same_as_struct(dt: np.dtype, st) -> bool:
-    if dt.itemsize != ctypes.sizeof(st) or list(dt.names) != [f[0] for f in st._fields_]:
+def _same_as_struct(dt: "np.dtype[Any]", st: Any) -> bool:
+    names = dt.names or ()
+    if dt.itemsize != ctypes.sizeof(st) or list(names) != [f[0] for f in st._fields_]:
         return False
-    return all(dt.fields[name][1] == getattr(st, name).offset for name in dt.names)
+    fields: Mapping[str, Any] = dt.fields or {}
+    return all(fields[name][1] == getattr(st, name).offset for name in names)
 
 
 # The NumPy layouts must be the C ones, or zero-copy passing would be wrong.
 assert _same_as_struct(RAY_DTYPE, _lib.RtaRay)
 assert _same_as_struct(HIT_DTYPE, _lib.RtaHit)
 
+_RAY_NAMES: Tuple[str, ...] = RAY_DTYPE.names or ()
 
-def _aligned(a: np.ndarray, alignment: int = 4) -> bool:
+
+def _aligned(a: NDArray[Any], alignment: int = 4) -> bool:
     return a.ctypes.data % alignment == 0
 
 
@@ -85,7 +92,7 @@ def _fits_u32(n: int, what: str) -> int:
     return n
 
 
-def as_vertices(vertices, what: str = "vertices") -> np.ndarray:
+def as_vertices(vertices: ArrayLike, what: str = "vertices") -> NDArray[np.float32]:
     """``vertices`` as a C-contiguous (N, 3) float32 array, the input itself when it already is.
 
     Accepts any real array of shape (N, 3), or a flat one of 3N values.
@@ -104,7 +111,7 @@ def as_vertices(vertices, what: str = "vertices") -> np.ndarray:
     return a
 
 
-def as_triangles(triangles, what: str = "triangles") -> np.ndarray:
+def as_triangles(triangles: ArrayLike, what: str = "triangles") -> NDArray[np.uint32]:
     """``triangles`` as a C-contiguous (M, 3) uint32 array, the input itself when it already is.
 
     Accepts any integer array of shape (M, 3) (or 3M flat); values must lie in 0..2^32-1.
@@ -127,7 +134,7 @@ def as_triangles(triangles, what: str = "triangles") -> np.ndarray:
     return a
 
 
-def as_matrix(m, what: str = "matrix") -> np.ndarray:
+def as_matrix(m: ArrayLike, what: str = "matrix") -> NDArray[np.float32]:
     """A 3x4 row-major affine matrix as 12 contiguous float32 (translation in m[3], m[7], m[11]).
 
     Accepts shape (3, 4), (12,), or (4, 4) whose last row is (0, 0, 0, 1).
@@ -144,14 +151,16 @@ def as_matrix(m, what: str = "matrix") -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float32).reshape(12)
 
 
-def _real(x, what: str) -> np.ndarray:
+def _real(x: ArrayLike, what: str) -> NDArray[Any]:
     a = np.asarray(x)
     if a.dtype.kind not in "fiu":
         raise InvalidArgument(f"{what} must be real numbers, not dtype {a.dtype}")
     return a
 
 
-def make_rays(origins, directions, tnear=0.0, tfar=np.inf) -> np.ndarray:
+def make_rays(
+    origins: ArrayLike, directions: ArrayLike, tnear: ArrayLike = 0.0, tfar: ArrayLike = np.inf
+) -> NDArray[Any]:
     """Packs rays into a new array of :data:`RAY_DTYPE`.
 
     ``origins`` and ``directions`` have shape (..., 3) and broadcast against each other and
@@ -182,7 +191,7 @@ def make_rays(origins, directions, tnear=0.0, tfar=np.inf) -> np.ndarray:
     return rays
 
 
-def as_rays(rays) -> np.ndarray:
+def as_rays(rays: ArrayLike) -> NDArray[Any]:
     """``rays`` as a C-contiguous, aligned array of :data:`RAY_DTYPE`; the input itself when it
     already is one (zero copy). Other structured arrays with the same field names are copied
     field by field (by name, whatever their order or float type)."""
@@ -191,19 +200,19 @@ def as_rays(rays) -> np.ndarray:
         if a.flags.c_contiguous and _aligned(a):
             return a
         return np.array(a, dtype=RAY_DTYPE, order="C", copy=True)
-    if a.dtype.names is None or not set(RAY_DTYPE.names) <= set(a.dtype.names):
+    if a.dtype.names is None or not set(_RAY_NAMES) <= set(a.dtype.names):
         raise InvalidArgument(
             "rays must be a structured array with fields "
-            f"{', '.join(RAY_DTYPE.names)} (see rtanim.RAY_DTYPE), or pass origins and "
+            f"{', '.join(_RAY_NAMES)} (see rtanim.RAY_DTYPE), or pass origins and "
             f"directions separately; got dtype {a.dtype}"
         )
     out = np.empty(a.shape, RAY_DTYPE)
-    for name in RAY_DTYPE.names:
+    for name in _RAY_NAMES:
         out[name] = a[name]
     return out
 
 
-def check_hits_out(out, n: int) -> np.ndarray:
+def check_hits_out(out: Union[NDArray[Any], Hits], n: int) -> NDArray[Any]:
     """Validates a caller-provided hits array that the C call fills in place."""
     if isinstance(out, Hits):
         out = out.array
@@ -216,7 +225,7 @@ def check_hits_out(out, n: int) -> np.ndarray:
     return out
 
 
-def check_flags_out(out, n: int) -> np.ndarray:
+def check_flags_out(out: NDArray[Any], n: int) -> NDArray[np.uint8]:
     """Validates a caller-provided bool/uint8 array for occlusion results; returns a uint8 view."""
     if not isinstance(out, np.ndarray) or out.dtype not in (np.bool_, np.uint8):
         raise InvalidArgument("out must be a NumPy array of dtype bool or uint8")
@@ -237,13 +246,13 @@ class Hits:
 
     __slots__ = ("array",)
 
-    def __init__(self, array: np.ndarray):
+    def __init__(self, array: NDArray[Any]) -> None:
         if not isinstance(array, np.ndarray) or array.dtype != HIT_DTYPE:
             raise InvalidArgument("Hits wraps an array of rtanim.HIT_DTYPE")
         self.array = array
 
     # --- array protocol
-    def __array__(self, dtype=None, copy=None):
+    def __array__(self, dtype: Optional[DTypeLike] = None, copy: Optional[bool] = None) -> NDArray[Any]:
         if dtype is None or np.dtype(dtype) == self.array.dtype:
             return self.array.copy() if copy else self.array
         return self.array.astype(dtype)
@@ -251,20 +260,20 @@ class Hits:
     def __len__(self) -> int:
         return len(self.array)
 
-    def __getitem__(self, key):
+    def __getitem__(self, key: Any) -> Any:
         r = self.array[key]
         if isinstance(r, np.ndarray) and r.dtype == HIT_DTYPE:
             return Hits(r)
         return r
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Any]:
         return iter(self.array)
 
     def __repr__(self) -> str:
         return f"Hits(shape={self.shape}, hits={self.count})"
 
     @property
-    def shape(self):
+    def shape(self) -> Tuple[int, ...]:
         return self.array.shape
 
     @property
@@ -273,58 +282,60 @@ class Hits:
 
     # --- fields
     @property
-    def t(self) -> np.ndarray:
+    def t(self) -> NDArray[Any]:
         """Distance in units of the ray direction; ``inf`` for misses."""
         return self.array["t"]
 
     @property
-    def u(self) -> np.ndarray:
+    def u(self) -> NDArray[Any]:
         return self.array["u"]
 
     @property
-    def v(self) -> np.ndarray:
+    def v(self) -> NDArray[Any]:
         return self.array["v"]
 
-    def _vec(self, first: str, n: int) -> np.ndarray:
+    def _vec(self, first: str, n: int) -> NDArray[Any]:
         base = self.array[first]
-        return np.lib.stride_tricks.as_strided(
+        view: NDArray[Any] = np.lib.stride_tricks.as_strided(
             base, shape=base.shape + (n,), strides=base.strides + (4,)
         )
+        return view
 
     @property
-    def uv(self) -> np.ndarray:
+    def uv(self) -> NDArray[Any]:
         """Barycentrics (..., 2): ``p = (1-u-v) v0 + u v1 + v v2``."""
         return self._vec("u", 2)
 
     @property
-    def normal(self) -> np.ndarray:
+    def normal(self) -> NDArray[Any]:
         """Unit geometric normals (..., 3) of the world-space triangles."""
         return self._vec("ng_x", 3)
 
     @property
-    def prim_id(self) -> np.ndarray:
+    def prim_id(self) -> NDArray[Any]:
         return self.array["prim_id"]
 
     @property
-    def object_id(self) -> np.ndarray:
+    def object_id(self) -> NDArray[Any]:
         return self.array["object_id"]
 
     @property
-    def instance_id(self) -> np.ndarray:
+    def instance_id(self) -> NDArray[Any]:
         return self.array["instance_id"]
 
     # --- derived
     @property
-    def mask(self) -> np.ndarray:
+    def mask(self) -> NDArray[Any]:
         """True where the ray hit something (a new bool array)."""
-        return self.array["instance_id"] != INVALID_ID
+        hit: NDArray[np.bool_] = self.array["instance_id"] != INVALID_ID
+        return hit
 
     @property
     def count(self) -> int:
         """Number of rays that hit."""
         return int(np.count_nonzero(self.mask))
 
-    def points(self, rays) -> np.ndarray:
+    def points(self, rays: ArrayLike) -> NDArray[np.float32]:
         """Hit points ``org + t * dir`` (..., 3) in float32 for the rays these hits belong to
         (NaN for misses)."""
         r = np.asarray(rays)

@@ -1,4 +1,10 @@
-"""The Pythonic layer: :class:`Context`, :class:`Object`, :class:`Instance`."""
+"""The Pythonic layer: :class:`Context`, :class:`Object`, :class:`Instance`.
+
+Every function of include/rtanim.h is reached through a method here (or
+:func:`rtanim.version`); :data:`C_API` maps each C function to the method that calls it, and
+the tests check that map against the header, so a function added to the C API and not yet
+wrapped makes them fail.
+"""
 
 from __future__ import annotations
 
@@ -6,9 +12,21 @@ import contextlib
 import ctypes
 import enum
 import operator
-from typing import Optional, Union
+from dataclasses import dataclass
+from typing import (
+    Any,
+    Dict,
+    Iterator,
+    NamedTuple,
+    Optional,
+    Tuple,
+    Type,
+    TypeVar,
+    Union,
+)
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from . import _lib
 from .arrays import (
@@ -25,7 +43,19 @@ from .arrays import (
 )
 from .errors import InvalidArgument, InvalidOperation, RtaError, error_for_status
 
-__all__ = ["Accel", "Motion", "Context", "Object", "Instance"]
+__all__ = [
+    "Accel",
+    "Motion",
+    "Build",
+    "Update",
+    "GridFlags",
+    "ObjectStats",
+    "BuiltSoFar",
+    "Context",
+    "Object",
+    "Instance",
+    "C_API",
+]
 
 _U32_MAX = 0xFFFFFFFF
 
@@ -34,6 +64,46 @@ _u32_p = ctypes.POINTER(ctypes.c_uint32)
 _u8_p = ctypes.POINTER(ctypes.c_uint8)
 _ray_p = ctypes.POINTER(_lib.RtaRay)
 _hit_p = ctypes.POINTER(_lib.RtaHit)
+
+#: Which Python callable calls each C function of include/rtanim.h ("Context.x" is a method,
+#: a property's getter for properties; "rtanim.x" a module-level function). The tests check it
+#: both ways against the header, and that each callable's source names its C function. When
+#: the C API grows, add the method here and to the header test's view of the world.
+C_API: Dict[str, str] = {
+    "rta_end_frame": "Context.end_frame",
+    "rta_trace": "Context.trace",
+    "rta_occluded": "Context.occluded",
+    "rta_trace_packet": "Context.trace_packet",
+    "rta_occluded_packet": "Context.occluded_packet",
+    "rta_context_new": "Context.__init__",
+    "rta_context_free": "Context.close",
+    "rta_last_error": "Context.last_error",
+    "rta_begin_object": "Context.begin_object",
+    "rta_push_triangles": "Context.push_triangles",
+    "rta_end_object": "Context.end_object",
+    "rta_update_vertices": "Context.update_vertices",
+    "rta_delete_object": "Context.delete_object",
+    "rta_object_set_build": "Context.set_build",
+    "rta_object_set_update": "Context.set_update",
+    "rta_object_set_rebuild_threshold": "Context.set_rebuild_threshold",
+    "rta_object_stats": "Context.object_stats",
+    "rta_object_set_lazy_build": "Context.set_lazy_build",
+    "rta_object_set_grid_options": "Context.set_grid_options",
+    "rta_object_built_so_far": "Context.built_so_far",
+    "rta_object_background_failures": "Context.background_failures",
+    "rta_load_identity": "Context.load_identity",
+    "rta_load_matrix": "Context.load_matrix",
+    "rta_mult_matrix": "Context.mult_matrix",
+    "rta_translate": "Context.translate",
+    "rta_rotate": "Context.rotate",
+    "rta_scale": "Context.scale",
+    "rta_push_matrix": "Context.push_matrix",
+    "rta_pop_matrix": "Context.pop_matrix",
+    "rta_instantiate": "Context.instantiate",
+    "rta_set_transform": "Context.set_transform",
+    "rta_remove_instance": "Context.remove_instance",
+    "rta_version": "rtanim.version",
+}
 
 
 class Accel(enum.IntEnum):
@@ -53,18 +123,73 @@ class Motion(enum.IntEnum):
     DYNAMIC = _lib.RTA_MOTION_DYNAMIC
 
 
-def _enum_value(enum_cls, value, what: str) -> int:
+class Build(enum.IntEnum):
+    """``RTA_BUILD_*``: how an object's structure is built. Each engine has its own builders
+    (the BVH 1-15, the kd-tree 16-31, the grid 32-47); the library rejects the others."""
+
+    DEFAULT = _lib.RTA_BUILD_DEFAULT
+    SWEEP_SAH = _lib.RTA_BUILD_SWEEP_SAH
+    BINNED_SAH = _lib.RTA_BUILD_BINNED_SAH
+    SPATIAL_MEDIAN = _lib.RTA_BUILD_SPATIAL_MEDIAN
+    MORTON = _lib.RTA_BUILD_MORTON
+    KD_EXACT_SAH = _lib.RTA_BUILD_KD_EXACT_SAH
+    KD_BINNED_SAH = _lib.RTA_BUILD_KD_BINNED_SAH
+    GRID_BOUNDS = _lib.RTA_BUILD_GRID_BOUNDS
+    GRID_OVERLAP = _lib.RTA_BUILD_GRID_OVERLAP
+
+
+class Update(enum.IntEnum):
+    """``RTA_UPDATE_*``: how a structure follows :meth:`Context.update_vertices`."""
+
+    DEFAULT = _lib.RTA_UPDATE_DEFAULT
+    REFIT = _lib.RTA_UPDATE_REFIT
+    REBUILD = _lib.RTA_UPDATE_REBUILD
+    REFIT_OR_REBUILD = _lib.RTA_UPDATE_REFIT_OR_REBUILD
+    ASYNC_REBUILD = _lib.RTA_UPDATE_ASYNC_REBUILD
+
+
+class GridFlags(enum.IntFlag):
+    """``RTA_GRID_*``: traversal options of a grid object, or-ed together."""
+
+    NONE = 0
+    MACROCELLS = _lib.RTA_GRID_MACROCELLS
+    MAILBOX = _lib.RTA_GRID_MAILBOX
+    DEFAULT = _lib.RTA_GRID_DEFAULT
+
+
+AccelLike = Union[Accel, str, int]
+MotionLike = Union[Motion, str, int]
+BuildLike = Union[Build, str, int]
+UpdateLike = Union[Update, str, int]
+GridFlagsLike = Union[GridFlags, int]
+
+_E = TypeVar("_E", bound=enum.IntEnum)
+
+
+def _enum_value(enum_cls: Type[_E], value: Union[_E, str, int], what: str) -> int:
+    """The integer for an enum member, its case-insensitive name ("kd_exact_sah",
+    "refit-or-rebuild") or a plain integer (sent as it is: the library rejects unknown ones)."""
     if isinstance(value, str):
-        key = value.strip().upper().replace("-", "").replace("_", "")
-        try:
-            return int(enum_cls[key])
-        except KeyError:
+        key = value.strip().upper().replace("-", "_")
+        members = {m.name.replace("_", ""): m for m in enum_cls}
+        member = enum_cls.__members__.get(key) or members.get(key.replace("_", ""))
+        if member is None:
             names = ", ".join(repr(m.name.lower()) for m in enum_cls)
-            raise InvalidArgument(f"unknown {what} {value!r}; expected one of {names}") from None
-    return _u32(value, what)  # plain integers go to the library, which rejects unknown ones
+            raise InvalidArgument(f"unknown {what} {value!r}; expected one of {names}")
+        return int(member)
+    return _u32(value, what)
 
 
-def _u32(value, what: str) -> int:
+def _as_enum(enum_cls: Type[_E], value: int) -> Union[_E, int]:
+    """``enum_cls(value)`` when the value is a member, else the integer (a newer library may
+    report values these bindings do not know)."""
+    try:
+        return enum_cls(value)
+    except ValueError:
+        return value
+
+
+def _u32(value: Any, what: str) -> int:
     try:
         v = operator.index(value)
     except TypeError:
@@ -74,7 +199,7 @@ def _u32(value, what: str) -> int:
     return v
 
 
-def _floats(values, n: int, what: str):
+def _floats(values: Any, n: int, what: str) -> Tuple[float, ...]:
     """A tuple of ``n`` Python floats from a scalar sequence."""
     a = np.asarray(values, dtype=np.float64).reshape(-1)
     if a.size != n:
@@ -82,20 +207,50 @@ def _floats(values, n: int, what: str):
     return tuple(float(x) for x in a)
 
 
+@dataclass(frozen=True)
+class ObjectStats:
+    """``RtaObjectStats``: settings in force and figures of a built object's structure, as of
+    its last build or update (:meth:`Context.object_stats`). ``accel``, ``build`` and
+    ``update`` are what the library chose for AUTO/DEFAULT (``update`` is DEFAULT for static
+    objects, which are never updated)."""
+
+    accel: Union[Accel, int]
+    build: Union[Build, int]
+    update: Union[Update, int]
+    triangles: int
+    last_update_ms: float
+    """Time of the last build or update of the structure."""
+    sah_cost: float
+    """SAH cost now, under the library's shared cost model."""
+    sah_cost_at_build: float
+    """SAH cost right after the last (re)build."""
+    memory_bytes: int
+    """Heap bytes of the structure and the object's mesh."""
+
+
+class BuiltSoFar(NamedTuple):
+    """``rta_object_built_so_far``: nodes and triangle references (one per leaf holding a
+    triangle) built so far; they grow as rays reach new cells of a lazy build."""
+
+    nodes: int
+    triangle_refs: int
+
+
 class Object:
     """An object (a triangle mesh with its acceleration structure) of a :class:`Context`.
 
     Compares and hashes by (context, id); ``int(obj)`` is the library's id. Invisible until
-    instantiated.
+    instantiated. The methods forward to the context's (``obj.set_build(b)`` is
+    ``ctx.set_build(obj, b)``).
     """
 
     __slots__ = ("context", "id", "accel", "motion", "vertex_count", "triangle_count")
 
-    def __init__(self, context: "Context", id: int, accel: int, motion: int):
+    def __init__(self, context: Context, id: int, accel: int, motion: int) -> None:
         self.context = context
         self.id = id
-        self.accel = Accel(accel) if accel in Accel._value2member_map_ else accel
-        self.motion = Motion(motion) if motion in Motion._value2member_map_ else motion
+        self.accel: Union[Accel, int] = _as_enum(Accel, accel)
+        self.motion: Union[Motion, int] = _as_enum(Motion, motion)
         self.vertex_count = 0
         self.triangle_count = 0
 
@@ -104,7 +259,7 @@ class Object:
 
     __int__ = __index__
 
-    def __eq__(self, other) -> bool:
+    def __eq__(self, other: object) -> bool:
         return isinstance(other, Object) and other.context is self.context and other.id == self.id
 
     def __hash__(self) -> int:
@@ -117,14 +272,40 @@ class Object:
             f"vertices={self.vertex_count}, triangles={self.triangle_count})"
         )
 
-    def update_vertices(self, vertices) -> None:
+    def update_vertices(self, vertices: ArrayLike) -> None:
         self.context.update_vertices(self, vertices)
 
-    def instantiate(self, matrix=None) -> "Instance":
+    def instantiate(self, matrix: Optional[ArrayLike] = None) -> Instance:
         return self.context.instantiate(self, matrix)
 
     def delete(self) -> None:
         self.context.delete_object(self)
+
+    def set_build(self, build: BuildLike) -> None:
+        self.context.set_build(self, build)
+
+    def set_update(self, update: UpdateLike) -> None:
+        self.context.set_update(self, update)
+
+    def set_rebuild_threshold(self, factor: float) -> None:
+        self.context.set_rebuild_threshold(self, factor)
+
+    def set_lazy_build(self, lazy: bool = True) -> None:
+        self.context.set_lazy_build(self, lazy)
+
+    def set_grid_options(
+        self, cells_per_triangle: float = 0.0, flags: GridFlagsLike = GridFlags.DEFAULT
+    ) -> None:
+        self.context.set_grid_options(self, cells_per_triangle, flags)
+
+    def stats(self) -> ObjectStats:
+        return self.context.object_stats(self)
+
+    def built_so_far(self) -> BuiltSoFar:
+        return self.context.built_so_far(self)
+
+    def background_failures(self) -> int:
+        return self.context.background_failures(self)
 
 
 class Instance:
@@ -132,7 +313,7 @@ class Instance:
 
     __slots__ = ("context", "id", "object")
 
-    def __init__(self, context: "Context", id: int, obj: Optional[Object]):
+    def __init__(self, context: Context, id: int, obj: Optional[Object]) -> None:
         self.context = context
         self.id = id
         self.object = obj
@@ -142,7 +323,7 @@ class Instance:
 
     __int__ = __index__
 
-    def __eq__(self, other) -> bool:
+    def __eq__(self, other: object) -> bool:
         return (
             isinstance(other, Instance) and other.context is self.context and other.id == self.id
         )
@@ -154,7 +335,7 @@ class Instance:
         obj = self.object.id if self.object is not None else "?"
         return f"Instance(id={self.id}, object={obj})"
 
-    def set_transform(self, matrix) -> None:
+    def set_transform(self, matrix: ArrayLike) -> None:
         self.context.set_transform(self, matrix)
 
     def remove(self) -> None:
@@ -177,8 +358,8 @@ class Context:
     releases the GIL during every C call). :meth:`close` must not race with other calls.
     """
 
-    def __init__(self, build_threads: int = 0):
-        self._ptr = None
+    def __init__(self, build_threads: int = 0) -> None:
+        self._ptr: Any = None
         self._open: Optional[Object] = None
         n = _u32(build_threads, "build_threads")
         ptr = _lib.lib.rta_context_new(n)
@@ -190,8 +371,8 @@ class Context:
     # ----- lifetime ------------------------------------------------------------------------------
 
     def close(self) -> None:
-        """Frees the context and everything in it; later calls raise InvalidOperation.
-        Closing twice is harmless."""
+        """Frees the context and everything in it (``rta_context_free``); later calls raise
+        InvalidOperation. Closing twice is harmless."""
         ptr, self._ptr = self._ptr, None
         if ptr:
             _lib.lib.rta_context_free(ptr)
@@ -200,14 +381,14 @@ class Context:
     def closed(self) -> bool:
         return not self._ptr
 
-    def __enter__(self) -> "Context":
+    def __enter__(self) -> Context:
         self._handle()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def __del__(self):
+    def __del__(self) -> None:
         try:
             self.close()
         except Exception:  # interpreter shutdown: modules may be gone already
@@ -219,13 +400,13 @@ class Context:
     def _address(self) -> int:
         return ctypes.cast(self._ptr, ctypes.c_void_p).value or 0
 
-    def _handle(self):
+    def _handle(self) -> Any:
         if not self._ptr:
             raise InvalidOperation("the context is closed")
         return self._ptr
 
     @property
-    def _as_parameter_(self):
+    def _as_parameter_(self) -> Any:
         """Lets a Context be passed straight to the raw functions of ``rtanim.lib``."""
         return self._handle()
 
@@ -234,7 +415,7 @@ class Context:
         """``rta_last_error`` for this context on the calling thread ("" if none)."""
         return _decode(_lib.lib.rta_last_error(self._handle()))
 
-    def _call(self, name: str, *args) -> None:
+    def _call(self, name: str, *args: Any) -> None:
         ptr = self._handle()
         status = getattr(_lib.lib, name)(ptr, *args)
         if status != 0:
@@ -242,14 +423,14 @@ class Context:
 
     # ----- ids -----------------------------------------------------------------------------------
 
-    def _object_id(self, obj) -> int:
+    def _object_id(self, obj: ObjectLike) -> int:
         if isinstance(obj, Instance):
             raise InvalidArgument(f"expected an Object or object id, got {obj!r}")
         if isinstance(obj, Object) and obj.context is not self:
             raise InvalidArgument(f"{obj!r} belongs to another context")
         return _u32(obj, "object id")
 
-    def _instance_id(self, inst) -> int:
+    def _instance_id(self, inst: InstanceLike) -> int:
         if isinstance(inst, Object):
             raise InvalidArgument(f"expected an Instance or instance id, got {inst!r}")
         if isinstance(inst, Instance) and inst.context is not self:
@@ -258,18 +439,34 @@ class Context:
 
     # ----- objects -------------------------------------------------------------------------------
 
-    def begin_object(self, accel="auto", motion="static") -> Object:
-        """Opens a new object (``rta_begin_object``). ``accel``: "auto" or "bvh" (or an
-        :class:`Accel`); ``motion``: "static", "deformable" or "dynamic" (or a :class:`Motion`).
-        """
+    def begin_object(
+        self,
+        accel: AccelLike = "auto",
+        motion: MotionLike = "static",
+        *,
+        build: Optional[BuildLike] = None,
+        lazy: Optional[bool] = None,
+    ) -> Object:
+        """Opens a new object (``rta_begin_object``). ``accel``: "auto", "bvh", "kdtree" or
+        "grid" (or an :class:`Accel`); ``motion``: "static", "deformable" or "dynamic" (or a
+        :class:`Motion`). ``build`` and ``lazy``, if given, are set on the open object
+        (:meth:`set_build`, :meth:`set_lazy_build`) and apply when it is ended."""
         a = _enum_value(Accel, accel, "accel")
         m = _enum_value(Motion, motion, "motion")
         out = ctypes.c_uint32(_lib.RTA_INVALID_ID)
         self._call("rta_begin_object", a, m, ctypes.byref(out))
-        self._open = Object(self, out.value, a, m)
-        return self._open
+        obj = self._open = Object(self, out.value, a, m)
+        try:
+            if build is not None:
+                self.set_build(obj, build)
+            if lazy is not None:
+                self.set_lazy_build(obj, lazy)
+        except BaseException:
+            self._abandon(obj)
+            raise
+        return obj
 
-    def push_triangles(self, vertices, triangles) -> None:
+    def push_triangles(self, vertices: ArrayLike, triangles: ArrayLike) -> None:
         """Appends triangles to the open object (``rta_push_triangles``): ``vertices`` (N, 3)
         float32 and ``triangles`` (M, 3) uint32 indices into this call's vertices. Arrays with
         that layout are passed without copying."""
@@ -290,14 +487,23 @@ class Context:
         """Closes the open object and builds its structure (``rta_end_object``)."""
         self._call("rta_end_object")
         obj, self._open = self._open, None
+        if obj is None:  # cannot happen: the library refuses end_object without an open object
+            raise InvalidOperation("end_object: no object was opened through these bindings")
         return obj
 
     @contextlib.contextmanager
-    def object(self, accel="auto", motion="static"):
+    def object(
+        self,
+        accel: AccelLike = "auto",
+        motion: MotionLike = "static",
+        *,
+        build: Optional[BuildLike] = None,
+        lazy: Optional[bool] = None,
+    ) -> Iterator[Object]:
         """``with ctx.object("bvh", "deformable") as obj: ctx.push_triangles(...)``: begins an
         object, yields it, and ends it when the block completes. If the block raises, the
         half-made object is ended and deleted and the exception propagates."""
-        obj = self.begin_object(accel, motion)
+        obj = self.begin_object(accel, motion, build=build, lazy=lazy)
         try:
             yield obj
         except BaseException:
@@ -312,11 +518,20 @@ class Context:
         except RtaError:
             pass
 
-    def add_mesh(self, vertices, triangles, accel="auto", motion="static") -> Object:
+    def add_mesh(
+        self,
+        vertices: ArrayLike,
+        triangles: ArrayLike,
+        accel: AccelLike = "auto",
+        motion: MotionLike = "static",
+        *,
+        build: Optional[BuildLike] = None,
+        lazy: Optional[bool] = None,
+    ) -> Object:
         """Defines an object from one mesh: begin, push, end. Returns the built object."""
         v = as_vertices(vertices)
         t = as_triangles(triangles)
-        obj = self.begin_object(accel, motion)
+        obj = self.begin_object(accel, motion, build=build, lazy=lazy)
         try:
             self.push_triangles(v, t)
         except BaseException:
@@ -324,7 +539,7 @@ class Context:
             raise
         return self.end_object()
 
-    def update_vertices(self, obj: ObjectLike, vertices) -> None:
+    def update_vertices(self, obj: ObjectLike, vertices: ArrayLike) -> None:
         """New positions for all vertices of a deformable or dynamic object (in push order),
         applied at the next :meth:`end_frame`."""
         oid = self._object_id(obj)
@@ -335,37 +550,115 @@ class Context:
         """Deletes an object and all its instances from the next frame on."""
         self._call("rta_delete_object", self._object_id(obj))
 
+    # ----- per-object settings and figures ---------------------------------------------------------
+
+    def set_build(self, obj: ObjectLike, build: BuildLike) -> None:
+        """Chooses the builder of an object (``rta_object_set_build``): a :class:`Build` or its
+        name ("binned_sah", "kd_exact_sah", ...). For an open object it applies at
+        :meth:`end_object`, for a built one at the next :meth:`end_frame` (a rebuild). A builder
+        of another engine raises InvalidArgument."""
+        oid = self._object_id(obj)
+        self._call("rta_object_set_build", oid, _enum_value(Build, build, "build"))
+
+    def set_update(self, obj: ObjectLike, update: UpdateLike) -> None:
+        """Chooses how a built object follows :meth:`update_vertices` from now on
+        (``rta_object_set_update``): an :class:`Update` or its name ("refit",
+        "refit_or_rebuild", "async_rebuild", ...). Static objects accept only DEFAULT."""
+        oid = self._object_id(obj)
+        self._call("rta_object_set_update", oid, _enum_value(Update, update, "update"))
+
+    def set_rebuild_threshold(self, obj: ObjectLike, factor: float) -> None:
+        """The factor (>= 1, default 1.5) by which the SAH cost may grow over its value at the
+        last build before REFIT_OR_REBUILD rebuilds (``rta_object_set_rebuild_threshold``)."""
+        oid = self._object_id(obj)
+        self._call("rta_object_set_rebuild_threshold", oid, float(factor))
+
+    def set_lazy_build(self, obj: ObjectLike, lazy: bool = True) -> None:
+        """Builds an object lazily (True) or at once (False, the default)
+        (``rta_object_set_lazy_build``). Engines that always build at once (the BVH) refuse
+        True with InvalidArgument."""
+        oid = self._object_id(obj)
+        self._call("rta_object_set_lazy_build", oid, 1 if lazy else 0)
+
+    def set_grid_options(
+        self,
+        obj: ObjectLike,
+        cells_per_triangle: float = 0.0,
+        flags: GridFlagsLike = GridFlags.DEFAULT,
+    ) -> None:
+        """A grid object's density (0 for the default of 2 cells per triangle) and traversal
+        options (:class:`GridFlags`; NONE turns macrocells and mailboxing off)
+        (``rta_object_set_grid_options``). Other engines refuse it with InvalidArgument."""
+        oid = self._object_id(obj)
+        f = _u32(flags, "grid flags")
+        self._call("rta_object_set_grid_options", oid, float(cells_per_triangle), f)
+
+    def object_stats(self, obj: ObjectLike) -> ObjectStats:
+        """Settings and figures of a built object's structure (``rta_object_stats``)."""
+        oid = self._object_id(obj)
+        out = _lib.RtaObjectStats()
+        self._call("rta_object_stats", oid, ctypes.byref(out))
+        return ObjectStats(
+            accel=_as_enum(Accel, out.accel),
+            build=_as_enum(Build, out.build),
+            update=_as_enum(Update, out.update),
+            triangles=int(out.triangles),
+            last_update_ms=float(out.last_update_ms),
+            sah_cost=float(out.sah_cost),
+            sah_cost_at_build=float(out.sah_cost_at_build),
+            memory_bytes=int(out.memory_bytes),
+        )
+
+    def built_so_far(self, obj: ObjectLike) -> BuiltSoFar:
+        """How much of a built object's structure exists so far (``rta_object_built_so_far``):
+        nodes and triangle references; they grow as rays reach new cells of a lazy build."""
+        oid = self._object_id(obj)
+        nodes, refs = ctypes.c_uint64(0), ctypes.c_uint64(0)
+        self._call("rta_object_built_so_far", oid, ctypes.byref(nodes), ctypes.byref(refs))
+        return BuiltSoFar(int(nodes.value), int(refs.value))
+
+    def background_failures(self, obj: ObjectLike) -> int:
+        """How many asynchronous rebuilds of an object failed in the background since it was
+        built (``rta_object_background_failures``); see :meth:`end_frame`."""
+        oid = self._object_id(obj)
+        out = ctypes.c_uint64(0)
+        self._call("rta_object_background_failures", oid, ctypes.byref(out))
+        return int(out.value)
+
     # ----- matrix stack --------------------------------------------------------------------------
 
     def load_identity(self) -> None:
         self._call("rta_load_identity")
 
-    def load_matrix(self, m) -> None:
+    def load_matrix(self, m: ArrayLike) -> None:
         """Sets the current matrix to ``m``: 3x4 row-major (or 12 floats, or affine 4x4)."""
         a = as_matrix(m)
         self._call("rta_load_matrix", a.ctypes.data_as(_f32_p))
 
-    def mult_matrix(self, m) -> None:
+    def mult_matrix(self, m: ArrayLike) -> None:
         """``current = current * m``."""
         a = as_matrix(m)
         self._call("rta_mult_matrix", a.ctypes.data_as(_f32_p))
 
-    def translate(self, x, y=None, z=None) -> None:
+    def translate(
+        self, x: Union[float, ArrayLike], y: Optional[float] = None, z: Optional[float] = None
+    ) -> None:
         """Post-multiplies by a translation: ``translate(x, y, z)`` or ``translate((x, y, z))``."""
         v = _floats(x if y is None and z is None else (x, y, z), 3, "translate")
         self._call("rta_translate", *v)
 
-    def rotate(self, degrees, *axis) -> None:
+    def rotate(self, degrees: float, *axis: Union[float, ArrayLike]) -> None:
         """Post-multiplies by a rotation of ``degrees`` about an axis (counter-clockwise looking
         down the axis, as glRotate): ``rotate(90, (0, 1, 0))`` or ``rotate(90, 0, 1, 0)``."""
-        if len(axis) == 1:
-            axis = axis[0]
-        a = _floats(axis, 3, "rotation axis")
+        a = _floats(axis[0] if len(axis) == 1 else axis, 3, "rotation axis")
         self._call("rta_rotate", float(degrees), *a)
 
-    def scale(self, x, y=None, z=None) -> None:
+    def scale(
+        self, x: Union[float, ArrayLike], y: Optional[float] = None, z: Optional[float] = None
+    ) -> None:
         """Post-multiplies by a scale: ``scale(s)`` (uniform), ``scale(x, y, z)`` or
         ``scale((x, y, z))``."""
+        v: Tuple[float, ...]
         if y is None and z is None:
             s = np.asarray(x, dtype=np.float64).reshape(-1)
             v = (float(s[0]),) * 3 if s.size == 1 else _floats(s, 3, "scale")
@@ -380,7 +673,7 @@ class Context:
         self._call("rta_pop_matrix")
 
     @contextlib.contextmanager
-    def matrix(self):
+    def matrix(self) -> Iterator[Context]:
         """``with ctx.matrix(): ctx.translate(...); ctx.instantiate(obj)`` - push on entry,
         pop on exit (even on an exception)."""
         self.push_matrix()
@@ -391,7 +684,7 @@ class Context:
 
     # ----- instances -----------------------------------------------------------------------------
 
-    def instantiate(self, obj: ObjectLike, matrix=None) -> Instance:
+    def instantiate(self, obj: ObjectLike, matrix: Optional[ArrayLike] = None) -> Instance:
         """Places ``obj`` with the current matrix, or with ``matrix`` if given (the current
         matrix is then left unchanged). Visible from the next frame on."""
         oid = self._object_id(obj)
@@ -408,7 +701,7 @@ class Context:
                 self.pop_matrix()
         return Instance(self, out.value, obj if isinstance(obj, Object) else None)
 
-    def set_transform(self, inst: InstanceLike, m) -> None:
+    def set_transform(self, inst: InstanceLike, m: ArrayLike) -> None:
         """Replaces an instance's object-to-world matrix (3x4 row-major) from the next frame."""
         iid = self._instance_id(inst)
         a = as_matrix(m)
@@ -420,10 +713,18 @@ class Context:
     # ----- frames and tracing --------------------------------------------------------------------
 
     def end_frame(self) -> None:
-        """Commits the edits since the last frame; tracing sees the new frame afterwards."""
+        """Commits the edits since the last frame; tracing sees the new frame afterwards. A
+        commit that finds an asynchronous rebuild failed in the background still succeeds and
+        leaves the description in :attr:`last_error` (see :meth:`background_failures`)."""
         self._call("rta_end_frame")
 
-    def _rays(self, rays_or_origins, directions, tnear, tfar) -> np.ndarray:
+    def _rays(
+        self,
+        rays_or_origins: ArrayLike,
+        directions: Optional[ArrayLike],
+        tnear: Optional[ArrayLike],
+        tfar: Optional[ArrayLike],
+    ) -> NDArray[Any]:
         if directions is None:
             if tnear is not None or tfar is not None:
                 raise InvalidArgument(
@@ -444,12 +745,12 @@ class Context:
 
     def trace(
         self,
-        rays_or_origins,
-        directions=None,
-        tnear=None,
-        tfar=None,
+        rays_or_origins: ArrayLike,
+        directions: Optional[ArrayLike] = None,
+        tnear: Optional[ArrayLike] = None,
+        tfar: Optional[ArrayLike] = None,
         *,
-        out=None,
+        out: Union[NDArray[Any], Hits, None] = None,
         coherent: bool = False,
         flags: int = 0,
     ) -> Hits:
@@ -472,33 +773,42 @@ class Context:
 
     def occluded(
         self,
-        rays_or_origins,
-        directions=None,
-        tnear=None,
-        tfar=None,
+        rays_or_origins: ArrayLike,
+        directions: Optional[ArrayLike] = None,
+        tnear: Optional[ArrayLike] = None,
+        tfar: Optional[ArrayLike] = None,
         *,
-        out=None,
+        out: Optional[NDArray[Any]] = None,
         coherent: bool = False,
         flags: int = 0,
-    ) -> np.ndarray:
+    ) -> NDArray[Any]:
         """Whether anything lies within (tnear, tfar) of each ray (``rta_occluded``), as a bool
         array shaped like the rays (``out``: optional bool/uint8 array to fill in place)."""
         rays = self._rays(rays_or_origins, directions, tnear, tfar)
         f = self._flags(coherent, flags)
         if out is None:
-            res = np.empty(rays.shape, np.uint8)
+            res: NDArray[Any] = np.empty(rays.shape, np.uint8)
             buf = res
         else:
             res = out
             buf = check_flags_out(out, rays.size)
-        self._call("rta_occluded", rays.ctypes.data_as(_ray_p), buf.ctypes.data_as(_u8_p), rays.size, f)
+        self._call(
+            "rta_occluded", rays.ctypes.data_as(_ray_p), buf.ctypes.data_as(_u8_p), rays.size, f
+        )
         return res.view(np.bool_) if out is None else res
 
     # ----- packets -------------------------------------------------------------------------------
 
-    def _packet(self, rays_or_origins, directions, tnear, tfar, common_origin: bool):
+    def _packet(
+        self,
+        rays_or_origins: ArrayLike,
+        directions: Optional[ArrayLike],
+        tnear: Optional[ArrayLike],
+        tfar: Optional[ArrayLike],
+        common_origin: bool,
+    ) -> Tuple[_lib.RtaPacket, int]:
         rays = self._rays(rays_or_origins, directions, tnear, tfar).reshape(-1)
-        n = rays.size
+        n = int(rays.size)
         if n > PACKET_MAX:
             raise InvalidArgument(f"a packet holds at most {PACKET_MAX} rays, got {n}")
         p = _lib.RtaPacket()
@@ -509,7 +819,13 @@ class Context:
         return p, n
 
     def trace_packet(
-        self, rays_or_origins, directions=None, tnear=None, tfar=None, *, common_origin=False
+        self,
+        rays_or_origins: ArrayLike,
+        directions: Optional[ArrayLike] = None,
+        tnear: Optional[ArrayLike] = None,
+        tfar: Optional[ArrayLike] = None,
+        *,
+        common_origin: bool = False,
     ) -> Hits:
         """Closest hits of 1..256 rays traced together (``rta_trace_packet``); same inputs as
         :meth:`trace`. ``common_origin`` promises all rays start at ray 0's origin. Returns
@@ -518,13 +834,19 @@ class Context:
         out = _lib.RtaPacketHit()
         self._call("rta_trace_packet", ctypes.byref(p), ctypes.byref(out))
         hits = np.empty(n, HIT_DTYPE)
-        for name in HIT_DTYPE.names:
+        for name in HIT_DTYPE.names or ():
             hits[name] = np.ctypeslib.as_array(getattr(out, name))[:n]
         return Hits(hits)
 
     def occluded_packet(
-        self, rays_or_origins, directions=None, tnear=None, tfar=None, *, common_origin=False
-    ) -> np.ndarray:
+        self,
+        rays_or_origins: ArrayLike,
+        directions: Optional[ArrayLike] = None,
+        tnear: Optional[ArrayLike] = None,
+        tfar: Optional[ArrayLike] = None,
+        *,
+        common_origin: bool = False,
+    ) -> NDArray[np.bool_]:
         """Occlusion of 1..256 rays traced together (``rta_occluded_packet``): bool array (n,)."""
         p, n = self._packet(rays_or_origins, directions, tnear, tfar, common_origin)
         occ = np.zeros(PACKET_MAX, np.uint8)  # the C side may use all RTA_PACKET_MAX bytes
@@ -532,7 +854,7 @@ class Context:
         return occ[:n].view(np.bool_)
 
 
-def _decode(msg) -> str:
+def _decode(msg: Optional[bytes]) -> str:
     if msg is None:
         return ""
     return msg.decode("utf-8", "replace")

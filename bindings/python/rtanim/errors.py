@@ -9,7 +9,7 @@ built-in exception (``ValueError``, ``RuntimeError``, ...) so that generic handl
 from __future__ import annotations
 
 import enum
-from typing import Optional
+from typing import Any, Optional, Tuple, Type
 
 __all__ = [
     "Status",
@@ -62,7 +62,7 @@ class RtaError(Exception):
         tail = f" [{what}]" if what is not None else ""
         return f"{where}{self.message or '(no message)'}{tail}"
 
-    def __reduce__(self):
+    def __reduce__(self) -> Tuple[Type[RtaError], Tuple[Any, ...]]:
         return (type(self), (self.message, self.status, self.call))
 
 
@@ -111,5 +111,5 @@ _CLASSES = {
 
 def error_for_status(status: int, message: str, call: Optional[str] = None) -> RtaError:
     """The exception for a non-OK ``status``; unknown statuses give a plain :class:`RtaError`."""
-    cls = _CLASSES.get(status, RtaError) if status in _BY_VALUE else RtaError
+    cls = _CLASSES.get(Status(status), RtaError) if status in _BY_VALUE else RtaError
     return cls(message, status, call)

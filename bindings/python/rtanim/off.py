@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import os
 import re
-from typing import Tuple, Union
+from typing import List, Optional, Tuple, Union
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = ["read_off"]
 
 
-def read_off(path: Union[str, os.PathLike]) -> Tuple[np.ndarray, np.ndarray]:
+_Mesh = Tuple[NDArray[np.float32], NDArray[np.uint32]]
+
+
+def read_off(path: Union[str, "os.PathLike[str]"]) -> _Mesh:
     """Returns ``(vertices, triangles)``: (N, 3) float32 and (M, 3) uint32.
 
     Handles the plain ``OFF`` header (counts on the same or the next line), ``#`` comments,
@@ -39,7 +43,7 @@ def read_off(path: Union[str, os.PathLike]) -> Tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"{path}: expected {nv} vertices and {nf} faces, file is shorter")
     try:
         vertices = np.array([ln[:3] for ln in lines[body : body + nv]], dtype=np.float32)
-        tris = []
+        tris: List[Tuple[int, int, int]] = []
         for ln in lines[body + nv : body + nv + nf]:
             k = int(ln[0])
             idx = [int(x) for x in ln[1 : 1 + k]]
@@ -55,7 +59,7 @@ def read_off(path: Union[str, os.PathLike]) -> Tuple[np.ndarray, np.ndarray]:
     return vertices, triangles.astype(np.uint32)
 
 
-def _read_plain_triangles(text: str):
+def _read_plain_triangles(text: str) -> Optional[_Mesh]:
     """Vectorised path for the common case: "OFF", three counts, bare xyz vertices and
     triangles only (what the CGAL data sets use). None when the file is anything else."""
     tok = text.split()

@@ -956,3 +956,190 @@ def test_version_check_rejects_a_major_mismatch():
     if major == 0:  # before 1.0 every minor step may change the API: warn
         with pytest.warns(RuntimeWarning):
             _lib._check_version(Fake(b"0.%d.0" % (_lib.RTA_VERSION_MINOR + 1)), "fake.so")
+
+
+# ----- the whole C API is reachable from Python -------------------------------------------------
+
+
+def test_every_header_function_has_a_method():
+    """rtanim.C_API names, for each C function, the Python callable that calls it. It must
+    cover the header exactly, and each callable's source must name its C function (as
+    `"rta_x"` for Context._call or `.rta_x(` on the library), so that a function added to the
+    header fails here until a method wraps it."""
+    import inspect
+
+    header = set(re.findall(r"\b(rta_\w+)\s*\(", _header_text()))
+    assert len(header) >= 30
+    missing = sorted(header - set(rtanim.C_API))
+    assert not missing, f"C functions without a Python method: {missing}"
+    extra = sorted(set(rtanim.C_API) - header)
+    assert not extra, f"C_API names functions the header lacks: {extra}"
+    for cname, where in rtanim.C_API.items():
+        owner, _, attr = where.partition(".")
+        base = {"Context": rtanim.Context, "rtanim": rtanim}[owner]
+        f = inspect.getattr_static(base, attr) if owner == "Context" else getattr(base, attr)
+        if isinstance(f, property):
+            f = f.fget
+        src = inspect.getsource(f)
+        assert f'"{cname}"' in src or f".{cname}(" in src, f"{where} does not call {cname}"
+
+
+# ----- builders, updates and the other per-object settings ---------------------------------------
+
+
+@pytest.mark.parametrize(
+    "accel, build",
+    [
+        ("bvh", rtanim.Build.SWEEP_SAH),
+        ("bvh", "binned_sah"),
+        ("bvh", rtanim.Build.SPATIAL_MEDIAN),
+        ("bvh", "morton"),
+        ("kdtree", rtanim.Build.KD_EXACT_SAH),
+        ("kdtree", "kd-binned-sah"),
+        ("grid", rtanim.Build.GRID_BOUNDS),
+        ("grid", rtanim.Build.GRID_OVERLAP),
+    ],
+)
+def test_builders_match_brute_force_and_are_reported(ctx, rng, accel, build):
+    v, t = torus(nu=24, nv=12)
+    obj = ctx.add_mesh(v, t, accel=accel, build=build)  # set on the open object
+    want = build if isinstance(build, rtanim.Build) else rtanim.Build[build.upper().replace("-", "_")]
+    s = obj.stats()
+    assert s.accel == rtanim.Accel[accel.upper()] and s.build == want
+    assert s.triangles == len(t) and s.memory_bytes > 0 and s.sah_cost_at_build > 0
+    inst = ctx.instantiate(obj)
+    ctx.end_frame()
+    world = World().add(inst, v, t)
+    rays = random_rays(rng, 300, *bounds(world))
+    check_hits(world, rays, ctx.trace(rays))
+
+
+def test_set_build_on_a_built_object_rebuilds_at_end_frame(ctx, rng):
+    v, t = torus(nu=20, nv=10)
+    obj = ctx.add_mesh(v, t, accel="bvh")
+    inst = ctx.instantiate(obj)
+    ctx.end_frame()
+    default_build = obj.stats().build
+    other = rtanim.Build.MORTON if default_build != rtanim.Build.MORTON else rtanim.Build.SWEEP_SAH
+    ctx.set_build(obj, other)
+    ctx.end_frame()
+    assert obj.stats().build == other
+    world = World().add(inst, v, t)
+    rays = random_rays(rng, 200, *bounds(world))
+    check_hits(world, rays, ctx.trace(rays))
+    # A builder of another engine is refused, naming the engine's own builders.
+    with pytest.raises(rtanim.InvalidArgument) as e:
+        obj.set_build(rtanim.Build.KD_EXACT_SAH)
+    assert e.value.call == "rta_object_set_build" and e.value.message
+    with pytest.raises(rtanim.InvalidArgument):
+        obj.set_build("octree_sah")  # refused by the bindings: no such name
+    with pytest.raises(rtanim.UnknownId):
+        ctx.set_build(4242, rtanim.Build.DEFAULT)
+
+
+@pytest.mark.parametrize(
+    "update",
+    [rtanim.Update.REFIT, "rebuild", rtanim.Update.REFIT_OR_REBUILD, rtanim.Update.ASYNC_REBUILD],
+)
+def test_update_strategies_follow_the_vertices(ctx, rng, update):
+    v, t = grid(12, size=2.0)
+    obj = ctx.add_mesh(v, t, accel="bvh", motion="deformable")
+    obj.set_update(update)
+    if update == rtanim.Update.REFIT_OR_REBUILD:
+        obj.set_rebuild_threshold(1.0)  # rebuild whenever the SAH cost grows at all
+    inst = ctx.instantiate(obj)
+    ctx.end_frame()
+    want = update if isinstance(update, rtanim.Update) else rtanim.Update[update.upper()]
+    assert obj.stats().update == want
+    xy = rng.uniform(-0.9, 0.9, size=(200, 2))
+    rays = rtanim.make_rays(np.column_stack([xy, np.full(200, 3.0)]), [0.0, 0.03, -1.0])
+    for step in range(1, 4):
+        w = v.copy()
+        w[:, 2] = 0.3 * np.sin(3.0 * v[:, 0] + step)
+        obj.update_vertices(w)
+        ctx.end_frame()
+        # An asynchronous rebuild may still be running: the refitted tree serves meanwhile,
+        # and either way the hits are those of the new vertices.
+        check_hits(World().add(inst, w, t), rays, ctx.trace(rays), min_hit_fraction=0.8)
+    assert obj.background_failures() == 0
+
+
+def test_update_and_threshold_refusals(ctx):
+    v, t = grid(2)
+    static = ctx.add_mesh(v, t, accel="bvh")
+    ctx.set_update(static, rtanim.Update.DEFAULT)  # the one update a static object accepts
+    with pytest.raises(rtanim.InvalidArgument) as e:
+        ctx.set_update(static, "refit")
+    assert e.value.call == "rta_object_set_update"
+    assert static.stats().update == rtanim.Update.DEFAULT
+    dyn = ctx.add_mesh(v, t, accel="bvh", motion="dynamic")
+    for bad in (0.5, float("nan")):
+        with pytest.raises(rtanim.InvalidArgument) as e:
+            dyn.set_rebuild_threshold(bad)
+        assert e.value.call == "rta_object_set_rebuild_threshold"
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.set_update(dyn, 99)
+
+
+def test_lazy_kdtree_builds_as_rays_arrive(ctx, rng):
+    v, t = rtanim.read_off(scene_file("bunny.off"))
+    obj = ctx.add_mesh(v, t, accel="kdtree", lazy=True)
+    inst = ctx.instantiate(obj)
+    ctx.end_frame()
+    before = obj.built_so_far()
+    assert isinstance(before, rtanim.BuiltSoFar) and before.nodes > 0
+    world = World().add(inst, v, t)
+    lo, hi = bounds(world)
+    # Rays into one corner of the bunny's box reach a few cells only.
+    rays = random_rays(rng, 64, lo, lo + (hi - lo) * 0.3)
+    check_hits(world, rays, ctx.trace(rays), min_hit_fraction=0.0)
+    after = obj.built_so_far()
+    assert after.nodes > before.nodes and after.triangle_refs > before.triangle_refs
+    # An eager kd-tree of the same mesh builds everything at once, and never grows.
+    eager = ctx.add_mesh(v, t, accel="kdtree")
+    full = eager.built_so_far()
+    assert full.nodes >= after.nodes and full.triangle_refs >= after.triangle_refs
+    # The BVH always builds at once and refuses a lazy build.
+    bvh = ctx.add_mesh(v[:3], [[0, 1, 2]], accel="bvh")
+    with pytest.raises(rtanim.InvalidArgument) as e:
+        bvh.set_lazy_build(True)
+    assert e.value.call == "rta_object_set_lazy_build"
+    bvh.set_lazy_build(False)
+
+
+@pytest.mark.parametrize(
+    "density, flags",
+    [(0.0, rtanim.GridFlags.DEFAULT), (4.0, rtanim.GridFlags.NONE), (0.5, rtanim.GridFlags.MAILBOX)],
+)
+def test_grid_options_keep_results(ctx, rng, density, flags):
+    v, t = torus(nu=24, nv=12)
+    obj = ctx.begin_object("grid")
+    ctx.set_grid_options(obj, density, flags)
+    ctx.push_triangles(v, t)
+    ctx.end_object()
+    inst = ctx.instantiate(obj)
+    ctx.end_frame()
+    world = World().add(inst, v, t)
+    rays = random_rays(rng, 300, *bounds(world))
+    check_hits(world, rays, ctx.trace(rays))
+    obj.set_grid_options(2.0, rtanim.GridFlags.MACROCELLS)  # a built object: rebuilt
+    ctx.end_frame()
+    check_hits(world, rays, ctx.trace(rays))
+
+
+def test_grid_options_refusals(ctx):
+    v, t = grid(2)
+    bvh = ctx.add_mesh(v, t, accel="bvh")
+    with pytest.raises(rtanim.InvalidArgument) as e:
+        bvh.set_grid_options()
+    assert e.value.call == "rta_object_set_grid_options"
+    g = ctx.add_mesh(v, t, accel="grid")
+    for density, flags in ((-1.0, 3), (float("inf"), 3), (1.0, 0x10)):
+        with pytest.raises(rtanim.InvalidArgument):
+            g.set_grid_options(density, flags)
+
+
+def test_per_object_queries_on_unknown_objects(ctx):
+    for f in (ctx.object_stats, ctx.built_so_far, ctx.background_failures):
+        with pytest.raises(rtanim.UnknownId):
+            f(777)
