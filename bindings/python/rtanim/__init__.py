@@ -13,6 +13,9 @@ scenes. See bindings/python/README.md; the C contract is include/rtanim.h.
 The shared library is the one a wheel bundles (``pip install bindings/python`` builds it); without
 one (a source checkout), $RTANIM_LIB, then <repo>/target/{release,debug}, then
 ctypes.util.find_library("rtanim") and the system loader. ``rtanim.library_path`` says which.
+
+:class:`RayMeshIntersector` offers trimesh-style queries (``intersects_first``,
+``intersects_any``, ``intersects_location``) over one mesh.
 """
 
 from . import _lib
@@ -48,6 +51,7 @@ from .errors import (
     Status,
     UnknownId,
 )
+from .intersector import RayMeshIntersector
 from .off import read_off
 
 #: Version of these bindings, which mirror include/rtanim.h of this version.
@@ -87,6 +91,7 @@ __all__ = [
     "PACKET_COMMON_ORIGIN",
     "PACKET_MAX",
     "RAY_DTYPE",
+    "RayMeshIntersector",
     "RtaError",
     "Status",
     "TRACE_COHERENT",

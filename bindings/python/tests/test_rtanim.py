@@ -1143,3 +1143,130 @@ def test_per_object_queries_on_unknown_objects(ctx):
     for f in (ctx.object_stats, ctx.built_so_far, ctx.background_failures):
         with pytest.raises(rtanim.UnknownId):
             f(777)
+
+
+# ----- trimesh-style queries (RayMeshIntersector) ------------------------------------------------
+
+
+def all_hits_brute_force(o, d, vertices, faces, chunk_elems=1 << 21):
+    """Moller-Trumbore of every ray (n, 3) against every triangle, float64: t (n, k) and the
+    barycentric margin (n, k); t = inf for a parallel ray or degenerate triangle."""
+    tri = vertices.astype(np.float64)[faces.astype(np.int64)]
+    v0, e1, e2 = tri[None, :, 0], tri[None, :, 1] - tri[:, 0], tri[None, :, 2] - tri[:, 0]
+    n, k = len(o), len(tri)
+    t_all, m_all = np.empty((n, k)), np.empty((n, k))
+    step = max(1, chunk_elems // max(1, k))
+    for a in range(0, n, step):
+        sl = slice(a, a + step)
+        t, _, _, margin = moller_trumbore(o[sl, None], d[sl, None], v0, e1, e2)
+        t_all[sl], m_all[sl] = t, margin
+    return t_all, m_all
+
+
+def check_intersector(mesh, vertices, faces, o, d, min_multi=0):
+    """Checks the three trimesh-style queries against the brute force. A "clear" hit lies
+    farther than EPS_BARY inside its triangle and at t > 0 beyond the tolerance: the engine
+    must report those; a "loose" one may lie on an edge: the engine may report only those."""
+    t, margin = all_hits_brute_force(o, d, vertices, faces)
+    tol = t_tol(np.where(np.isfinite(t), t, 0.0))
+    clear = (margin > EPS_BARY) & (t > tol)
+    loose = (margin > -EPS_BARY) & (t > -tol) & np.isfinite(t)
+    n = len(o)
+    rows = np.arange(n)
+
+    first = mesh.intersects_first(o, d)
+    assert first.dtype == np.int64 and first.shape == (n,)
+    hit = first >= 0
+    assert np.all(first[~hit] == -1)
+    assert not np.any(clear[~hit].any(axis=1)), "a ray misses though it clearly hits a triangle"
+    assert np.all(loose[rows[hit], first[hit]]), "a ray's first triangle is not on the ray"
+    t_first = t[rows[hit], first[hit]]
+    t_near = np.where(clear, t, np.inf).min(axis=1)[hit]
+    assert np.all(t_first <= t_near + t_tol(t_near)), "the first triangle is not the nearest"
+
+    anyhit = mesh.intersects_any(o, d)
+    assert anyhit.dtype == np.bool_ and anyhit.shape == (n,)
+    assert np.all(anyhit[clear.any(axis=1)]) and not np.any(anyhit[~loose.any(axis=1)])
+
+    loc, index_ray, index_tri = mesh.intersects_location(o, d)
+    assert loc.shape == (len(index_ray), 3) and index_ray.dtype == index_tri.dtype == np.int64
+    pairs = set(zip(index_ray.tolist(), index_tri.tolist()))
+    assert len(pairs) == len(index_ray), "a (ray, triangle) pair is reported twice"
+    want = set(zip(*np.nonzero(clear)))
+    assert not (want - pairs), f"clear hits not reported: {sorted(want - pairs)[:10]}"
+    assert np.all(loose[index_ray, index_tri]), "a reported triangle is not on its ray"
+    t_hit = t[index_ray, index_tri]
+    ref_loc = o[index_ray] + t_hit[:, None] * d[index_ray]
+    assert np.allclose(loc, ref_loc, atol=1e-4 * (1 + np.abs(ref_loc).max())), "hit locations"
+    # Sorted by ray, then by distance along it.
+    assert np.all(np.diff(index_ray) >= 0)
+    same = np.diff(index_ray) == 0
+    assert np.all(np.diff(t_hit)[same] >= -t_tol(t_hit[1:][same]))
+    per_ray = np.bincount(index_ray, minlength=n)
+    assert per_ray.max() >= min_multi, "no ray crosses the mesh several times"
+    # The first of each ray's hits is intersects_first's triangle (or one at its distance).
+    firsts = np.nonzero(np.r_[True, ~same])[0]
+    assert np.array_equal(index_ray[firsts], rows[hit])
+    d_first = np.abs(t_hit[firsts] - t_first)
+    assert np.all((index_tri[firsts] == first[hit]) | (d_first <= t_tol(t_first)))
+
+    # multiple_hits=False: the nearest only, the same as intersects_first.
+    loc1, ray1, tri1 = mesh.intersects_location(o, d, multiple_hits=False)
+    assert np.array_equal(ray1, rows[hit]) and np.array_equal(tri1, first[hit])
+    tri_id, ray_id = mesh.intersects_id(o, d, max_hits=2)
+    assert np.bincount(ray_id, minlength=n).max() <= 2
+    assert set(zip(ray_id.tolist(), tri_id.tolist())) <= pairs
+    return per_ray
+
+
+def test_intersector_on_a_small_mesh(rng):
+    v, f = torus(nu=16, nv=8)
+    # Rays along x through the middle of the ring cross the tube four times; the others come
+    # from all around.
+    across = np.column_stack([np.full(100, -3.0), rng.uniform(-0.3, 0.3, (100, 2))])
+    along = np.column_stack([np.ones(100), rng.uniform(-0.05, 0.05, (100, 2))])
+    rays = random_rays(rng, 200, (-1.4, -1.4, -0.4), (1.4, 1.4, 0.4))
+    o0, d0, _, _ = ray_parts(rays)
+    o, d = np.concatenate([across, o0]), np.concatenate([along, d0])
+    with rtanim.RayMeshIntersector(v, f) as mesh:
+        per_ray = check_intersector(mesh, v, f, o, d, min_multi=4)
+        assert (per_ray > 0).mean() > 0.3 and (per_ray == 0).any()
+    with pytest.raises(rtanim.InvalidOperation):  # closed with the block
+        mesh.intersects_any(o, d)
+
+
+def test_intersector_exact_cases():
+    # Two unit squares at z = 0 and z = -1 (two triangles each).
+    sq = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
+    v = np.concatenate([sq, sq - [0, 0, 1]])
+    f = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+    mesh = rtanim.RayMeshIntersector(v, f, accel="bvh")
+    o = np.array([[0.75, 0.25, 1.0], [0.25, 0.75, 1.0], [2.0, 2.0, 1.0], [0.75, 0.25, -0.5]])
+    d = np.array([[0, 0, -1], [0, 0, -2], [0, 0, -1], [0, 0, 1]], float)
+    assert mesh.intersects_first(o, d).tolist() == [0, 1, -1, 0]
+    assert mesh.intersects_any(o, d).tolist() == [True, True, False, True]
+    loc, ray, tri = mesh.intersects_location(o, d)
+    assert ray.tolist() == [0, 0, 1, 1, 3] and tri.tolist() == [0, 2, 1, 3, 0]
+    assert np.allclose(loc, [[0.75, 0.25, 0], [0.75, 0.25, -1], [0.25, 0.75, 0],
+                             [0.25, 0.75, -1], [0.75, 0.25, 0]])
+    # Behind the origin does not count; a single (3,) ray broadcasts against directions.
+    assert mesh.intersects_first([0.5, 0.2, 1.0], [[0, 0, 1], [0, 0, -1]]).tolist() == [-1, 0]
+    tri_id, ray_id, where = mesh.intersects_id(o, d, return_locations=True)
+    assert np.array_equal(where, loc) and np.array_equal(ray_id, ray)
+    with pytest.raises(rtanim.InvalidArgument):
+        mesh.intersects_first(np.zeros((3, 3)), np.zeros((2, 3)))
+    with pytest.raises(rtanim.InvalidArgument):
+        mesh.intersects_id(o, d, max_hits=0)
+    empty = mesh.intersects_location(np.zeros((0, 3)), np.zeros((0, 3)))
+    assert [a.shape for a in empty] == [(0, 3), (0,), (0,)]
+    mesh.close()
+
+
+def test_intersector_on_bunny(rng):
+    v, f = rtanim.read_off(scene_file("bunny.off"))
+    lo, hi = v.min(0).astype(float), v.max(0).astype(float)
+    rays = random_rays(rng, 48, lo, hi)
+    o, d, _, _ = ray_parts(rays)
+    with rtanim.RayMeshIntersector(v, f, accel="kdtree") as mesh:
+        per_ray = check_intersector(mesh, v, f, o, d, min_multi=2)
+    assert (per_ray > 0).mean() > 0.3
