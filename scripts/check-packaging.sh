@@ -8,9 +8,11 @@
 #      rtanim::rtanim and rtanim::rtanim_static);
 #   3. a staged install (DESTDIR) with LIBDIR=lib64: the files, rtanim.pc, and the CMake package
 #      found from the staged tree;
-#   4. the C++ wrapper tests bindings/cpp/test_rtanim.cpp, built with
-#      g++ -std=c++17 -Wall -Wextra -Werror, which need bunny.off ($RTANIM_SCENES, else found or
-#      fetched by scripts/scenes.sh, as `make test` does).
+#   4. the C++ wrapper: every function of rtanim.h wrapped in rtanim.hpp
+#      (bindings/cpp/check_api_coverage.sh, itself shown to fail on a header with one function
+#      more), and the tests bindings/cpp/test_rtanim.cpp, built with g++ -std=c++17 -Wall
+#      -Wextra -Werror and again with -std=c++20 when g++ supports it, which need bunny.off
+#      ($RTANIM_SCENES, else found or fetched by scripts/scenes.sh, as `make test` does).
 # Installs pkg-config, cmake and g++ from Debian if missing (needs root for that).
 # Exits non-zero on any failure. Usage: bash scripts/check-packaging.sh
 set -euo pipefail
@@ -127,9 +129,25 @@ if [ -z "${RTANIM_SCENES+set}" ]; then
 fi
 export RTANIM_SCENES
 echo "RTANIM_SCENES=$RTANIM_SCENES"
-# shellcheck disable=SC2046
-g++ -std=c++17 -Wall -Wextra -Werror -O2 "$root/bindings/cpp/test_rtanim.cpp" $(pkg-config --cflags rtanim) \
-    $(pkg-config --libs rtanim) -Wl,-rpath,"$prefix/lib" -o "$tmp/test_rtanim"
-"$tmp/test_rtanim"
+bindings/cpp/check_api_coverage.sh include/rtanim.h bindings/cpp/rtanim.hpp
+# The check must be able to fail: a header with one function more than the wrapper wraps.
+sed 's/^const char \*rta_version(void);/&\nRtaStatus rta_not_wrapped(RtaContext *ctx);/' include/rtanim.h >"$tmp/more.h"
+grep -q rta_not_wrapped "$tmp/more.h" || die "could not make the coverage check's test header"
+if bindings/cpp/check_api_coverage.sh "$tmp/more.h" bindings/cpp/rtanim.hpp 2>/dev/null; then
+    die "check_api_coverage.sh passes a header with a function rtanim.hpp lacks"
+fi
+standards=(c++17)
+if echo 'int main() {}' | g++ -std=c++20 -x c++ - -o /dev/null 2>/dev/null; then
+    standards+=(c++20)
+else
+    echo "g++ has no -std=c++20: the std::span overloads are not tested"
+fi
+for std in "${standards[@]}"; do
+    echo "-- -std=$std"
+    # shellcheck disable=SC2046
+    g++ -std="$std" -Wall -Wextra -Werror -O2 "$root/bindings/cpp/test_rtanim.cpp" $(pkg-config --cflags rtanim) \
+        $(pkg-config --libs rtanim) -Wl,-rpath,"$prefix/lib" -o "$tmp/test_rtanim_$std"
+    "$tmp/test_rtanim_$std"
+done
 
 step "packaging checks passed"

@@ -1,10 +1,16 @@
 // rtanim.hpp: header-only C++17 wrapper over the rtanim C API (rtanim.h).
 //
-// - rtanim::Context owns an RtaContext (move-only; the destructor frees it).
+// - rtanim::Context owns an RtaContext (move-only; the destructor frees it). rtanim::Object and
+//   rtanim::Instance (from Context::create_object / create_instance) own an object or an
+//   instance of it the same way: their destructors delete / remove it.
 // - Every call whose C status is not RTA_OK throws rtanim::Error, which carries the status and
 //   the library's message (rta_last_error). Destructors never throw.
-// - Objects and instances are the typed ids ObjectId and InstanceId; rays and hits are the C
-//   structs RtaRay / RtaHit / RtaPacket / RtaPacketHit, unchanged.
+// - Objects and instances are the typed ids ObjectId and InstanceId (or the owning handles,
+//   which convert to them); rays and hits are the C structs RtaRay / RtaHit / RtaPacket /
+//   RtaPacketHit, unchanged.
+// - Calls taking an array take an rtanim::span<T> (pointer and size; made from std::vector,
+//   std::array, C arrays, {pointer, size}, and std::span under C++20) or the pointer+count form.
+// - Every function of rtanim.h has a wrapper here (scripts/check-packaging.sh checks it).
 // - Semantics (matrix layout, frames, threading) are those of rtanim.h: edits take effect at
 //   end_frame(); the const tracing members may be called from any number of threads at once.
 #ifndef RTANIM_HPP
@@ -13,6 +19,7 @@
 #include "rtanim.h"
 
 #include <array>
+#include <cassert>
 #include <cstddef>
 #include <cstdint>
 #include <iterator>
@@ -22,6 +29,9 @@
 #include <type_traits>
 #include <utility>
 #include <vector>
+#if __cplusplus >= 202002L
+#include <span>
+#endif
 
 namespace rtanim {
 
@@ -38,6 +48,48 @@ enum class Motion : uint32_t {
     Static = RTA_MOTION_STATIC,          // built once; rejects update_vertices
     Deformable = RTA_MOTION_DEFORMABLE,  // refitted after update_vertices
     Dynamic = RTA_MOTION_DYNAMIC,        // rebuilt after update_vertices
+};
+
+// How an object's structure is built (RTA_BUILD_*); each engine accepts only its own builders.
+enum class Build : uint32_t {
+    Default = RTA_BUILD_DEFAULT,
+    SweepSah = RTA_BUILD_SWEEP_SAH,            // BVH
+    BinnedSah = RTA_BUILD_BINNED_SAH,          // BVH
+    SpatialMedian = RTA_BUILD_SPATIAL_MEDIAN,  // BVH
+    Morton = RTA_BUILD_MORTON,                 // BVH
+    KdExactSah = RTA_BUILD_KD_EXACT_SAH,       // kd-tree
+    KdBinnedSah = RTA_BUILD_KD_BINNED_SAH,     // kd-tree
+    GridBounds = RTA_BUILD_GRID_BOUNDS,        // grid
+    GridOverlap = RTA_BUILD_GRID_OVERLAP,      // grid
+};
+
+// How an object's structure follows update_vertices (RTA_UPDATE_*).
+enum class Update : uint32_t {
+    Default = RTA_UPDATE_DEFAULT,
+    Refit = RTA_UPDATE_REFIT,
+    Rebuild = RTA_UPDATE_REBUILD,
+    RefitOrRebuild = RTA_UPDATE_REFIT_OR_REBUILD,
+    AsyncRebuild = RTA_UPDATE_ASYNC_REBUILD,
+};
+
+// Traversal options of a grid object (RTA_GRID_*), combined with |.
+enum class GridFlags : uint32_t {
+    None = 0,
+    Macrocells = RTA_GRID_MACROCELLS,
+    Mailbox = RTA_GRID_MAILBOX,
+    Default = RTA_GRID_DEFAULT,
+};
+constexpr GridFlags operator|(GridFlags a, GridFlags b) noexcept {
+    return static_cast<GridFlags>(static_cast<uint32_t>(a) | static_cast<uint32_t>(b));
+}
+constexpr GridFlags operator&(GridFlags a, GridFlags b) noexcept {
+    return static_cast<GridFlags>(static_cast<uint32_t>(a) & static_cast<uint32_t>(b));
+}
+
+// rta_object_built_so_far: nodes and triangle references built so far.
+struct BuiltSoFar {
+    uint64_t nodes = 0;
+    uint64_t triangle_refs = 0;
 };
 
 // An object id. Default-constructed: RTA_INVALID_ID.
@@ -112,6 +164,77 @@ inline std::string version() { return rta_version(); }
 
 namespace detail {
 
+// True when a pointer to E can stand for a pointer to T (same type, T at most more const):
+// the test std::span uses, so that a span<const float> never views doubles.
+template <class E, class T>
+constexpr bool compatible_v = std::is_convertible_v<E (*)[], T (*)[]>;
+
+template <class C, class T, class = void>
+struct is_range_of : std::false_type {};
+template <class C, class T>
+struct is_range_of<C, T,
+                   std::void_t<decltype(std::data(std::declval<C&>())), decltype(std::size(std::declval<C&>()))>>
+    : std::bool_constant<compatible_v<std::remove_pointer_t<decltype(std::data(std::declval<C&>()))>, T>> {};
+
+}  // namespace detail
+
+// A view of `size()` contiguous T (pointer and count), for the calls that take arrays. Made
+// from {pointer, count}, C arrays, std::array, std::vector and any contiguous range with
+// std::data/std::size (std::span included); span<const T> also from const containers. It does
+// not own its elements: they must outlive the call it is passed to.
+template <class T>
+class span {
+public:
+    using element_type = T;
+    using value_type = std::remove_cv_t<T>;
+    using size_type = std::size_t;
+    using pointer = T*;
+    using iterator = T*;
+
+    constexpr span() noexcept = default;
+    constexpr span(T* data, std::size_t size) noexcept : data_(data), size_(size) {}
+    template <std::size_t N>
+    constexpr span(T (&array)[N]) noexcept : data_(array), size_(N) {}
+    template <class C, class = std::enable_if_t<!std::is_array_v<std::remove_reference_t<C>> &&
+                                                 detail::is_range_of<std::remove_reference_t<C>, T>::value>>
+    constexpr span(C&& range) noexcept(noexcept(std::data(range)) && noexcept(std::size(range)))
+        : data_(std::data(range)), size_(std::size(range)) {}
+    // span<const T> from span<T>.
+    template <class U, class = std::enable_if_t<!std::is_same_v<U, T> && detail::compatible_v<U, T>>>
+    constexpr span(span<U> other) noexcept : data_(other.data()), size_(other.size()) {}
+
+#if __cplusplus >= 202002L
+    template <class U, std::size_t E, class = std::enable_if_t<detail::compatible_v<U, T>>>
+    constexpr span(std::span<U, E> s) noexcept : data_(s.data()), size_(s.size()) {}
+    constexpr operator std::span<T>() const noexcept { return std::span<T>(data_, size_); }
+#endif
+
+    constexpr T* data() const noexcept { return data_; }
+    constexpr std::size_t size() const noexcept { return size_; }
+    constexpr bool empty() const noexcept { return size_ == 0; }
+    constexpr T* begin() const noexcept { return data_; }
+    constexpr T* end() const noexcept { return data_ + size_; }
+    constexpr T& operator[](std::size_t i) const noexcept { return assert(i < size_), data_[i]; }
+
+private:
+    T* data_ = nullptr;
+    std::size_t size_ = 0;
+};
+
+namespace detail {
+
+inline void check(RtaContext* ctx, RtaStatus s, const char* call) {
+    if (s != RTA_OK) throw Error(s, rta_last_error(ctx), call);
+}
+
+inline void check_fits(std::size_t have, std::size_t need, const char* call, const char* what) {
+    if (have < need)
+        throw Error(RTA_ERROR_INVALID_ARGUMENT,
+                    std::string(what) + " holds " + std::to_string(have) + " elements for " +
+                        std::to_string(need) + " rays",
+                    call);
+}
+
 inline uint32_t to_u32(std::size_t n, const char* call, const char* what) {
     if (n > std::numeric_limits<uint32_t>::max())
         throw Error(RTA_ERROR_INVALID_ARGUMENT, std::string(what) + " exceeds 2^32-1", call);
@@ -148,6 +271,97 @@ std::pair<const S*, uint32_t> triples(const R& r, const char* call, const char* 
 }
 
 }  // namespace detail
+
+// ----- owning handles of objects and instances -------------------------------------------------
+
+// Owns an object of a context: the destructor deletes it (rta_delete_object) with its
+// instances, ignoring errors (an id deleted already, say; such a failure still sets this
+// thread's rta_last_error). Move-only; converts to ObjectId for every Context call.
+//
+// It holds the context's C handle, so moving the rtanim::Context keeps it valid, but it must
+// not outlive the context itself: destroy (or release()) it before the Context goes.
+class Object {
+public:
+    Object() noexcept = default;
+    // Adopts `id` of the context `ctx` (the C handle, Context::get()).
+    Object(RtaContext* ctx, ObjectId id) noexcept : ctx_(ctx), id_(id) {}
+    ~Object() { reset(); }
+
+    Object(const Object&) = delete;
+    Object& operator=(const Object&) = delete;
+    Object(Object&& o) noexcept : ctx_(std::exchange(o.ctx_, nullptr)), id_(std::exchange(o.id_, ObjectId{})) {}
+    Object& operator=(Object&& o) noexcept {
+        if (this != &o) {
+            reset();
+            ctx_ = std::exchange(o.ctx_, nullptr);
+            id_ = std::exchange(o.id_, ObjectId{});
+        }
+        return *this;
+    }
+
+    ObjectId id() const noexcept { return id_; }
+    operator ObjectId() const noexcept { return id_; }
+    explicit operator bool() const noexcept { return id_.valid(); }
+    RtaContext* context() const noexcept { return ctx_; }
+
+    // Gives up ownership: the object stays in the scene; returns its id.
+    ObjectId release() noexcept {
+        ctx_ = nullptr;
+        return std::exchange(id_, ObjectId{});
+    }
+    // Deletes the object now (if any); the handle is empty afterwards.
+    void reset() noexcept {
+        if (ctx_ && id_.valid()) (void)rta_delete_object(ctx_, id_.value);
+        ctx_ = nullptr;
+        id_ = ObjectId{};
+    }
+
+private:
+    RtaContext* ctx_ = nullptr;
+    ObjectId id_;
+};
+
+// Owns an instance: the destructor removes it (rta_remove_instance), ignoring errors (its
+// object was deleted already, which removed it). Move-only; converts to InstanceId. Like
+// Object, it must not outlive its context.
+class Instance {
+public:
+    Instance() noexcept = default;
+    Instance(RtaContext* ctx, InstanceId id) noexcept : ctx_(ctx), id_(id) {}
+    ~Instance() { reset(); }
+
+    Instance(const Instance&) = delete;
+    Instance& operator=(const Instance&) = delete;
+    Instance(Instance&& o) noexcept
+        : ctx_(std::exchange(o.ctx_, nullptr)), id_(std::exchange(o.id_, InstanceId{})) {}
+    Instance& operator=(Instance&& o) noexcept {
+        if (this != &o) {
+            reset();
+            ctx_ = std::exchange(o.ctx_, nullptr);
+            id_ = std::exchange(o.id_, InstanceId{});
+        }
+        return *this;
+    }
+
+    InstanceId id() const noexcept { return id_; }
+    operator InstanceId() const noexcept { return id_; }
+    explicit operator bool() const noexcept { return id_.valid(); }
+    RtaContext* context() const noexcept { return ctx_; }
+
+    InstanceId release() noexcept {
+        ctx_ = nullptr;
+        return std::exchange(id_, InstanceId{});
+    }
+    void reset() noexcept {
+        if (ctx_ && id_.valid()) (void)rta_remove_instance(ctx_, id_.value);
+        ctx_ = nullptr;
+        id_ = InstanceId{};
+    }
+
+private:
+    RtaContext* ctx_ = nullptr;
+    InstanceId id_;
+};
 
 // ----- the context ---------------------------------------------------------------------------
 
@@ -195,6 +409,14 @@ public:
               "rta_push_triangles");
     }
 
+    // The same with views: 3 floats per vertex, 3 indices per triangle (sizes must be
+    // multiples of 3), e.g. push_triangles({xyz, 9}, {idx, 3}).
+    void push_triangles(span<const float> xyz, span<const uint32_t> indices) {
+        auto v = detail::triples<float>(xyz, "rta_push_triangles", "vertices");
+        auto t = detail::triples<uint32_t>(indices, "rta_push_triangles", "indices");
+        push_triangles(v.first, v.second, t.first, t.second);
+    }
+
     // The same with ranges: vertices of float (flat), float[3] or std::array<float, 3>;
     // indices of uint32_t (flat), uint32_t[3] or std::array<uint32_t, 3>.
     template <class Vertices, class Indices>
@@ -224,6 +446,13 @@ public:
         return id;
     }
 
+    ObjectId add_mesh(span<const float> xyz, span<const uint32_t> indices, Accel accel = Accel::Auto,
+                      Motion motion = Motion::Static) {
+        auto v = detail::triples<float>(xyz, "rta_push_triangles", "vertices");
+        auto t = detail::triples<uint32_t>(indices, "rta_push_triangles", "indices");
+        return add_mesh(v.first, v.second, t.first, t.second, accel, motion);
+    }
+
     template <class Vertices, class Indices>
     ObjectId add_mesh(const Vertices& vertices, const Indices& indices, Accel accel = Accel::Auto,
                       Motion motion = Motion::Static) {
@@ -238,15 +467,72 @@ public:
         check(rta_update_vertices(ctx_, object.value, xyz, vertex_count), "rta_update_vertices");
     }
 
+    void update_vertices(ObjectId object, span<const float> xyz) {
+        auto v = detail::triples<float>(xyz, "rta_update_vertices", "vertices");
+        update_vertices(object, v.first, v.second);
+    }
+
     template <class Vertices>
     void update_vertices(ObjectId object, const Vertices& vertices) {
         auto v = detail::triples<float>(vertices, "rta_update_vertices", "vertices");
         update_vertices(object, v.first, v.second);
     }
 
+    // add_mesh as an owning handle: the object is deleted when the handle goes.
+    template <class Vertices, class Indices>
+    Object create_object(const Vertices& vertices, const Indices& indices, Accel accel = Accel::Auto,
+                         Motion motion = Motion::Static) {
+        return Object(ctx_, add_mesh(vertices, indices, accel, motion));
+    }
+    Object create_object(span<const float> xyz, span<const uint32_t> indices, Accel accel = Accel::Auto,
+                         Motion motion = Motion::Static) {
+        return Object(ctx_, add_mesh(xyz, indices, accel, motion));
+    }
+
     // Deletes an object and its instances from the next frame on.
     void delete_object(ObjectId object) {
         check(rta_delete_object(ctx_, object.value), "rta_delete_object");
+    }
+
+    // --- per-object settings and figures (see rtanim.h for when each applies)
+
+    // The builder; for a built object it applies at the next end_frame (a rebuild).
+    void set_build(ObjectId object, Build build) {
+        check(rta_object_set_build(ctx_, object.value, static_cast<RtaBuild>(build)), "rta_object_set_build");
+    }
+    // How a built object follows update_vertices from now on.
+    void set_update(ObjectId object, Update update) {
+        check(rta_object_set_update(ctx_, object.value, static_cast<RtaUpdate>(update)), "rta_object_set_update");
+    }
+    // SAH growth factor (>= 1, default 1.5) before Update::RefitOrRebuild rebuilds.
+    void set_rebuild_threshold(ObjectId object, float factor) {
+        check(rta_object_set_rebuild_threshold(ctx_, object.value, factor), "rta_object_set_rebuild_threshold");
+    }
+    // Lazy build (the kd-tree builds cells as rays reach them); the BVH refuses true.
+    void set_lazy_build(ObjectId object, bool lazy = true) {
+        check(rta_object_set_lazy_build(ctx_, object.value, lazy ? 1u : 0u), "rta_object_set_lazy_build");
+    }
+    // A grid object's density (0: the default of 2 cells per triangle) and traversal options.
+    void set_grid_options(ObjectId object, float cells_per_triangle = 0.0f, GridFlags flags = GridFlags::Default) {
+        check(rta_object_set_grid_options(ctx_, object.value, cells_per_triangle, static_cast<RtaGridFlags>(flags)),
+              "rta_object_set_grid_options");
+    }
+    // Settings in force and figures of a built object's structure.
+    RtaObjectStats stats(ObjectId object) const {
+        RtaObjectStats out{};
+        check(rta_object_stats(ctx_, object.value, &out), "rta_object_stats");
+        return out;
+    }
+    BuiltSoFar built_so_far(ObjectId object) const {
+        BuiltSoFar out;
+        check(rta_object_built_so_far(ctx_, object.value, &out.nodes, &out.triangle_refs), "rta_object_built_so_far");
+        return out;
+    }
+    // Asynchronous rebuilds of the object that failed in the background since it was built.
+    uint64_t background_failures(ObjectId object) const {
+        uint64_t out = 0;
+        check(rta_object_background_failures(ctx_, object.value, &out), "rta_object_background_failures");
+        return out;
     }
 
     // --- the matrix stack (operations post-multiply, as in OpenGL)
@@ -277,6 +563,15 @@ public:
         check(rta_remove_instance(ctx_, instance.value), "rta_remove_instance");
     }
 
+    // instantiate as an owning handle (removed when the handle goes), with the current matrix
+    // or with `m` (the current matrix is then left as it was).
+    Instance create_instance(ObjectId object) { return Instance(ctx_, instantiate(object)); }
+    Instance create_instance(ObjectId object, const Matrix& m) {
+        Instance inst(ctx_, instantiate(object));
+        set_transform(inst, m);  // on failure `inst` removes the new instance
+        return inst;
+    }
+
     // Commits the edits made since the last frame.
     void end_frame() { check(rta_end_frame(ctx_), "rta_end_frame"); }
 
@@ -285,7 +580,12 @@ public:
     void trace(const RtaRay* rays, RtaHit* hits, std::size_t count, uint32_t flags = 0) const {
         check(rta_trace(ctx_, rays, hits, count, flags), "rta_trace");
     }
-    std::vector<RtaHit> trace(const std::vector<RtaRay>& rays, uint32_t flags = 0) const {
+    // Writes hits[0..rays.size()); throws if `hits` is shorter.
+    void trace(span<const RtaRay> rays, span<RtaHit> hits, uint32_t flags = 0) const {
+        detail::check_fits(hits.size(), rays.size(), "rta_trace", "hits");
+        trace(rays.data(), hits.data(), rays.size(), flags);
+    }
+    std::vector<RtaHit> trace(span<const RtaRay> rays, uint32_t flags = 0) const {
         std::vector<RtaHit> hits(rays.size());
         trace(rays.data(), hits.data(), rays.size(), flags);
         return hits;
@@ -295,7 +595,11 @@ public:
     void occluded(const RtaRay* rays, uint8_t* occluded, std::size_t count, uint32_t flags = 0) const {
         check(rta_occluded(ctx_, rays, occluded, count, flags), "rta_occluded");
     }
-    std::vector<uint8_t> occluded(const std::vector<RtaRay>& rays, uint32_t flags = 0) const {
+    void occluded(span<const RtaRay> rays, span<uint8_t> out, uint32_t flags = 0) const {
+        detail::check_fits(out.size(), rays.size(), "rta_occluded", "the occlusion array");
+        occluded(rays.data(), out.data(), rays.size(), flags);
+    }
+    std::vector<uint8_t> occluded(span<const RtaRay> rays, uint32_t flags = 0) const {
         std::vector<uint8_t> occ(rays.size());
         occluded(rays.data(), occ.data(), rays.size(), flags);
         return occ;
@@ -310,9 +614,7 @@ public:
     }
 
 private:
-    void check(RtaStatus s, const char* call) const {
-        if (s != RTA_OK) throw Error(s, rta_last_error(ctx_), call);
-    }
+    void check(RtaStatus s, const char* call) const { detail::check(ctx_, s, call); }
 
     RtaContext* ctx_;
 };
@@ -350,6 +652,10 @@ inline void make_packet(const RtaRay* rays, std::size_t count, RtaPacket& out, u
         out.tnear[i] = r.tnear;
         out.tfar[i] = r.tfar;
     }
+}
+
+inline void make_packet(span<const RtaRay> rays, RtaPacket& out, uint32_t flags = 0) {
+    make_packet(rays.data(), rays.size(), out, flags);
 }
 
 // Lane i of a packet result as an RtaHit.

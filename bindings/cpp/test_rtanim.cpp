@@ -3,8 +3,10 @@
 // Hits are checked against an independent double-precision brute force (Moller-Trumbore over
 // every world-space triangle) on a procedural torus and on bunny.off, for static, instanced
 // (rotated, scaled, mirrored), refitted and rebuilt objects, through single rays, packets and
-// occlusion. Also: errors throw rtanim::Error with the library's message, RAII frees, and
-// MatrixScope restores the stack.
+// occlusion. Also: errors throw rtanim::Error with the library's message, RAII frees (contexts,
+// and the Object / Instance handles), MatrixScope restores the stack, the per-object settings
+// (builders, updates, lazy builds, grid options) keep results exact, and rtanim::span views
+// (std::span under C++20) are accepted wherever arrays are.
 //
 // bunny.off is read from $RTANIM_SCENES, default <repo>/../shared/scenes (the repository root
 // is found from this file's path, or from -DRTANIM_REPO_ROOT="..."); a missing mesh fails.
@@ -943,6 +945,267 @@ void test_packets() {
     }
 }
 
+
+// Every engine's builders give exact results and are reported by stats(); a builder of another
+// engine is refused with the library's message.
+void test_builders_and_stats() {
+    const Mesh m = torus(32, 16, 1.0, 0.35);
+    const std::pair<Accel, rtanim::Build> cases[] = {
+        {Accel::Bvh, rtanim::Build::SweepSah},      {Accel::Bvh, rtanim::Build::BinnedSah},
+        {Accel::Bvh, rtanim::Build::SpatialMedian}, {Accel::Bvh, rtanim::Build::Morton},
+        {Accel::KdTree, rtanim::Build::KdExactSah}, {Accel::KdTree, rtanim::Build::KdBinnedSah},
+        {Accel::Grid, rtanim::Build::GridBounds},   {Accel::Grid, rtanim::Build::GridOverlap},
+    };
+    for (const auto& [accel, build] : cases) {
+        const std::string label = "build " + std::to_string(static_cast<uint32_t>(build));
+        Context ctx(2);
+        const ObjectId o = ctx.begin_object(accel, Motion::Static);
+        ctx.set_build(o, build);  // on the open object: applies at end_object
+        ctx.push_triangles(m.xyz, m.idx);
+        ctx.end_object();
+        const RtaObjectStats st = ctx.stats(o);
+        EXPECT(st.accel == static_cast<RtaAccel>(accel) && st.build == static_cast<RtaBuild>(build),
+               label << ": stats report accel " << st.accel << " build " << st.build);
+        EXPECT(st.triangles == m.triangles() && st.memory_bytes > 0 && st.sah_cost_at_build > 0, label);
+        const InstanceId inst = ctx.instantiate(o);
+        ctx.end_frame();
+        RefScene scene;
+        scene.add(m, m_identity(), o, inst);
+        check_all(label, ctx, scene, make_rays(scene.lo, scene.hi, 600, 41));
+        const rtanim::Build foreign = accel == Accel::Bvh ? rtanim::Build::KdExactSah : rtanim::Build::Morton;
+        expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_object_set_build", label + " foreign builder",
+                     [&] { ctx.set_build(o, foreign); });
+    }
+    Context ctx(1);
+    expect_error(ctx, RTA_ERROR_UNKNOWN_ID, "rta_object_stats", "stats of no object", [&] { ctx.stats(ObjectId{77}); });
+}
+
+// Update strategies follow the vertices exactly; static objects refuse any but Default.
+void test_update_strategies() {
+    for (rtanim::Update update : {rtanim::Update::Refit, rtanim::Update::Rebuild, rtanim::Update::RefitOrRebuild,
+                                  rtanim::Update::AsyncRebuild}) {
+        const std::string label = "update " + std::to_string(static_cast<uint32_t>(update));
+        Context ctx(2);
+        const Mesh m0 = grid(24, 0.0);
+        const ObjectId o = ctx.add_mesh(m0.xyz, m0.idx, Accel::Bvh, Motion::Deformable);
+        ctx.set_update(o, update);
+        if (update == rtanim::Update::RefitOrRebuild) ctx.set_rebuild_threshold(o, 1.0f);
+        const InstanceId inst = ctx.instantiate(o);
+        ctx.end_frame();
+        EXPECT(ctx.stats(o).update == static_cast<RtaUpdate>(update), label << ": stats().update");
+        const std::vector<RtaRay> rays = make_rays({-1.2, -1.2, -1.2}, {1.2, 1.2, 1.2}, 600, 43);
+        for (int frame = 1; frame <= 3; ++frame) {
+            const Mesh m = grid(24, 0.8 * frame);
+            ctx.update_vertices(o, m.xyz);
+            ctx.end_frame();
+            RefScene s;
+            s.add(m, m_identity(), o, inst);
+            // An asynchronous rebuild may still run: the refitted tree serves meanwhile.
+            check_all(label + " frame " + std::to_string(frame), ctx, s, rays);
+        }
+        EXPECT(ctx.background_failures(o) == 0, label << ": background failures");
+        expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_object_set_rebuild_threshold", label + " threshold < 1",
+                     [&] { ctx.set_rebuild_threshold(o, 0.5f); });
+    }
+    Context ctx(1);
+    const Mesh m = grid(4, 0.0);
+    const ObjectId s = ctx.add_mesh(m.xyz, m.idx, Accel::Bvh, Motion::Static);
+    ctx.set_update(s, rtanim::Update::Default);
+    expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_object_set_update", "static refit",
+                 [&] { ctx.set_update(s, rtanim::Update::Refit); });
+}
+
+// A lazy kd-tree grows as rays arrive and stays exact; grid options keep results exact; the
+// BVH refuses both.
+void test_lazy_and_grid_options() {
+    const Mesh m = torus(96, 48, 1.0, 0.35);
+    {
+        Context ctx(2);
+        const ObjectId o = ctx.begin_object(Accel::KdTree, Motion::Static);
+        ctx.set_lazy_build(o);
+        ctx.push_triangles(m.xyz, m.idx);
+        ctx.end_object();
+        const InstanceId inst = ctx.instantiate(o);
+        ctx.end_frame();
+        const rtanim::BuiltSoFar before = ctx.built_so_far(o);
+        RefScene scene;
+        scene.add(m, m_identity(), o, inst);
+        check_all("lazy kd-tree", ctx, scene, make_rays(scene.lo, scene.hi, 400, 47));
+        const rtanim::BuiltSoFar after = ctx.built_so_far(o);
+        EXPECT(before.nodes > 0 && after.nodes > before.nodes && after.triangle_refs > before.triangle_refs,
+               "lazy build: " << before.nodes << " -> " << after.nodes << " nodes");
+        const ObjectId b = ctx.add_mesh(m.xyz, m.idx, Accel::Bvh);
+        expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_object_set_lazy_build", "lazy BVH",
+                     [&] { ctx.set_lazy_build(b, true); });
+        expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_object_set_grid_options", "grid options of a BVH",
+                     [&] { ctx.set_grid_options(b); });
+    }
+    for (const auto& [density, flags] : {std::pair<float, rtanim::GridFlags>{0.0f, rtanim::GridFlags::Default},
+                                         {4.0f, rtanim::GridFlags::None},
+                                         {0.5f, rtanim::GridFlags::Macrocells | rtanim::GridFlags::Mailbox}}) {
+        Context ctx(2);
+        const ObjectId o = ctx.begin_object(Accel::Grid, Motion::Static);
+        ctx.set_grid_options(o, density, flags);
+        ctx.push_triangles(m.xyz, m.idx);
+        ctx.end_object();
+        const InstanceId inst = ctx.instantiate(o);
+        ctx.end_frame();
+        RefScene scene;
+        scene.add(m, m_identity(), o, inst);
+        check_all("grid " + std::to_string(density), ctx, scene, make_rays(scene.lo, scene.hi, 400, 53));
+        expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_object_set_grid_options", "negative density",
+                     [&] { ctx.set_grid_options(o, -1.0f); });
+    }
+}
+
+// Counts the rays of `rays` that hit instance `inst`.
+size_t hits_on(const Context& ctx, const std::vector<RtaRay>& rays, InstanceId inst) {
+    size_t n = 0;
+    for (const RtaHit& h : ctx.trace(rays)) n += rtanim::instance_of(h) == inst;
+    return n;
+}
+
+// rtanim::Object and rtanim::Instance delete / remove what they own, move, release.
+void test_owning_handles() {
+    static_assert(!std::is_copy_constructible_v<rtanim::Object> && std::is_nothrow_move_constructible_v<rtanim::Object>);
+    static_assert(!std::is_copy_assignable_v<rtanim::Instance> && std::is_nothrow_move_assignable_v<rtanim::Instance>);
+    static_assert(std::is_nothrow_destructible_v<rtanim::Object> && std::is_nothrow_destructible_v<rtanim::Instance>);
+    const Mesh m = torus(16, 8, 1, 0.3);
+    const std::vector<RtaRay> rays = make_rays({-1.3, -1.3, -0.4}, {1.3, 1.3, 0.4}, 200, 59);
+    Context ctx(1);
+    ObjectId kept;
+    {
+        rtanim::Object obj = ctx.create_object(m.xyz, m.idx);
+        EXPECT(obj && obj.context() == ctx.get(), "create_object gives a live handle");
+        InstanceId iid;
+        {
+            rtanim::Instance inst = ctx.create_instance(obj);  // Object converts to ObjectId
+            iid = inst;
+            ctx.end_frame();
+            EXPECT(hits_on(ctx, rays, iid) > 0, "the owned instance is visible");
+        }
+        ctx.end_frame();
+        EXPECT(hits_on(ctx, rays, iid) == 0, "the Instance destructor removed it");
+        expect_error(ctx, RTA_ERROR_UNKNOWN_ID, "rta_remove_instance", "removed already",
+                     [&] { ctx.remove_instance(iid); });
+
+        // Moves transfer ownership; the moved-from handle is empty and its destructor a no-op.
+        rtanim::Instance a = ctx.create_instance(obj, Matrix{1, 0, 0, 5, 0, 1, 0, 0, 0, 0, 1, 0});
+        rtanim::Instance b(std::move(a));
+        EXPECT(!a && b, "moved-from instance is empty");
+        rtanim::Instance c;
+        c = std::move(b);
+        ctx.end_frame();
+        std::vector<RtaRay> shifted = rays;
+        for (RtaRay& r : shifted) r.org_x += 5;
+        size_t on_c = 0;
+        for (size_t k = 0; k < shifted.size(); ++k) {
+            const RtaHit h = ctx.trace(rtanim::span<const RtaRay>(&shifted[k], 1))[0];
+            if (rtanim::instance_of(h) != c.id()) continue;
+            ++on_c;
+            const double x = shifted[k].org_x + double(h.t) * shifted[k].dir_x;
+            EXPECT(std::fabs(x - 5) < 1.31, "a hit of the instance moved to x = 5 lies at x = " << x);
+        }
+        EXPECT(on_c > 0, "create_instance with a matrix: no ray hits the moved instance");
+        // Deleting the object first removes its instances; c's destructor then fails quietly.
+        rtanim::Object other = std::move(obj);
+        EXPECT(!obj && other, "moved-from object is empty");
+        const ObjectId gone = other.id();
+        other.reset();
+        EXPECT(!other, "reset empties the handle");
+        expect_error(ctx, RTA_ERROR_UNKNOWN_ID, "rta_instantiate", "the object is gone",
+                     [&] { ctx.instantiate(gone); });
+
+        rtanim::Object rel = ctx.create_object(m.xyz, m.idx);
+        kept = rel.release();
+        EXPECT(!rel && kept.valid(), "release gives the id up");
+    }  // c's destructor runs here, after its object was deleted: it must not throw
+    ctx.instantiate(kept);  // released, so still alive
+    ctx.end_frame();
+
+    // Handles keep the C handle: moving the Context does not invalidate them.
+    Context from(1);
+    rtanim::Object o = from.create_object(m.xyz, m.idx);
+    Context to(std::move(from));
+    const InstanceId i = to.instantiate(o);
+    to.end_frame();
+    EXPECT(hits_on(to, rays, i) > 0, "object handle across a Context move");
+    o.reset();
+    to.end_frame();
+    EXPECT(hits_on(to, rays, i) == 0, "reset deleted the object and its instance");
+}
+
+// rtanim::span from every kind of contiguous storage, and its size checks.
+void test_spans() {
+    static_assert(std::is_constructible_v<rtanim::span<const float>, std::vector<float>&>);
+    static_assert(std::is_constructible_v<rtanim::span<const float>, const std::vector<float>&>);
+    static_assert(!std::is_constructible_v<rtanim::span<float>, const std::vector<float>&>, "const-correct");
+    static_assert(!std::is_constructible_v<rtanim::span<const float>, std::vector<double>&>, "no reinterpretation");
+    static_assert(!std::is_constructible_v<rtanim::span<const RtaRay>, int>);
+    Context ctx(1);
+    // One triangle from a C array and std::array, pushed as {pointer, size} views.
+    const float xyz[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+    const std::array<uint32_t, 3> idx{0, 1, 2};
+    const ObjectId o = ctx.begin_object();
+    ctx.push_triangles({xyz, 9}, {idx.data(), idx.size()});
+    ctx.end_object();
+    const ObjectId o2 = ctx.add_mesh(rtanim::span<const float>(xyz), rtanim::span<const uint32_t>(idx), Accel::Bvh,
+                                     Motion::Deformable);
+    const InstanceId i1 = ctx.instantiate(o);
+    ctx.translate(0, 0, -1);
+    const InstanceId i2 = ctx.instantiate(o2);
+    ctx.end_frame();
+    RtaRay r{0.25f, 0.25f, 1, 0, 0, 0, -1, std::numeric_limits<float>::infinity()};
+    RtaRay rays[2] = {r, r};
+    rays[1].org_x = 3;  // a miss
+    RtaHit hits[2];
+    ctx.trace(rays, hits);  // C arrays
+    EXPECT(rtanim::instance_of(hits[0]) == i1 && std::fabs(hits[0].t - 1) < 1e-6f && !rtanim::is_hit(hits[1]),
+           "span trace: t " << hits[0].t);
+    std::array<uint8_t, 2> occ{};
+    ctx.occluded(rays, occ);
+    EXPECT(occ[0] == 1 && occ[1] == 0, "span occluded");
+    rays[0].tnear = 1.5f;  // past the first triangle: the second, one unit further
+    std::vector<RtaHit> hv(2);
+    ctx.trace(rtanim::span<const RtaRay>(rays, 1), hv);  // a longer output is fine
+    EXPECT(rtanim::instance_of(hv[0]) == i2 && std::fabs(hv[0].t - 2) < 1e-6f, "tnear skips the first");
+    // Outputs shorter than the rays are refused before the library is called.
+    try {
+        ctx.trace(rays, rtanim::span<RtaHit>(hits, 1));
+        fail("trace accepted 1 hit for 2 rays");
+    } catch (const rtanim::Error& e) {
+        EXPECT(e.status() == RTA_ERROR_INVALID_ARGUMENT && std::strcmp(e.call(), "rta_trace") == 0, e.what());
+    }
+    try {
+        ctx.occluded(rays, rtanim::span<uint8_t>(occ.data(), 1));
+        fail("occluded accepted 1 result for 2 rays");
+    } catch (const rtanim::Error& e) {
+        EXPECT(e.status() == RTA_ERROR_INVALID_ARGUMENT, e.what());
+    }
+    // A flat view whose size is not a multiple of 3 is refused.
+    try {
+        ctx.update_vertices(o2, rtanim::span<const float>(xyz, 8));
+        fail("update_vertices accepted 8 floats");
+    } catch (const rtanim::Error& e) {
+        EXPECT(e.status() == RTA_ERROR_INVALID_ARGUMENT, e.what());
+    }
+    RtaPacket p;
+    rtanim::make_packet(rtanim::span<const RtaRay>(rays), p);
+    EXPECT(p.count == 2 && p.org_x[1] == 3, "make_packet from a span");
+#if __cplusplus >= 202002L
+    // std::span goes in and comes out.
+    const std::vector<float> moved = {0, 0, 0.5f, 1, 0, 0.5f, 0, 1, 0.5f};
+    ctx.update_vertices(o2, std::span<const float>(moved));
+    ctx.end_frame();
+    rays[0].tnear = 1.2f;  // past the first triangle still: the moved one, now at z = -0.5
+    std::vector<RtaHit> out(2);
+    ctx.trace(std::span<const RtaRay>(rays), std::span<RtaHit>(out));
+    EXPECT(rtanim::instance_of(out[0]) == i2 && std::fabs(out[0].t - 1.5f) < 1e-6f, "std::span: t " << out[0].t);
+    const std::span<const float> back = rtanim::span<const float>(moved);
+    EXPECT(back.data() == moved.data() && back.size() == moved.size(), "rtanim::span -> std::span");
+#endif
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -957,6 +1220,11 @@ int main(int argc, char** argv) {
         {"errors throw with the library message", test_errors},
         {"RAII: moves, destructor frees, MatrixScope", test_raii},
         {"packets equal single rays", test_packets},
+        {"builders of every engine; stats", test_builders_and_stats},
+        {"update strategies; rebuild threshold; background failures", test_update_strategies},
+        {"lazy kd-tree and grid options", test_lazy_and_grid_options},
+        {"Object and Instance handles", test_owning_handles},
+        {"spans (std::span under C++20)", test_spans},
     };
     int passed = 0, failed = 0;
     std::printf("rtanim C++ wrapper tests (library %s)\n", rtanim::version().c_str());
