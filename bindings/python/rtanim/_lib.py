@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import importlib.machinery
 import os
 import sys
 import warnings
@@ -26,6 +27,7 @@ __all__ = [
     "RtaPacket",
     "RtaPacketHit",
     "PROTOTYPES",
+    "bundled_library",
 ]
 
 # ----- constants (the #defines of include/rtanim.h) ---------------------------------------------
@@ -218,9 +220,35 @@ else:
 _HERE = Path(__file__).resolve().parent
 _REPO = _HERE.parent.parent.parent
 
+#: Stem of the library a wheel bundles: setup.py builds it as the extension `rtanim._librtanim`,
+#: so it is named like one (``_librtanim.cpython-311-x86_64-linux-gnu.so``), though it is a
+#: plain C library loaded with ctypes, never imported.
+BUNDLED_STEM = "_librtanim"
+
+
+def bundled_library() -> Optional[Path]:
+    """The librtanim a wheel installed next to this file, or None (a source checkout)."""
+    found = sorted(
+        p
+        for p in _HERE.glob(BUNDLED_STEM + ".*")
+        if p.suffix in (".so", ".dylib", ".pyd", ".dll") and p.is_file()
+    )
+    # The exact suffix of this interpreter first, should several have been installed.
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        for p in found:
+            if p.name == BUNDLED_STEM + suffix:
+                return p
+    return found[0] if found else None
+
 
 def _candidates() -> Iterator[Tuple[str, Optional[str], bool]]:
     """(description, what to pass to CDLL or None, final?) in the order they are tried."""
+    bundled = bundled_library()
+    if bundled is not None:
+        # The library built with the package (a wheel): it matches these bindings by
+        # construction, so nothing else is tried.
+        yield f"the bundled {bundled}", str(bundled), True
+        return
     env = os.environ.get("RTANIM_LIB")
     if env:
         p = Path(env).expanduser()

@@ -984,6 +984,21 @@ def test_every_header_function_has_a_method():
         assert f'"{cname}"' in src or f".{cname}(" in src, f"{where} does not call {cname}"
 
 
+def test_installed_package_is_the_one_tested():
+    """run_tests.sh tests a pip-installed copy (RTANIM_TEST_INSTALLED=1): it must not be the
+    source tree's, and it must load the library its wheel bundles."""
+    if os.environ.get("RTANIM_TEST_INSTALLED") != "1":
+        pytest.skip("RTANIM_TEST_INSTALLED is not 1: testing whatever rtanim is importable")
+    pkg = Path(rtanim.__file__).resolve().parent
+    src = (REPO / "bindings" / "python" / "rtanim").resolve()
+    assert pkg != src, f"rtanim was imported from the source tree {src}"
+    assert "site-packages" in pkg.parts
+    bundled = _lib.bundled_library()
+    assert bundled is not None and bundled.parent == pkg, "the wheel bundles no librtanim"
+    assert Path(rtanim.library_path).resolve() == bundled.resolve()
+    assert (pkg / "py.typed").is_file(), "py.typed is not installed"
+
+
 # ----- builders, updates and the other per-object settings ---------------------------------------
 
 
