@@ -6,60 +6,29 @@
 use std::time::Instant;
 
 use glam::{Affine3A, Quat, Vec3};
+use indicatif::ProgressBar;
 use rtanim::geometry::shapes;
 use rtanim::io::MeshData;
 use rtanim::{AccelKind, Motion, ObjectId, Scene};
 
+use crate::cli::{parse_positive, parse_size, Size};
 use crate::render::{render, Camera, Image};
 
-pub const USAGE: &str = "\
-usage: rtanim demo [--frames N] [--size WxH] [--out FILE.gif] [--png DIR]
-  --frames N    animated frames (default 36)
-  --size WxH    image size (default 480x270)
-  --out FILE    the animated GIF (default out/demo.gif)
-  --png DIR     also each frame as a PNG in DIR";
-
-pub struct Options {
-    frames: usize,
-    width: usize,
-    height: usize,
-    out: String,
-    png_dir: Option<String>,
-}
-
-impl Options {
-    pub fn parse(args: &[String]) -> Result<Self, String> {
-        let mut o = Options {
-            frames: 36,
-            width: 480,
-            height: 270,
-            out: "out/demo.gif".into(),
-            png_dir: None,
-        };
-        let mut it = args.iter();
-        while let Some(a) = it.next() {
-            let mut val = || it.next().ok_or(format!("{a} needs a value"));
-            match a.as_str() {
-                "--frames" => o.frames = val()?.parse().map_err(|_| "bad --frames")?,
-                "--size" => {
-                    let v = val()?;
-                    let (w, h) = v.split_once('x').ok_or("--size is WxH")?;
-                    o.width = w.parse().map_err(|_| "bad width")?;
-                    o.height = h.parse().map_err(|_| "bad height")?;
-                }
-                "--out" => o.out = val()?.clone(),
-                "--png" => o.png_dir = Some(val()?.clone()),
-                "-h" | "--help" => return Err(String::new()),
-                _ => return Err(format!("unknown option {a}")),
-            }
-        }
-        if o.frames == 0 || o.width == 0 || o.height == 0 || o.width * o.height > 16 << 20 {
-            return Err(
-                "frames and size must be positive (and the image at most 16 Mpixels)".into(),
-            );
-        }
-        Ok(o)
-    }
+/// `rtanim demo`'s options.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Animated frames
+    #[arg(long, value_name = "N", default_value = "36", value_parser = parse_positive)]
+    pub frames: usize,
+    /// Image size
+    #[arg(long, value_name = "WxH", default_value = "480x270", value_parser = parse_size)]
+    pub size: Size,
+    /// The animated GIF
+    #[arg(long, value_name = "FILE.gif", default_value = "out/demo.gif")]
+    pub out: String,
+    /// Also write each frame as a PNG in DIR
+    #[arg(long, value_name = "DIR")]
+    pub png: Option<String>,
 }
 
 fn add(scene: &mut Scene, motion: Motion, mesh: &MeshData) -> Result<ObjectId, rtanim::Error> {
@@ -98,7 +67,7 @@ fn explode(sphere: &MeshData, t: f32) -> Vec<[f32; 3]> {
     v
 }
 
-pub fn run(o: &Options) -> Result<(), Box<dyn std::error::Error>> {
+pub fn run(o: &Args) -> Result<(), Box<dyn std::error::Error>> {
     let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
     let mut scene = Scene::new(0)?;
     let ground = shapes::grid(1, 1, 40.0, 40.0);
@@ -134,7 +103,7 @@ pub fn run(o: &Options) -> Result<(), Box<dyn std::error::Error>> {
     let light = Vec3::new(6.0, 14.0, 9.0);
     println!(
         "rtanim demo: {} frames at {}x{}, {} tracing threads",
-        o.frames, o.width, o.height, threads
+        o.frames, o.size.width, o.size.height, threads
     );
     println!(
         "  ground: static BVH | 6 orbiting tori: one static BVH, instances moved per frame | \
@@ -162,7 +131,7 @@ pub fn run(o: &Options) -> Result<(), Box<dyn std::error::Error>> {
         let frame = scene.end_frame()?;
         let update = start.elapsed().as_secs_f64() * 1e3;
         let start = Instant::now();
-        let img = render(&frame, &cam, light, o.width, o.height, threads);
+        let img = render(&frame, &cam, light, o.size, threads, &ProgressBar::hidden());
         let trace = start.elapsed().as_secs_f64() * 1e3;
         let tris = ground.triangles.len()
             + 6 * torus.triangles.len()
@@ -188,7 +157,7 @@ pub fn run(o: &Options) -> Result<(), Box<dyn std::error::Error>> {
     );
     write_gif(&o.out, &images)?;
     println!("wrote {}", o.out);
-    if let Some(dir) = &o.png_dir {
+    if let Some(dir) = &o.png {
         std::fs::create_dir_all(dir)?;
         for (i, img) in images.iter().enumerate() {
             let buf: Vec<u8> = img.rgb.iter().flatten().copied().collect();
@@ -237,4 +206,47 @@ fn write_gif(path: &str, images: &[Image]) -> Result<(), Box<dyn std::error::Err
         ))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::{Cli, Cmd};
+    use clap::Parser;
+
+    fn demo(args: &[&str]) -> Result<Args, clap::Error> {
+        let argv = ["rtanim", "demo"].into_iter().chain(args.iter().copied());
+        match Cli::try_parse_from(argv)?.cmd {
+            Cmd::Demo(a) => Ok(a),
+            _ => unreachable!("parsed as demo"),
+        }
+    }
+
+    #[test]
+    fn options() {
+        let a = demo(&[]).unwrap();
+        assert_eq!((a.frames, a.size.width, a.size.height), (36, 480, 270));
+        assert_eq!((a.out.as_str(), a.png.as_deref()), ("out/demo.gif", None));
+        let b = demo(&[
+            "--frames=6",
+            "--size",
+            "64x48",
+            "--out=/tmp/d.gif",
+            "--png",
+            "/tmp/p",
+        ])
+        .unwrap();
+        assert_eq!((b.frames, b.size.width, b.size.height), (6, 64, 48));
+        assert_eq!(
+            (b.out.as_str(), b.png.as_deref()),
+            ("/tmp/d.gif", Some("/tmp/p"))
+        );
+        for bad in [
+            &["--frames", "0"][..],
+            &["--size=4096x8192"],
+            &["--gif", "x"],
+        ] {
+            assert_eq!(demo(bad).expect_err("bad usage").exit_code(), 2, "{bad:?}");
+        }
+    }
 }

@@ -2,68 +2,52 @@
 //!
 //! ```text
 //! rtanim demo [--frames N] [--size WxH] [--out FILE.gif] [--png DIR]
-//! rtanim bench [--scenario NAME[,NAME]] [--all] [--quick] [--embree] ...   (rtanim bench --help)
+//! rtanim bench [--scenario LIST] [--all] [--quick] [--embree] [--table4|--table2|--table3] ...
 //! rtanim render FILE|SCENARIO [--frame N] [--size WxH] [--camera ...] [--out FILE.png]
 //! ```
+//!
+//! `rtanim <subcommand> --help` lists every option. Bad usage exits with 2, a run that fails
+//! with 1.
 
 mod bench;
+mod cli;
 mod demo;
 mod render;
 mod render_cmd;
 
 use std::process::ExitCode;
 
-fn usage_text() -> &'static str {
-    "usage: rtanim demo [--frames N] [--size WxH] [--out FILE.gif] [--png DIR]   (rtanim demo --help)
-       rtanim bench [options]     (rtanim bench --help)
-       rtanim render FILE|SCENARIO [options]     (rtanim render --help)"
+use clap::error::ErrorKind;
+use clap::{CommandFactory, Parser};
+
+use cli::{Cli, Cmd};
+
+/// A usage error found after parsing (options that conflict only in combination), reported
+/// the way clap reports its own: the subcommand's usage line, exit code 2.
+fn usage_error(sub: &str, msg: String) -> ! {
+    let mut cmd = Cli::command();
+    cmd.build();
+    let sub = cmd.find_subcommand_mut(sub).expect("the subcommand exists");
+    sub.error(ErrorKind::ArgumentConflict, msg).exit()
 }
 
-fn usage() -> ExitCode {
-    eprintln!("{}", usage_text());
-    ExitCode::from(2)
-}
-
-/// Ends a subcommand: its options did not parse (usage, exit 2; an empty message asks for
-/// the usage on stdout), or it ran and failed (exit 1).
-fn finish(name: &str, usage: &str, parsed: Result<Result<(), String>, String>) -> ExitCode {
-    match parsed {
-        Ok(Ok(())) => ExitCode::SUCCESS,
-        Ok(Err(e)) => {
+fn finish(name: &str, r: Result<(), String>) -> ExitCode {
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
             eprintln!("rtanim {name}: {e}");
             ExitCode::FAILURE
-        }
-        Err(e) if e.is_empty() => {
-            println!("{usage}");
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("rtanim {name}: {e}\n{usage}");
-            ExitCode::from(2)
         }
     }
 }
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    match args.first().map(String::as_str) {
-        Some("demo") => {
-            let parsed =
-                demo::Options::parse(&args[1..]).map(|o| demo::run(&o).map_err(|e| e.to_string()));
-            finish("demo", demo::USAGE, parsed)
-        }
-        Some("bench") => {
-            let parsed = bench::options::Options::parse(&args[1..]).map(bench::run);
-            finish("bench", bench::options::USAGE, parsed)
-        }
-        Some("render") => {
-            let parsed = render_cmd::parse(&args[1..]).map(render_cmd::run);
-            finish("render", render_cmd::USAGE, parsed)
-        }
-        Some("-h" | "--help" | "help") => {
-            println!("{}", usage_text());
-            ExitCode::SUCCESS
-        }
-        _ => usage(),
+    match Cli::parse().cmd {
+        Cmd::Demo(a) => finish("demo", demo::run(&a).map_err(|e| e.to_string())),
+        Cmd::Bench(a) => match a.into_options() {
+            Ok(o) => finish("bench", bench::run(o)),
+            Err(e) => usage_error("bench", e),
+        },
+        Cmd::Render(a) => finish("render", render_cmd::run(a)),
     }
 }

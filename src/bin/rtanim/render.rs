@@ -2,7 +2,10 @@
 //! Lambert shading and a shadow ray per hit, spread over threads of the caller's choosing.
 
 use glam::Vec3;
+use indicatif::ProgressBar;
 use rtanim::{Frame, Hit, Ray};
+
+use crate::cli::Size;
 
 pub struct Camera {
     pub eye: Vec3,
@@ -18,7 +21,7 @@ pub struct Image {
     pub rays: usize,
 }
 
-const TILE: usize = 8;
+pub const TILE: usize = 8;
 
 fn palette(object: u32) -> Vec3 {
     const P: [[f32; 3]; 6] = [
@@ -32,15 +35,17 @@ fn palette(object: u32) -> Vec3 {
     Vec3::from(P[object as usize % P.len()])
 }
 
-/// Renders `frame` with a point light; rows of tiles are shared among `threads` threads.
+/// Renders `frame` with a point light; rows of tiles are shared among `threads` threads, and
+/// `pb` advances by one per finished row of tiles.
 pub fn render(
     frame: &Frame,
     cam: &Camera,
     light: Vec3,
-    width: usize,
-    height: usize,
+    size: Size,
     threads: usize,
+    pb: &ProgressBar,
 ) -> Image {
+    let Size { width, height } = size;
     let fwd = (cam.target - cam.eye).normalize();
     let right = fwd.cross(Vec3::Y).normalize();
     let up = right.cross(fwd);
@@ -119,6 +124,7 @@ pub fn render(
                 let mut c = counts.lock().unwrap();
                 c.0 += hits;
                 c.1 += rays;
+                pb.inc(1);
             });
         }
     });

@@ -9,105 +9,83 @@ use rtanim::io::MeshData;
 use rtanim::Motion;
 
 use crate::bench::assets::{bounds, scenes_dir, Assets};
-use crate::bench::options::{Options as BenchOptions, SCENARIOS};
+use crate::bench::options::SCENARIOS;
 use crate::bench::pipeline::{PipeError, Pipeline};
 use crate::bench::scenario::{ground, Edit};
-use crate::bench::RtanimPipe;
-use crate::render::{render, Camera};
+use crate::bench::{progress, RtanimPipe};
+use crate::cli::{parse_positive, parse_size, ScenarioSizing, Size};
+use crate::render::{render, Camera, TILE};
 
-pub const USAGE: &str = "\
-usage: rtanim render FILE|SCENARIO [--frame N] [--frames N] [--size WxH]
-                     [--camera ex,ey,ez,tx,ty,tz] [--fov DEG] [--out FILE.png]
-                     [--quick] [--scale TRIS] [--scenes DIR] [--no-ground]
-  FILE       a mesh file (.off .obj .ply .md2 .gltf .glb), framed automatically, on a
-             ground quad
-  SCENARIO   a bench scenario (static, hierarchical, hierarchical-100k, deformable,
-             incoherent, topology) at frame N of --frames (default 12, as the bench);
-             --quick and --scale size it as in the bench";
+const AFTER: &str = "\
+FILE|SCENARIO is a mesh file (.off .obj .ply .md2 .gltf .glb), framed automatically on a ground
+quad, or a bench scenario (static, hierarchical, hierarchical-100k, deformable, incoherent,
+topology) at frame N of --frames, sized by --quick and --scale as in the bench.
 
-pub struct Options {
-    what: String,
-    frame: usize,
-    frames: usize,
-    width: usize,
-    height: usize,
-    camera: Option<(Vec3, Vec3)>,
-    fov: Option<f32>,
-    out: String,
-    ground: bool,
-    bench: Vec<String>,
+Examples:
+  rtanim render ../shared/scenes/bunny.off --out bunny.png
+  rtanim render deformable --frame 8 --out out/deformable.png";
+
+/// `rtanim render`'s options.
+#[derive(clap::Args, Debug)]
+#[command(after_help = AFTER)]
+pub struct Args {
+    /// A mesh file or a bench scenario (see below)
+    #[arg(value_name = "FILE|SCENARIO")]
+    pub what: String,
+    /// The scenario's frame to render (0: the set-up frame)
+    #[arg(long, value_name = "N", default_value = "0")]
+    pub frame: usize,
+    /// The scenario's animation length, as in the bench
+    #[arg(long, value_name = "N", default_value = "12", value_parser = parse_positive)]
+    pub frames: usize,
+    /// Image size
+    #[arg(long, value_name = "WxH", default_value = "640x360", value_parser = parse_size)]
+    pub size: Size,
+    /// Camera eye and target [default: the scenario's camera, or framing the mesh]
+    #[arg(long, value_name = "EX,EY,EZ,TX,TY,TZ", value_parser = parse_camera, allow_hyphen_values = true)]
+    pub camera: Option<Pose>,
+    /// Vertical field of view in degrees, in (0, 180)
+    #[arg(long, value_name = "DEG", value_parser = parse_fov)]
+    pub fov: Option<f32>,
+    /// The PNG to write
+    #[arg(long, value_name = "FILE.png", default_value = "out/render.png")]
+    pub out: String,
+    /// No ground quad under a mesh file
+    #[arg(long)]
+    pub no_ground: bool,
+    #[command(flatten)]
+    pub sizing: ScenarioSizing,
 }
 
-pub fn parse(args: &[String]) -> Result<Options, String> {
-    let mut o = Options {
-        what: String::new(),
-        frame: 0,
-        frames: 12,
-        width: 640,
-        height: 360,
-        camera: None,
-        fov: None,
-        out: "out/render.png".into(),
-        ground: true,
-        bench: Vec::new(),
-    };
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        let mut val = || it.next().ok_or(format!("{a} needs a value"));
-        match a.as_str() {
-            "--frame" => o.frame = val()?.parse().map_err(|_| "bad --frame")?,
-            "--frames" => o.frames = val()?.parse().map_err(|_| "bad --frames")?,
-            "--size" => {
-                let v = val()?;
-                let (w, h) = v.split_once('x').ok_or("--size is WxH")?;
-                o.width = w.parse().map_err(|_| "bad width")?;
-                o.height = h.parse().map_err(|_| "bad height")?;
-            }
-            "--camera" => {
-                let v: Vec<f32> = val()?
-                    .split(',')
-                    .map(|s| s.trim().parse::<f32>())
-                    .collect::<Result<_, _>>()
-                    .map_err(|_| "--camera is ex,ey,ez,tx,ty,tz")?;
-                if v.len() != 6 || v.iter().any(|x| !x.is_finite()) {
-                    return Err("--camera is six finite numbers: ex,ey,ez,tx,ty,tz".into());
-                }
-                o.camera = Some((Vec3::new(v[0], v[1], v[2]), Vec3::new(v[3], v[4], v[5])));
-            }
-            "--fov" => {
-                let f: f32 = val()?.parse().map_err(|_| "bad --fov")?;
-                if !(f > 0.0 && f < 180.0) {
-                    return Err("--fov is in (0, 180) degrees".into());
-                }
-                o.fov = Some(f);
-            }
-            "--out" => o.out = val()?.clone(),
-            "--no-ground" => o.ground = false,
-            "-h" | "--help" => return Err(String::new()),
-            "--quick" => o.bench.push(a.clone()),
-            "--scale" | "--scenes" => {
-                let v = val()?.clone();
-                o.bench.extend([a.clone(), v]);
-            }
-            s if s.starts_with("--") => return Err(format!("unknown option {a}")),
-            s if o.what.is_empty() => o.what = s.to_string(),
-            s => return Err(format!("unexpected argument {s}")),
-        }
+/// A camera's eye and target (`--camera`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose {
+    pub eye: Vec3,
+    pub target: Vec3,
+}
+
+fn parse_camera(s: &str) -> Result<Pose, String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| "six numbers: ex,ey,ez,tx,ty,tz".to_string())?;
+    if v.len() != 6 || v.iter().any(|x| !x.is_finite()) {
+        return Err("six finite numbers: ex,ey,ez,tx,ty,tz".into());
     }
-    if o.what.is_empty() {
-        return Err("name a mesh file or a scenario".into());
+    let (eye, target) = (Vec3::new(v[0], v[1], v[2]), Vec3::new(v[3], v[4], v[5]));
+    // The camera's right vector is the view direction crossed with +Y.
+    if (target - eye).length() < 1e-6 || (target - eye).normalize().cross(Vec3::Y).length() < 1e-4 {
+        return Err("eye and target must differ and not lie on one vertical line".into());
     }
-    if o.width == 0 || o.height == 0 || o.width * o.height > 16 << 20 || o.frames == 0 {
-        return Err("size and frames must be positive (the image at most 16 Mpixels)".into());
+    Ok(Pose { eye, target })
+}
+
+fn parse_fov(s: &str) -> Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(f) if f > 0.0 && f < 180.0 => Ok(f),
+        _ => Err(format!("'{s}' is not in (0, 180) degrees")),
     }
-    if let Some((e, t)) = o.camera {
-        if (t - e).length() < 1e-6 || (t - e).normalize().cross(Vec3::Y).length() < 1e-4 {
-            return Err(
-                "--camera: eye and target must differ and not lie on one vertical line".into(),
-            );
-        }
-    }
-    Ok(o)
 }
 
 /// Any format the library reads (OFF, OBJ, PLY, MD2's first frame, glTF at t = 0).
@@ -119,16 +97,13 @@ fn err(e: PipeError) -> String {
     e.to_string()
 }
 
-pub fn run(o: Options) -> Result<(), String> {
+pub fn run(o: Args) -> Result<(), String> {
     let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
     let base = o.what.split('-').next().unwrap_or("");
     let mut pipe = RtanimPipe::new(crate::bench::default_config()).map_err(err)?;
     let (cam, light, what) = if SCENARIOS.contains(&base) && !Path::new(&o.what).exists() {
-        let mut bargs = o.bench.clone();
-        bargs.extend(["--frames".to_string(), o.frames.to_string()]);
-        let bo = BenchOptions::parse(&bargs)?;
-        let assets = Assets::new(scenes_dir(bo.scenes.as_deref())?);
-        let all = crate::bench::scenarios_named(base, &bo, &assets)?;
+        let assets = Assets::new(scenes_dir(o.sizing.scenes.as_deref())?);
+        let all = crate::bench::scenarios_named(base, &o.sizing, &assets)?;
         let names: Vec<String> = all.iter().map(|s| s.name()).collect();
         let sc = all
             .iter()
@@ -139,12 +114,17 @@ pub fn run(o: Options) -> Result<(), String> {
             return Err(format!("--frame {} is past --frames {}", o.frame, o.frames));
         }
         let mut anim = sc.start();
+        let pb = progress(o.frame as u64 + 1, "frames");
+        pb.set_message(format!("{}: replaying the animation", sc.name()));
         pipe.apply(&anim.setup()).map_err(err)?;
         pipe.commit().map_err(err)?;
+        pb.inc(1);
         for f in 1..=o.frame {
             pipe.apply(&anim.frame(f, o.frames)).map_err(err)?;
             pipe.commit().map_err(err)?;
+            pb.inc(1);
         }
+        pb.finish_and_clear();
         let v = sc.view(o.frame, o.frames);
         (
             v.cam,
@@ -171,7 +151,7 @@ pub fn run(o: Options) -> Result<(), String> {
                 transform: Affine3A::IDENTITY,
             },
         ];
-        if o.ground {
+        if !o.no_ground {
             let mut g = ground(radius * 4.0, 0.0);
             for v in &mut g.vertices {
                 *v = (Vec3::from(*v) + Vec3::new(center.x, lo.y - radius * 1e-3, center.z)).into();
@@ -200,7 +180,7 @@ pub fn run(o: Options) -> Result<(), String> {
         (cam, light, o.what.clone())
     };
     let cam = match o.camera {
-        Some((eye, target)) => Camera {
+        Some(Pose { eye, target }) => Camera {
             eye,
             target,
             fov_deg: o.fov.unwrap_or(cam.fov_deg),
@@ -210,9 +190,12 @@ pub fn run(o: Options) -> Result<(), String> {
             ..cam
         },
     };
+    let pb = progress(o.size.height.div_ceil(TILE) as u64, "tile rows");
+    pb.set_message(format!("rendering {what}"));
     let start = std::time::Instant::now();
-    let img = render(pipe.frame(), &cam, light, o.width, o.height, threads);
+    let img = render(pipe.frame(), &cam, light, o.size, threads, &pb);
     let ms = start.elapsed().as_secs_f64() * 1e3;
+    pb.finish_and_clear();
     if let Some(dir) = Path::new(&o.out)
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -231,7 +214,89 @@ pub fn run(o: Options) -> Result<(), String> {
     println!(
         "rtanim render: {what}: {}x{} in {ms:.1} ms on {threads} threads ({} rays, {} hits); \
          camera {:?} -> {:?}, fov {}; wrote {}",
-        o.width, o.height, img.rays, img.hits, cam.eye, cam.target, cam.fov_deg, o.out
+        o.size.width, o.size.height, img.rays, img.hits, cam.eye, cam.target, cam.fov_deg, o.out
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::{Cli, Cmd};
+    use clap::error::ErrorKind;
+    use clap::Parser;
+
+    fn render(args: &[&str]) -> Result<Args, clap::Error> {
+        let argv = ["rtanim", "render"].into_iter().chain(args.iter().copied());
+        match Cli::try_parse_from(argv)?.cmd {
+            Cmd::Render(a) => Ok(a),
+            _ => unreachable!("parsed as render"),
+        }
+    }
+
+    #[test]
+    fn defaults() {
+        let a = render(&["bunny.off"]).unwrap();
+        assert_eq!((a.what.as_str(), a.frame, a.frames), ("bunny.off", 0, 12));
+        assert_eq!((a.size.width, a.size.height), (640, 360));
+        assert_eq!(a.out, "out/render.png");
+        assert!(a.camera.is_none() && a.fov.is_none() && !a.no_ground);
+        assert!(!a.sizing.quick && a.sizing.scale.is_none() && a.sizing.scenes.is_none());
+    }
+
+    #[test]
+    fn both_value_syntaxes() {
+        let a = render(&[
+            "deformable",
+            "--frame=8",
+            "--frames",
+            "30",
+            "--size=320x200",
+            "--camera=-4,2,5,0,1,0",
+            "--fov",
+            "55",
+            "--out=/tmp/d.png",
+            "--quick",
+            "--scale=50k",
+            "--scenes",
+            "/tmp/scenes",
+            "--no-ground",
+        ])
+        .unwrap();
+        assert_eq!((a.frame, a.frames), (8, 30));
+        assert_eq!((a.size.width, a.size.height), (320, 200));
+        let cam = a.camera.unwrap();
+        assert_eq!(
+            (cam.eye, cam.target),
+            (Vec3::new(-4.0, 2.0, 5.0), Vec3::new(0.0, 1.0, 0.0))
+        );
+        assert_eq!(a.fov, Some(55.0));
+        assert_eq!(a.out, "/tmp/d.png");
+        assert!(a.sizing.quick && a.no_ground);
+        assert_eq!(a.sizing.scale, Some(50_000));
+        // A negative first coordinate after a space is a value, not an option.
+        let b = render(&["x.off", "--camera", "-1,0,0,0,0,0"]).unwrap();
+        assert_eq!(b.camera.unwrap().eye, Vec3::new(-1.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn bad_values() {
+        for args in [
+            &["x.off", "--fov", "180"][..],
+            &["x.off", "--fov=0"],
+            &["x.off", "--camera", "1,2,3"],
+            &["x.off", "--camera=0,0,0,0,5,0"],
+            &["x.off", "--camera=0,0,0,0,0,nan"],
+            &["x.off", "--size", "10"],
+            &["x.off", "--frames=0"],
+            &["x.off", "--frame", "-1"],
+        ] {
+            let e = render(args).expect_err("a bad value");
+            assert_eq!(e.exit_code(), 2, "{args:?}");
+        }
+        let e = render(&[]).expect_err("FILE|SCENARIO is required");
+        assert_eq!(e.kind(), ErrorKind::MissingRequiredArgument);
+        let e = render(&["a.off", "b.off"]).expect_err("one FILE|SCENARIO");
+        assert_eq!(e.kind(), ErrorKind::UnknownArgument);
+    }
 }

@@ -27,6 +27,7 @@ use std::io::IsTerminal;
 
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::cli::ScenarioSizing;
 use assets::{scenes_dir, Assets};
 use options::Options;
 use pipeline::{PipeError, Pipeline, TileSet};
@@ -45,16 +46,16 @@ pub fn default_config() -> engines::Config {
     }
 }
 
-/// The scenarios of one name, sized by the options (`hierarchical` is two sizes).
+/// The scenarios of one name, sized by `--quick` and `--scale` (`hierarchical` is two sizes).
 pub fn scenarios_named(
     name: &str,
-    o: &Options,
+    sizing: &ScenarioSizing,
     assets: &Assets,
 ) -> Result<Vec<Box<dyn Scenario>>, String> {
-    let q = o.quick;
+    let q = sizing.quick;
     Ok(match name {
         "static" => {
-            let t = o.scale.unwrap_or(if q { 100_000 } else { 1_000_000 });
+            let t = sizing.scale.unwrap_or(if q { 100_000 } else { 1_000_000 });
             vec![Box::new(static_tiles::StaticTiles::new(assets, t)?)]
         }
         "hierarchical" => {
@@ -69,15 +70,17 @@ pub fn scenarios_named(
         }
         "deformable" => {
             // The armadillo plus 40 (quick) or 300 faeries.
-            let t = o.scale.unwrap_or(52_000 + 654 * if q { 40 } else { 300 });
+            let t = sizing
+                .scale
+                .unwrap_or(52_000 + 654 * if q { 40 } else { 300 });
             vec![Box::new(deformable::Deformable::new(assets, t)?)]
         }
         "incoherent" => {
-            let t = o.scale.unwrap_or(if q { 52_000 } else { 104_000 });
+            let t = sizing.scale.unwrap_or(if q { 52_000 } else { 104_000 });
             vec![Box::new(incoherent::Incoherent::new(assets, t)?)]
         }
         "topology" => {
-            let t = o.scale.unwrap_or(if q { 20_000 } else { 100_000 });
+            let t = sizing.scale.unwrap_or(if q { 20_000 } else { 100_000 });
             vec![Box::new(topology::Topology::new(t))]
         }
         _ => return Err(format!("unknown scenario '{name}'")),
@@ -105,13 +108,16 @@ fn cpu_model() -> String {
         .unwrap_or_else(|| "unknown CPU".into())
 }
 
-fn progress(total: u64) -> ProgressBar {
+/// A bar on stderr counting `total` `unit`s, or a hidden one when stderr is not a terminal
+/// (logs and pipes get no control sequences).
+pub fn progress(total: u64, unit: &str) -> ProgressBar {
     if !std::io::stderr().is_terminal() {
         return ProgressBar::hidden();
     }
     let pb = ProgressBar::new(total);
+    let template = format!("{{elapsed_precise}} [{{bar:30}}] {{pos}}/{{len}} {unit}  {{msg}}");
     pb.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} frames  {msg}")
+        ProgressStyle::with_template(&template)
             .expect("valid template")
             .progress_chars("=> "),
     );
@@ -119,7 +125,7 @@ fn progress(total: u64) -> ProgressBar {
 }
 
 /// Prints to stderr above the bar, or plainly when there is none.
-fn note(pb: &ProgressBar, msg: String) {
+pub fn note(pb: &ProgressBar, msg: String) {
     if pb.is_hidden() {
         eprintln!("rtanim bench: {msg}");
     } else {
@@ -240,7 +246,7 @@ pub fn run(o: Options) -> Result<(), String> {
     let mut scenarios: Vec<Box<dyn Scenario>> = Vec::new();
     let mut missing = Vec::new();
     for n in &o.scenarios {
-        match scenarios_named(n, &o, &assets) {
+        match scenarios_named(n, &o.sizing(), &assets) {
             Ok(v) => scenarios.extend(v),
             Err(e) => missing.push(format!("{n}: {e}")),
         }
@@ -302,7 +308,7 @@ pub fn run(o: Options) -> Result<(), String> {
         .iter()
         .map(|(_, c, so)| (c.len() as u64 + so.embree as u64) * (so.frames as u64 + 1))
         .sum();
-    let pb = progress(total);
+    let pb = progress(total, "frames");
     let mut out = Outcome {
         runs: Vec::new(),
         skipped: Vec::new(),

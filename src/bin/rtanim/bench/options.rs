@@ -1,42 +1,133 @@
-//! Command line of `rtanim bench`.
+//! Command line of `rtanim bench`: the options as parsed (`Args`) and as the runs use them
+//! (`Options`, with the defaults that depend on `--quick` filled in).
 
 use std::path::PathBuf;
 
 use rtanim::{BuildKind, UpdateKind};
 
-pub const USAGE: &str = "\
-usage: rtanim bench [--scenario NAME[,NAME]] [--all] [--quick] [--scale TRIS] [--frames N]
-                    [--size WxH] [--passes N] [--csv DIR] [--plots DIR] [--engine LIST]
-                    [--build LIST] [--update LIST] [--embree] [--scenes DIR]
-       rtanim bench --table4 [--quick] [--size WxH] [--passes N] [--scenes DIR]
-       rtanim bench --table2 [--quick] [--scenes DIR]
-       rtanim bench --table3 [--quick] [--size WxH] [--passes N] [--scenes DIR]
-  --scenario LIST  static, hierarchical, deformable, incoherent, topology (default: all five)
-  --all            all scenarios, plus the static scenario swept over triangle counts
-  --quick          small image, few frames, small scales: the whole --all in well under a minute
-  --scale TRIS     target triangle count of the tiled scenarios (static, deformable,
-                   incoherent, topology); hierarchical has fixed instance counts
-  --frames N       animated frames per configuration (after the set-up frame)
-  --size WxH       image size; one primary ray per pixel
-  --passes N       trace passes per frame; the median pass is kept
-  --csv DIR        per-frame and summary CSV files (default target/bench)
-  --plots DIR      PNG plots (default target/bench/plots)
-  --engine LIST    rtanim engines: bvh, kdtree, grid, grid-nomacro, grid-nomail (grids without
-                   macrocells or mailboxing), auto (default: all; unavailable ones
-                   are skipped and listed); `embree` in the list is the same as --embree
-  --build LIST     only these builders: sweep, binned, median, morton (bvh), kd-exact,
-                   kd-binned (kdtree), grid-bounds, grid-overlap (grid), default
-  --update LIST    only these updates: refit, rebuild, refit-or-rebuild, async
-  --embree         replay every scenario on Embree 3 too (needs the `embree` cargo feature)
-  --scenes DIR     folder with bunny.off, armadillo.off, camel.off, faerie.md2
-                   (default: $RTANIM_SCENES, else ../shared/scenes beside the repository)
-  --table4         build time and render speed of the builders on the shared meshes
-  --table2         DynBVH packet traversal: shares of early hits, frustum exits, last resorts
-                   (the reference's Table 2), Markdown on stdout
-  --table3         kd-tree single rays and packets vs BVH single rays and packets, rays/s,
-                   with the reference's Table 3 (frames/s) beside them, Markdown on stdout";
+use crate::cli::{parse_list, parse_positive, parse_size, ScenarioSizing, Size};
 
-#[derive(Clone)]
+const MODES: &str = "\
+Modes (one at a time; without one, the animated scenarios run):
+  --table4   build time and render speed of the BVH builders on the shared meshes (the
+             reference's Table 4), Markdown on stdout
+  --table2   DynBVH packet traversal: shares of early hits, frustum exits, last resorts (the
+             reference's Table 2), Markdown on stdout
+  --table3   kd-tree single rays and packets vs BVH single rays and packets, rays/s, with the
+             reference's Table 3 (frames/s) beside them, Markdown on stdout
+
+Examples:
+  rtanim bench --all --quick
+  rtanim bench --scenario deformable --build binned --frames 30
+  rtanim bench --table4 --quick";
+
+/// `rtanim bench`'s options.
+#[derive(clap::Args, Debug)]
+#[command(
+    after_help = MODES,
+    group = clap::ArgGroup::new("mode").args(["table4", "table2", "table3"]).multiple(false)
+)]
+pub struct Args {
+    /// Scenarios: static, hierarchical, deformable, incoherent, topology [default: all five]
+    #[arg(long, alias = "scenarios", value_name = "LIST", value_parser = scenario_list)]
+    pub scenario: Option<Names>,
+    /// All scenarios, plus the static scenario swept over triangle counts
+    #[arg(long)]
+    pub all: bool,
+    #[command(flatten)]
+    pub sizing: ScenarioSizing,
+    /// Animated frames per configuration, after the set-up frame [default: 12, --quick 3]
+    #[arg(long, value_name = "N", value_parser = parse_positive)]
+    pub frames: Option<usize>,
+    /// Image size, one primary ray per pixel [default: 384x216, --quick 160x90; the tables
+    /// pick square images unless given]
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub size: Option<Size>,
+    /// Trace passes per frame, the median pass kept (1 to 64) [default: 2, --quick 1]
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(1..=64))]
+    pub passes: Option<u8>,
+    /// Folder of the per-frame and summary CSV files
+    #[arg(
+        long,
+        visible_alias = "out",
+        value_name = "DIR",
+        default_value = "target/bench"
+    )]
+    pub csv: PathBuf,
+    /// Folder of the PNG plots [default: the CSV folder's plots/]
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
+    /// rtanim engines: bvh, kdtree, grid, grid-nomacro, grid-nomail (grids without macrocells
+    /// or mailboxing), auto [default: all; unavailable ones are skipped and listed]; `embree`
+    /// in the list is the same as --embree
+    #[arg(long, alias = "engines", value_name = "LIST", value_parser = engine_list)]
+    pub engine: Option<Names>,
+    /// Only these builders: sweep, binned, median, morton (bvh), kd-exact, kd-binned (kdtree),
+    /// grid-bounds, grid-overlap (grid), default
+    #[arg(long, alias = "builds", value_name = "LIST", value_parser = build_list)]
+    pub build: Option<Builds>,
+    /// Only these updates: refit, rebuild, refit-or-rebuild, async, default
+    #[arg(long, alias = "updates", value_name = "LIST", value_parser = update_list)]
+    pub update: Option<Updates>,
+    /// Replay every scenario on Embree 3 too (needs the `embree` cargo feature)
+    #[arg(long)]
+    pub embree: bool,
+    /// The reference's Table 4: BVH builders on the shared meshes (see Modes below)
+    #[arg(long)]
+    pub table4: bool,
+    /// The reference's Table 2: DynBVH packet traversal decisions (see Modes below)
+    #[arg(long)]
+    pub table2: bool,
+    /// The reference's Table 3: kd-tree vs BVH, single rays and packets (see Modes below)
+    #[arg(long)]
+    pub table3: bool,
+}
+
+// One value holds the whole list: a repeated option replaces it, as before.
+#[derive(Clone, Debug)]
+pub struct Names(pub Vec<String>);
+#[derive(Clone, Debug)]
+pub struct Builds(pub Vec<BuildKind>);
+#[derive(Clone, Debug)]
+pub struct Updates(pub Vec<UpdateKind>);
+
+fn scenario_list(s: &str) -> Result<Names, String> {
+    parse_list(s, |x| {
+        if SCENARIOS.contains(&x) {
+            Ok(x.to_string())
+        } else {
+            Err(format!(
+                "unknown scenario '{x}' (known: {})",
+                SCENARIOS.join(", ")
+            ))
+        }
+    })
+    .map(Names)
+}
+
+fn engine_list(s: &str) -> Result<Names, String> {
+    parse_list(s, |x| {
+        if ENGINE_NAMES.contains(&x) || x == "embree" {
+            Ok(x.to_string())
+        } else {
+            Err(format!(
+                "unknown engine '{x}' (known: {}, embree)",
+                ENGINE_NAMES.join(", ")
+            ))
+        }
+    })
+    .map(Names)
+}
+
+fn build_list(s: &str) -> Result<Builds, String> {
+    parse_list(s, parse_build).map(Builds)
+}
+
+fn update_list(s: &str) -> Result<Updates, String> {
+    parse_list(s, parse_update).map(Updates)
+}
+
+#[derive(Clone, Debug)]
 pub struct Options {
     pub scenarios: Vec<String>,
     pub sweep: bool,
@@ -45,6 +136,8 @@ pub struct Options {
     pub frames: usize,
     pub width: usize,
     pub height: usize,
+    /// `--size` was given (the tables pick their own square images otherwise).
+    pub size_given: bool,
     pub passes: usize,
     pub csv_dir: PathBuf,
     pub plot_dir: PathBuf,
@@ -112,7 +205,12 @@ fn parse_build(s: &str) -> Result<BuildKind, String> {
     ]
     .into_iter()
     .find(|&b| build_name(b) == s)
-    .ok_or_else(|| format!("unknown builder '{s}'"))
+    .ok_or_else(|| {
+        format!(
+            "unknown builder '{s}' (known: sweep, binned, median, morton, kd-exact, kd-binned, \
+             grid-bounds, grid-overlap, default)"
+        )
+    })
 }
 
 fn parse_update(s: &str) -> Result<UpdateKind, String> {
@@ -125,151 +223,207 @@ fn parse_update(s: &str) -> Result<UpdateKind, String> {
     ]
     .into_iter()
     .find(|&u| update_name(u) == s)
-    .ok_or_else(|| format!("unknown update '{s}'"))
-}
-
-fn list(v: &str) -> Vec<String> {
-    v.split(',')
-        .map(|s| s.trim().to_ascii_lowercase())
-        .filter(|s| !s.is_empty())
-        .collect()
+    .ok_or_else(|| {
+        format!("unknown update '{s}' (known: refit, rebuild, refit-or-rebuild, async, default)")
+    })
 }
 
 impl Options {
-    pub fn parse(args: &[String]) -> Result<Self, String> {
-        let mut scenarios: Option<Vec<String>> = None;
-        let (mut all, mut quick, mut embree, mut table4) = (false, false, false, false);
-        let (mut table2, mut table3) = (false, false);
-        let (mut scale, mut frames, mut size, mut passes) = (None, None, None, None);
-        let mut csv_dir = PathBuf::from("target/bench");
-        let mut plot_dir = None;
-        let mut engines: Vec<String> = ENGINE_NAMES.iter().map(|s| s.to_string()).collect();
-        let (mut builds, mut updates, mut scenes) = (None, None, None);
-        let mut it = args.iter();
-        while let Some(a) = it.next() {
-            let mut val = || it.next().ok_or(format!("{a} needs a value"));
-            match a.as_str() {
-                "--scenario" | "--scenarios" => scenarios = Some(list(val()?)),
-                "--all" => all = true,
-                "--quick" => quick = true,
-                "--embree" => embree = true,
-                "--table4" => table4 = true,
-                "--table2" => table2 = true,
-                "--table3" => table3 = true,
-                "--scale" => {
-                    let v = val()?.replace('_', "");
-                    let n = parse_count(&v).ok_or(format!("bad --scale '{v}'"))?;
-                    scale = Some(n);
-                }
-                "--frames" => frames = Some(val()?.parse().map_err(|_| "bad --frames")?),
-                "--passes" => passes = Some(val()?.parse().map_err(|_| "bad --passes")?),
-                "--size" => {
-                    let v = val()?;
-                    let (w, h) = v.split_once('x').ok_or("--size is WxH")?;
-                    let w: usize = w.parse().map_err(|_| "bad width")?;
-                    let h: usize = h.parse().map_err(|_| "bad height")?;
-                    size = Some((w, h));
-                }
-                "--csv" => csv_dir = PathBuf::from(val()?),
-                "--plots" => plot_dir = Some(PathBuf::from(val()?)),
-                "--engine" | "--engines" => {
-                    engines = list(val()?);
-                    if let Some(i) = engines.iter().position(|e| e == "embree") {
-                        engines.remove(i);
-                        embree = true;
-                    }
-                }
-                "--build" | "--builds" => {
-                    builds = Some(
-                        list(val()?)
-                            .iter()
-                            .map(|s| parse_build(s))
-                            .collect::<Result<_, _>>()?,
-                    )
-                }
-                "--update" | "--updates" => {
-                    updates = Some(
-                        list(val()?)
-                            .iter()
-                            .map(|s| parse_update(s))
-                            .collect::<Result<_, _>>()?,
-                    )
-                }
-                "--scenes" => scenes = Some(PathBuf::from(val()?)),
-                "-h" | "--help" => return Err(String::new()),
-                _ => return Err(format!("unknown option {a}")),
-            }
+    /// How the scenarios are sized, as `rtanim render` gives it too.
+    pub fn sizing(&self) -> ScenarioSizing {
+        ScenarioSizing {
+            quick: self.quick,
+            scale: self.scale,
+            scenes: self.scenes.clone(),
         }
-        let scenarios =
-            scenarios.unwrap_or_else(|| SCENARIOS.iter().map(|s| s.to_string()).collect());
-        for s in &scenarios {
-            if !SCENARIOS.contains(&s.as_str()) {
-                return Err(format!(
-                    "unknown scenario '{s}' (known: {})",
-                    SCENARIOS.join(", ")
-                ));
-            }
-        }
-        for e in &engines {
-            if !ENGINE_NAMES.contains(&e.as_str()) {
-                return Err(format!(
-                    "unknown engine '{e}' (known: {}, embree)",
-                    ENGINE_NAMES.join(", ")
-                ));
-            }
+    }
+}
+
+impl Args {
+    /// The options the runs use: the defaults that depend on `--quick`, `embree` in the
+    /// engine list, and a check that `--embree` can be honoured.
+    pub fn into_options(self) -> Result<Options, String> {
+        let quick = self.sizing.quick;
+        let mut embree = self.embree;
+        let mut engines: Vec<String> = match self.engine {
+            Some(Names(v)) => v,
+            None => ENGINE_NAMES.iter().map(|s| s.to_string()).collect(),
+        };
+        if let Some(i) = engines.iter().position(|e| e == "embree") {
+            engines.remove(i);
+            embree = true;
         }
         if embree && !cfg!(feature = "embree") {
             return Err("--embree needs a build with the `embree` feature: \
                  cargo build --release --features embree (and libembree-dev installed)"
                 .into());
         }
-        let (w, h) = size.unwrap_or(if quick { (160, 90) } else { (384, 216) });
-        let frames = frames.unwrap_or(if quick { 3 } else { 12 });
-        let passes = passes.unwrap_or(if quick { 1 } else { 2 });
-        if w == 0 || h == 0 || w * h > 16 << 20 || frames == 0 || passes == 0 || passes > 64 {
-            return Err(
-                "size, frames and passes must be positive (at most 16 Mpixels, 64 passes)".into(),
-            );
-        }
-        if scale == Some(0) {
-            return Err("--scale must be positive".into());
-        }
-        let plot_dir = plot_dir.unwrap_or_else(|| csv_dir.join("plots"));
+        let all: Vec<String> = SCENARIOS.iter().map(|s| s.to_string()).collect();
+        let scenarios = match (self.all, self.scenario) {
+            (false, Some(Names(v))) => v,
+            _ => all,
+        };
+        let size = self.size.unwrap_or(if quick {
+            Size {
+                width: 160,
+                height: 90,
+            }
+        } else {
+            Size {
+                width: 384,
+                height: 216,
+            }
+        });
+        let plot_dir = self.plots.unwrap_or_else(|| self.csv.join("plots"));
         Ok(Options {
-            scenarios: if all {
-                SCENARIOS.iter().map(|s| s.to_string()).collect()
-            } else {
-                scenarios
-            },
-            sweep: all,
+            scenarios,
+            sweep: self.all,
             quick,
-            scale,
-            frames,
-            width: w,
-            height: h,
-            passes,
-            csv_dir,
+            scale: self.sizing.scale,
+            frames: self.frames.unwrap_or(if quick { 3 } else { 12 }),
+            width: size.width,
+            height: size.height,
+            size_given: self.size.is_some(),
+            passes: self.passes.map_or(if quick { 1 } else { 2 }, usize::from),
+            csv_dir: self.csv,
             plot_dir,
             engines,
-            builds,
-            updates,
+            builds: self.build.map(|b| b.0),
+            updates: self.update.map(|u| u.0),
             embree,
-            scenes,
-            table4,
-            table2,
-            table3,
+            scenes: self.sizing.scenes,
+            table4: self.table4,
+            table2: self.table2,
+            table3: self.table3,
         })
     }
 }
 
-/// `250000`, `250k`, `2.5M`.
-fn parse_count(s: &str) -> Option<usize> {
-    let s = s.to_ascii_lowercase();
-    let (num, mul) = match s.chars().last()? {
-        'k' => (&s[..s.len() - 1], 1e3),
-        'm' => (&s[..s.len() - 1], 1e6),
-        _ => (&s[..], 1.0),
-    };
-    let v: f64 = num.parse().ok()?;
-    (v.is_finite() && v > 0.0 && v * mul < 1e10).then(|| (v * mul).round() as usize)
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::{Cli, Cmd};
+    use clap::error::ErrorKind;
+    use clap::Parser;
+
+    fn bench(args: &[&str]) -> Result<Options, String> {
+        let argv = ["rtanim", "bench"].into_iter().chain(args.iter().copied());
+        match Cli::try_parse_from(argv).map_err(|e| e.to_string())?.cmd {
+            Cmd::Bench(a) => a.into_options(),
+            _ => unreachable!("parsed as bench"),
+        }
+    }
+
+    fn kind(args: &[&str]) -> ErrorKind {
+        let argv = ["rtanim", "bench"].into_iter().chain(args.iter().copied());
+        Cli::try_parse_from(argv).expect_err("a bad value").kind()
+    }
+
+    #[test]
+    fn defaults_follow_quick() {
+        let o = bench(&[]).unwrap();
+        assert_eq!((o.width, o.height, o.frames, o.passes), (384, 216, 12, 2));
+        assert!(!o.size_given && !o.quick && !o.sweep);
+        assert_eq!(o.scenarios.len(), SCENARIOS.len());
+        assert_eq!(o.engines.len(), ENGINE_NAMES.len());
+        assert_eq!(o.csv_dir, PathBuf::from("target/bench"));
+        assert_eq!(o.plot_dir, PathBuf::from("target/bench/plots"));
+        let q = bench(&["--quick"]).unwrap();
+        assert_eq!((q.width, q.height, q.frames, q.passes), (160, 90, 3, 1));
+    }
+
+    #[test]
+    fn both_value_syntaxes() {
+        let a = bench(&[
+            "--size=64x32",
+            "--frames=5",
+            "--passes",
+            "3",
+            "--csv=/tmp/x",
+        ])
+        .unwrap();
+        let b = bench(&[
+            "--size",
+            "64x32",
+            "--frames",
+            "5",
+            "--passes=3",
+            "--out",
+            "/tmp/x",
+        ])
+        .unwrap();
+        for o in [a, b] {
+            assert_eq!((o.width, o.height, o.frames, o.passes), (64, 32, 5, 3));
+            assert!(o.size_given);
+            assert_eq!(o.plot_dir, PathBuf::from("/tmp/x/plots"));
+        }
+    }
+
+    #[test]
+    fn lists_and_aliases() {
+        let o = bench(&[
+            "--scenarios=Static, deformable",
+            "--engines",
+            "bvh,kdtree",
+            "--builds=binned,kd-exact",
+            "--update",
+            "refit,async",
+            "--scale=250k",
+        ])
+        .unwrap();
+        assert_eq!(o.scenarios, ["static", "deformable"]);
+        assert_eq!(o.engines, ["bvh", "kdtree"]);
+        assert_eq!(
+            o.builds,
+            Some(vec![BuildKind::BinnedSah, BuildKind::KdExactSah])
+        );
+        assert_eq!(
+            o.updates,
+            Some(vec![UpdateKind::Refit, UpdateKind::AsyncRebuild])
+        );
+        assert_eq!(o.scale, Some(250_000));
+        // --all runs every scenario whatever --scenario says, and sweeps.
+        let all = bench(&["--all", "--scenario", "static"]).unwrap();
+        assert!(all.sweep && all.scenarios.len() == SCENARIOS.len());
+        // The last of a repeated option wins.
+        assert_eq!(
+            bench(&["--frames", "4", "--frames", "6"]).unwrap().frames,
+            6
+        );
+    }
+
+    #[test]
+    fn bad_values_are_usage_errors() {
+        for args in [
+            &["--frames", "0"][..],
+            &["--frames=many"],
+            &["--size", "100"],
+            &["--size=0x10"],
+            &["--passes", "65"],
+            &["--scale", "0"],
+            &["--scenario", "moving"],
+            &["--engine=bvh,optix"],
+            &["--build", "sah"],
+            &["--update", "sometimes"],
+        ] {
+            assert_eq!(kind(args), ErrorKind::ValueValidation, "{args:?}");
+        }
+        assert_eq!(kind(&["--frobnicate"]), ErrorKind::UnknownArgument);
+        assert_eq!(kind(&["--frames"]), ErrorKind::InvalidValue);
+        assert_eq!(kind(&["--table2", "--table4"]), ErrorKind::ArgumentConflict);
+        let e = bench(&["--build", "sah"]).unwrap_err();
+        assert!(e.contains("unknown builder 'sah'"), "{e}");
+    }
+
+    #[test]
+    fn embree_in_the_engine_list() {
+        let r = bench(&["--engine", "bvh,embree"]);
+        if cfg!(feature = "embree") {
+            let o = r.unwrap();
+            assert!(o.embree);
+            assert_eq!(o.engines, ["bvh"]);
+        } else {
+            assert!(r.unwrap_err().contains("`embree` feature"));
+        }
+    }
 }

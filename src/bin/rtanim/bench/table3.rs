@@ -175,14 +175,14 @@ struct Row {
 }
 
 pub fn run(o: &Options, assets: &Assets) -> Result<(), String> {
-    // The default --size of the other modes means "not given": square images here (at 128x128
-    // a quick pass is ~10 ms, too short to rank the columns on a shared machine).
-    let (w, h) = if o.width == 160 && o.height == 90 {
-        (256, 256)
-    } else if o.width == 384 && o.height == 216 {
-        (512, 512)
-    } else {
+    // Without --size, square images (at 128x128 a quick pass is ~10 ms, too short to rank the
+    // columns on a shared machine).
+    let (w, h) = if o.size_given {
         (o.width, o.height)
+    } else if o.quick {
+        (256, 256)
+    } else {
+        (512, 512)
     };
     let passes = o.passes.max(if o.quick { 5 } else { 9 });
     let mut rows = Vec::new();

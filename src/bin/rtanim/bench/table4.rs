@@ -42,12 +42,12 @@ pub fn run(o: &Options, assets: &Assets) -> Result<(), String> {
         .find(|e| e.kind == AccelKind::Bvh)
         .expect("bvh engine");
     let reps = if o.quick { 1 } else { 3 };
-    let (w, h) = if o.width == 160 && o.height == 90 {
-        (128, 128)
-    } else if o.width == 384 && o.height == 216 {
-        (512, 512)
-    } else {
+    let (w, h) = if o.size_given {
         (o.width, o.height)
+    } else if o.quick {
+        (128, 128)
+    } else {
+        (512, 512)
     };
     let passes = o.passes.max(if o.quick { 3 } else { 9 });
     let meshes = ["bunny.off", "armadillo.off", "camel.off"];
