@@ -17,6 +17,7 @@ use super::rays::{self, HitRec, Tiles};
 use super::rtanim_pipe::BUILD_THREADS;
 use super::scenario::View;
 use super::stats::median;
+use super::{note, progress};
 
 /// Engine and packet tile side (`None`: single rays) of each column, in column order.
 const VARIANTS: [(AccelKind, Option<usize>, &str); 6] = [
@@ -51,7 +52,7 @@ const REFERENCE: [(&str, bool, &str, [Option<f64>; 3]); 6] = [
 const UNREADABLE: [(&str, usize, &str); 1] = [("soda hall", 1, "\"24\": 2.4 or 24")];
 
 /// Rays of one tile size, in tile order, with where each ray came from.
-struct Packets {
+pub(super) struct Packets {
     prim: Vec<Ray>,
     /// Pixel of each primary ray.
     prim_px: Vec<u32>,
@@ -65,7 +66,8 @@ struct Packets {
 }
 
 impl Packets {
-    fn new(
+    /// `shadow_of[pixel]`: the pixel's shadow ray in `shadow` (see [`shadow_of`]).
+    pub(super) fn new(
         prim: &[Ray],
         shadow: &[Ray],
         shadow_of: &[Option<usize>],
@@ -133,9 +135,22 @@ struct Outcome {
     occ: Vec<bool>,
 }
 
+/// Which shadow ray each pixel has: `rays::secondary` makes one per hit, in pixel order.
+pub(super) fn shadow_of(hits: &[HitRec]) -> Vec<Option<usize>> {
+    let mut k = 0;
+    hits.iter()
+        .map(|h| {
+            h.is_hit().then(|| {
+                k += 1;
+                k - 1
+            })
+        })
+        .collect()
+}
+
 /// Traces the primary rays, then the shadow rays, of one variant into `hits` and `occ`: the
 /// single-ray arrays in row order, or the packets' arrays tile by tile.
-fn trace(
+pub(super) fn trace(
     f: &Frame,
     single: (&[Ray], &[Ray]),
     pk: Option<&Packets>,
@@ -186,8 +201,11 @@ pub fn run(o: &Options, assets: &Assets) -> Result<(), String> {
     };
     let passes = o.passes.max(if o.quick { 5 } else { 9 });
     let mut rows = Vec::new();
-    for file in ["bunny.off", "armadillo.off", "camel.off"] {
-        eprintln!("rtanim bench --table3: {file}");
+    let files = ["bunny.off", "armadillo.off", "camel.off"];
+    let pb = progress((files.len() * passes * VARIANTS.len()) as u64, "renders");
+    for file in files {
+        note(&pb, format!("table3: {file}"));
+        pb.set_message(format!("{}: building", file.trim_end_matches(".off")));
         let mesh = assets.mesh(file, 2.0)?;
         let (lo, hi) = bounds(&mesh.vertices);
         let view = View::of_mesh(lo, hi, Vec3::new(-0.6, 1.0, 0.5).normalize() * 3.0);
@@ -218,14 +236,7 @@ pub fn run(o: &Options, assets: &Assets) -> Result<(), String> {
             })
             .collect();
         let (shadow, _) = rays::secondary(&view, &prim, &recs, 0);
-        let mut shadow_of = vec![None; prim.len()];
-        let mut k = 0;
-        for (px, r) in recs.iter().enumerate() {
-            if r.is_hit() {
-                shadow_of[px] = Some(k);
-                k += 1;
-            }
-        }
+        let shadow_of = shadow_of(&recs);
         let packets = [
             Packets::new(&prim, &shadow, &shadow_of, w, h, 8),
             Packets::new(&prim, &shadow, &shadow_of, w, h, 16),
@@ -239,6 +250,7 @@ pub fn run(o: &Options, assets: &Assets) -> Result<(), String> {
             })
             .collect();
         let mut times = vec![Vec::with_capacity(passes); VARIANTS.len()];
+        pb.set_message(format!("{}: tracing", file.trim_end_matches(".off")));
         // Passes alternate the variants, so a load spike from elsewhere hits all of them.
         for _ in 0..passes {
             for (v, &(kind, tile, _)) in VARIANTS.iter().enumerate() {
@@ -247,6 +259,7 @@ pub fn run(o: &Options, assets: &Assets) -> Result<(), String> {
                 let t0 = Instant::now();
                 trace(&e.frame, (&prim, &shadow), pk_of(tile), hits, occ)?;
                 times[v].push(t0.elapsed().as_secs_f64() * 1e3);
+                pb.inc(1);
             }
         }
         // Every variant against the BVH's single rays, in pixel and shadow order.
@@ -296,6 +309,7 @@ pub fn run(o: &Options, assets: &Assets) -> Result<(), String> {
                 .collect(),
         });
     }
+    pb.finish_and_clear();
     print(&rows, w, h, passes);
     Ok(())
 }
