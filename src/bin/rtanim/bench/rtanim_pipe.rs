@@ -30,7 +30,13 @@ fn failed(e: rtanim::Error) -> PipeError {
 
 impl RtanimPipe {
     pub fn new(cfg: Config) -> Result<Self, PipeError> {
-        let scene = Scene::new(BUILD_THREADS).map_err(failed)?;
+        Self::with_build_threads(cfg, BUILD_THREADS)
+    }
+
+    /// A pipe whose scene builds on `threads` threads (Table 4 builds on one, as the
+    /// reference's figures were taken).
+    pub fn with_build_threads(cfg: Config, threads: u32) -> Result<Self, PipeError> {
+        let scene = Scene::new(threads).map_err(failed)?;
         let frame = scene.frame();
         Ok(Self {
             cfg,
@@ -41,6 +47,11 @@ impl RtanimPipe {
             key_of: Vec::new(),
             scratch: Vec::new(),
         })
+    }
+
+    /// The threads of the scene's build pool.
+    pub fn build_threads(&self) -> usize {
+        self.scene.build_threads()
     }
 
     pub fn frame(&self) -> &Arc<Frame> {
