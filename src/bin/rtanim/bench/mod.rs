@@ -12,6 +12,7 @@ pub mod options;
 pub mod pipeline;
 mod plots;
 mod rays;
+mod room;
 mod rtanim_pipe;
 mod run;
 pub mod scenario;

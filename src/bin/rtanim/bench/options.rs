@@ -11,8 +11,8 @@ const MODES: &str = "\
 Modes (one at a time; without one, the animated scenarios run):
   --table4   build time and render speed of the BVH builders on the shared meshes, one build
              thread, render with 8x8 packets, the reference's Table 4 beside them (Markdown)
-  --table2   DynBVH packet traversal: shares of early hits, frustum exits, last resorts (the
-             reference's Table 2), Markdown on stdout
+  --table2   DynBVH packet traversal: shares of early hits, frustum exits, last resorts, on the
+             shared meshes and an enclosed room (the reference's Table 2), Markdown on stdout
   --table3   kd-tree single rays and packets vs BVH single rays and packets, rays/s, with the
              reference's Table 3 (frames/s) beside them, Markdown on stdout
 
