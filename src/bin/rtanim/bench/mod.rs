@@ -383,7 +383,13 @@ pub fn run(o: Options) -> Result<(), String> {
     match plots::init_font() {
         Ok(_) => {
             let info = format!("{}x{}, 1 thread", o.width, o.height);
-            match plots::write_all(&o.plot_dir, &out.runs, &sweep_runs.runs, &info) {
+            let stamp = format!(
+                "rtanim {} at commit {}, {}",
+                env!("CARGO_PKG_VERSION"),
+                plots::commit_stamp(),
+                cpu_model()
+            );
+            match plots::write_all(&o.plot_dir, &out.runs, &sweep_runs.runs, &info, &stamp) {
                 Ok(files) => println!("\nplots: {}", join_paths(&files)),
                 Err(e) => eprintln!("rtanim bench: warning: plots not written: {e}"),
             }

@@ -274,19 +274,66 @@ fn draw_panel(area: &Area, p: &Panel) -> Result<(), String> {
     Ok(())
 }
 
-/// Panels side by side (`cols`) or stacked, into one PNG.
-pub fn save(path: &Path, panels: &[Panel], cols: usize, size: (u32, u32)) -> Result<(), String> {
+/// The commit the plots are made at, asked of git at run time (the program may run in a
+/// checkout that moved on since it was built, or outside one: then "unknown"); `+dirty` when
+/// tracked files differ from it.
+pub fn commit_stamp() -> String {
+    let repo = env!("CARGO_MANIFEST_DIR");
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .arg("-C")
+            .arg(repo)
+            .args(args)
+            .stderr(std::process::Stdio::null())
+            .output()
+            .ok()
+    };
+    let head = git(&["rev-parse", "--short", "HEAD"])
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .filter(|s| !s.is_empty());
+    let Some(head) = head else {
+        return "unknown".into();
+    };
+    // `diff --quiet` exits 1 when tracked files differ from HEAD.
+    let dirty = git(&["diff", "--quiet", "HEAD"]).is_some_and(|o| o.status.code() == Some(1));
+    if dirty {
+        format!("{head}+dirty")
+    } else {
+        head
+    }
+}
+
+/// Panels side by side (`cols`) or stacked, into one PNG, with `stamp` (what made it) in the
+/// bottom right corner.
+pub fn save(
+    path: &Path,
+    panels: &[Panel],
+    cols: usize,
+    size: (u32, u32),
+    stamp: &str,
+) -> Result<(), String> {
     let (w, h) = size;
     let mut buf = vec![0u8; (w * h * 3) as usize];
     {
+        let err = |e: &dyn std::fmt::Debug| format!("plot: {e:?}");
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| format!("plot: {e:?}"))?;
+        root.fill(&WHITE).map_err(|e| err(&e))?;
         let rows = panels.len().div_ceil(cols);
         let areas = root.split_evenly((rows, cols));
         for (a, p) in areas.iter().zip(panels) {
             draw_panel(a, p)?;
         }
-        root.present().map_err(|e| format!("plot: {e:?}"))?;
+        let style = ("sans-serif", 13)
+            .into_font()
+            .color(&RGBColor(110, 110, 110));
+        let (tw, th) = root
+            .estimate_text_size(stamp, &style)
+            .map_err(|e| err(&e))?;
+        let at = ((w - tw.min(w)) as i32 - 6, (h - th.min(h)) as i32 - 4);
+        root.draw(&Text::new(stamp, at, style))
+            .map_err(|e| err(&e))?;
+        root.present().map_err(|e| err(&e))?;
     }
     image::save_buffer(path, &buf, w, h, image::ColorType::Rgb8)
         .map_err(|e| format!("{}: {e}", path.display()))
@@ -348,6 +395,7 @@ pub fn write_all(
     runs: &[RunRec],
     sweep: &[RunRec],
     info: &str,
+    stamp: &str,
 ) -> Result<Vec<PathBuf>, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut out = Vec::new();
@@ -426,7 +474,7 @@ pub fn write_all(
                 },
             ];
             let p = dir.join(format!("frame_time_{}.png", fname(sc)));
-            save(&p, &panels, 1, (1100, 1300))?;
+            save(&p, &panels, 1, (1100, 1300), stamp)?;
             out.push(p);
         }
         // Build (or per-frame update) time against trace time, one point per configuration.
@@ -468,7 +516,7 @@ pub fn write_all(
             series,
         };
         let p = dir.join(format!("build_vs_trace_{}.png", fname(sc)));
-        save(&p, &[panel], 1, (1100, 700))?;
+        save(&p, &[panel], 1, (1100, 700), stamp)?;
         out.push(p);
     }
     if !sweep.is_empty() {
@@ -518,7 +566,7 @@ pub fn write_all(
             },
         ];
         let p = dir.join("scaling.png");
-        save(&p, &panels, 2, (1500, 650))?;
+        save(&p, &panels, 2, (1500, 650), stamp)?;
         out.push(p);
     }
     Ok(out)
