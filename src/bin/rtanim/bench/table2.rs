@@ -160,6 +160,12 @@ fn print(rows: &[Row], w: usize, h: usize) {
         let hi = v.fold(f64::NEG_INFINITY, f64::max);
         format!("{lo:.0}-{hi:.0}%")
     };
+    let hits: Vec<f64> = outside.iter().map(|r| 100.0 * r.hit_share).collect();
+    let hit_span = format!(
+        "{:.0}-{:.0}%",
+        hits.iter().copied().fold(f64::INFINITY, f64::min),
+        hits.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+    );
     // Only a smaller image than the reference's needs this line.
     let size_note = if w < 1024 {
         format!(
@@ -180,11 +186,11 @@ fn print(rows: &[Row], w: usize, h: usize) {
          {:.0}%, against 25-43%.\n\
          - Scenes: the reference's erw6 (800 triangles) and conference (280k) are rooms seen \
          from inside, like the room here; soda hall is a building model, and toys, runner and \
-         fairy are the animated scenes of the reference's Table 3. The meshes alone on an \
-         empty background (bunny, armadillo, camel, and the 654-triangle faerie, not the \
-         reference's 180k-triangle fairy) leave many rays that miss everything, which the \
-         frustum test rejects early; in the room every ray hits, and (C) last resort is {:.0}% \
-         against the reference's 4.8% (erw6) and 12.8% (conference).\n\
+         fairy are the animated scenes of the reference's Table 3. The meshes here stand \
+         alone on an empty background (bunny, armadillo, camel, and the 654-triangle faerie, \
+         not the reference's 180k-triangle fairy): {} of their rays hit. In the room every \
+         ray hits; its shares, (A) {:.1}%, (B) {:.1}%, (C) {:.1}%, are the ones to set against \
+         erw6's and conference's ((C) 4.8% and 12.8%).\n\
          {size_note}\
          - \"Packets\" counts traversals: a packet whose rays need two axis permutations is \
          traversed once per permutation. \"Ray by ray\": packets with a few rays of a minority \
@@ -192,6 +198,9 @@ fn print(rows: &[Row], w: usize, h: usize) {
         span(0),
         room[0],
         span(1),
+        room[1],
+        hit_span,
+        room[0],
         room[1],
         room[2],
     );
