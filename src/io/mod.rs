@@ -1,25 +1,34 @@
 //! Mesh and animation file loaders (used by tests, examples, the demo and the benchmarks; the
 //! engine itself takes arrays).
 //!
-//! One format per file: OFF, Wavefront OBJ, PLY, Quake II MD2 and glTF 2.0. Every loader
+//! One format per file: OFF, Wavefront OBJ, PLY, Quake II MD2 and glTF 2.0. OBJ, PLY and glTF
+//! are behind the cargo features `obj`, `ply` and `gltf` (all three: `loaders`, which the
+//! `rtanim` program enables), so that a user of the library alone builds none of their
+//! dependencies; OFF and MD2 need none and are always there. Every loader
 //! returns a [`LoadError`] naming the file, a [`Position`] and a reason for malformed input and
 //! never panics: counts and offsets read from a file are checked against its length before
 //! anything is allocated for them.
 
+#[cfg(feature = "gltf")]
 mod gltf;
 mod md2;
+#[cfg(feature = "obj")]
 mod obj;
 mod off;
+#[cfg(feature = "ply")]
 mod ply;
 
 use std::fmt;
 use std::ops::Range;
 use std::path::Path;
 
+#[cfg(feature = "gltf")]
 pub use self::gltf::{load_gltf, parse_gltf};
 pub use md2::{load_md2, parse_md2, Md2, Md2Clip, Md2Frame, MD2_FRAME_RATE};
+#[cfg(feature = "obj")]
 pub use obj::{load_obj, parse_obj};
 pub use off::{load_off, parse_off};
+#[cfg(feature = "ply")]
 pub use ply::{load_ply, parse_ply};
 
 /// What a loader returns: the geometry layer's plain mesh.
@@ -123,6 +132,16 @@ fn extension(path: &Path) -> Result<String, LoadError> {
         })
 }
 
+/// A format this build left out (its cargo feature is off).
+#[allow(dead_code)] // unused when every format's feature is on
+fn not_built(path: &Path, feature: &str) -> LoadError {
+    LoadError::new(
+        path.display().to_string(),
+        Position::Unknown,
+        format!("this build of rtanim has no {feature} loader (enable the cargo feature `{feature}` or `loaders`)"),
+    )
+}
+
 fn unknown_extension(path: &Path, ext: &str) -> LoadError {
     LoadError::new(
         path.display().to_string(),
@@ -137,10 +156,19 @@ pub fn load_mesh(path: impl AsRef<Path>) -> Result<MeshData, LoadError> {
     let path = path.as_ref();
     match extension(path)?.as_str() {
         "off" => load_off(path),
+        #[cfg(feature = "obj")]
         "obj" => load_obj(path),
+        #[cfg(feature = "ply")]
         "ply" => load_ply(path),
         "md2" => Ok(load_md2(path)?.frame_mesh(0)),
+        #[cfg(feature = "gltf")]
         "gltf" | "glb" => Ok(load_gltf(path)?.mesh_at(0.0)),
+        #[cfg(not(feature = "obj"))]
+        "obj" => Err(not_built(path, "obj")),
+        #[cfg(not(feature = "ply"))]
+        "ply" => Err(not_built(path, "ply")),
+        #[cfg(not(feature = "gltf"))]
+        "gltf" | "glb" => Err(not_built(path, "gltf")),
         ext => Err(unknown_extension(path, ext)),
     }
 }
@@ -152,10 +180,19 @@ pub fn load_animation(path: impl AsRef<Path>) -> Result<Animation, LoadError> {
     let path = path.as_ref();
     match extension(path)?.as_str() {
         "off" => Ok(load_off(path)?.into()),
+        #[cfg(feature = "obj")]
         "obj" => Ok(load_obj(path)?.into()),
+        #[cfg(feature = "ply")]
         "ply" => Ok(load_ply(path)?.into()),
         "md2" => Ok(load_md2(path)?.into()),
+        #[cfg(feature = "gltf")]
         "gltf" | "glb" => load_gltf(path),
+        #[cfg(not(feature = "obj"))]
+        "obj" => Err(not_built(path, "obj")),
+        #[cfg(not(feature = "ply"))]
+        "ply" => Err(not_built(path, "ply")),
+        #[cfg(not(feature = "gltf"))]
+        "gltf" | "glb" => Err(not_built(path, "gltf")),
         ext => Err(unknown_extension(path, ext)),
     }
 }
@@ -188,6 +225,7 @@ enum Motion {
         rate: f32,
         clip_frames: Vec<Range<usize>>,
     },
+    #[cfg(feature = "gltf")]
     Gltf(Box<gltf::Rig>),
 }
 
@@ -239,6 +277,7 @@ impl Animation {
         }
     }
 
+    #[cfg(feature = "gltf")]
     pub(crate) fn rigged(
         triangles: Vec<[u32; 3]>,
         rig: gltf::Rig,
@@ -280,6 +319,7 @@ impl Animation {
             Motion::Keyframes { frames, rate, .. } => {
                 blend_frames(frames, 0..frames.len(), t * rate, out)
             }
+            #[cfg(feature = "gltf")]
             Motion::Gltf(rig) => rig.evaluate(None, t, out),
         }
     }
@@ -303,6 +343,7 @@ impl Animation {
                 rate,
                 clip_frames,
             } => blend_frames(frames, clip_frames[clip].clone(), t * rate, out),
+            #[cfg(feature = "gltf")]
             Motion::Gltf(rig) => rig.evaluate(Some(clip), t, out),
         }
     }

@@ -59,11 +59,16 @@ impl<'f> Tracer<'f> {
         filter.accept(&r, &hit)
     }
 
-    /// Closest hit inside instance `ii` for `r` (its object-space ray) with `tnear < t < h.t`,
-    /// through the object's filter if it has one.
+    /// Closest hit inside instance `fi` (slot `ii`) for `r` (its object-space ray) with
+    /// `tnear < t < h.t`, through the object's filter if it has one.
     #[inline(always)]
-    fn closest_in(&self, ii: usize, ray: &Ray, r: &RayPre, h: &mut ObjHit) -> bool {
-        let fi = &self.frame.instances[ii];
+    fn closest_in(
+        &self,
+        (ii, fi): (usize, &FrameInstance),
+        ray: &Ray,
+        r: &RayPre,
+        h: &mut ObjHit,
+    ) -> bool {
         let (accel, mesh) = (&fi.geom.accel, &fi.geom.mesh);
         match &fi.filter {
             None => accel.intersect(mesh, r, ray.tnear, h),
@@ -72,11 +77,10 @@ impl<'f> Tracer<'f> {
         }
     }
 
-    /// Whether instance `ii` blocks `r` (its object-space ray) within `(tnear, tfar)`,
-    /// through the object's filter if it has one.
+    /// Whether instance `fi` (slot `ii`) blocks `r` (its object-space ray) within
+    /// `(tnear, tfar)`, through the object's filter if it has one.
     #[inline(always)]
-    fn blocks_in(&self, ii: usize, ray: &Ray, r: &RayPre) -> bool {
-        let fi = &self.frame.instances[ii];
+    fn blocks_in(&self, (ii, fi): (usize, &FrameInstance), ray: &Ray, r: &RayPre) -> bool {
         let (accel, mesh) = (&fi.geom.accel, &fi.geom.mesh);
         match &fi.filter {
             None => accel.occluded(mesh, r, ray.tnear, ray.tfar),
@@ -113,7 +117,7 @@ impl<'f> Tracer<'f> {
                 }
                 &opre
             };
-            return if self.closest_in(0, ray, r, &mut h) {
+            return if self.closest_in((0, fi), ray, r, &mut h) {
                 self.frame.make_hit(0, &h)
             } else {
                 Hit::MISS
@@ -136,7 +140,7 @@ impl<'f> Tracer<'f> {
                 _ => *tfar,
             };
             let mut h = ObjHit::miss(limit);
-            if self.closest_in(ii, ray, &opre, &mut h) {
+            if self.closest_in((ii, fi), ray, &opre, &mut h) {
                 *tfar = h.t;
                 best = Some((ii, h));
             }
@@ -164,7 +168,7 @@ impl<'f> Tracer<'f> {
             self.sees(fi)
                 && fi
                     .object_ray(ray, &pre)
-                    .is_some_and(|opre| self.blocks_in(ii, ray, &opre))
+                    .is_some_and(|opre| self.blocks_in((ii, fi), ray, &opre))
         };
         if self.frame.instances.len() == 1 {
             return blocks(0); // as in `intersect`
