@@ -12,7 +12,8 @@
 #
 # Usage: scripts/install.sh PREFIX      (or: make install PREFIX=... [LIBDIR=...] [DESTDIR=...])
 #
-# Builds the release library first (cargo build --release --lib; a no-op when it is up to
+# Builds the release library first (cargo build --release --lib --no-default-features: the C
+# API needs none of the program's or the loaders' dependencies; a no-op when it is up to
 # date). Without cargo, installs existing target/release artifacts. $DESTDIR, if set, is
 # prepended to every installed path (staged installs) but not to the paths written into
 # rtanim.pc. $LIBDIR is absolute, or relative to PREFIX (lib64, lib/x86_64-linux-gnu). The
@@ -50,8 +51,8 @@ target_dir=${CARGO_TARGET_DIR:-$root/target}
 [[ "$target_dir" == /* ]] || target_dir="$root/$target_dir"
 release="$target_dir/release"
 if command -v cargo >/dev/null; then
-    log "building the release library (cargo build --release --lib)"
-    cargo build --release --lib >&2 || die "cargo build --release --lib failed"
+    log "building the release library (cargo build --release --lib --no-default-features)"
+    cargo build --release --lib --no-default-features >&2 || die "cargo build --release --lib failed"
 elif [[ -f "$release/librtanim.so" && -f "$release/librtanim.a" ]]; then
     log "cargo not found; installing the existing $release artifacts"
 else
