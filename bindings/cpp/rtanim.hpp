@@ -13,6 +13,9 @@
 // - Every function of rtanim.h has a wrapper here (scripts/check-packaging.sh checks it).
 // - Semantics (matrix layout, frames, threading) are those of rtanim.h: edits take effect at
 //   end_frame(); the const tracing members may be called from any number of threads at once.
+// - Callbacks (Context::set_filter, Context::set_error_callback) are C++ callables that the
+//   Context stores until it is destroyed. An exception thrown by one never crosses into C: it
+//   is caught, and rethrown by the wrapper member whose C call ran the callable (see there).
 #ifndef RTANIM_HPP
 #define RTANIM_HPP
 
@@ -22,8 +25,12 @@
 #include <cassert>
 #include <cstddef>
 #include <cstdint>
+#include <exception>
+#include <functional>
 #include <iterator>
 #include <limits>
+#include <memory>
+#include <mutex>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -160,6 +167,81 @@ private:
 // The library's version, "MAJOR.MINOR.PATCH" (compare with the RTA_VERSION_* macros).
 inline std::string version() { return rta_version(); }
 
+// ----- callbacks -----------------------------------------------------------------------------
+
+// The ray mask of unmasked tracing: rays of this mask see every instance whose mask is not 0.
+constexpr uint32_t mask_all = 0xFFFFFFFFu;
+
+// A hit filter (Context::set_filter): true accepts the candidate hit. `ray` is the ray as
+// traced, in world space, with tfar set to the candidate's distance. Called from every thread
+// that traces, concurrently, possibly more than once per candidate.
+using FilterFunction = std::function<bool(const RtaRay& ray, const RtaHit& hit)>;
+
+// An error callback (Context::set_error_callback): the status and message of a failed call.
+using ErrorFunction = std::function<void(RtaStatus status, const std::string& message)>;
+
+namespace detail {
+
+// What a filter threw during the tracing call in progress on this thread. The tracing
+// members install one per C call (saving the outer one: a filter may trace); a C call made
+// directly, through Context::get(), has none.
+struct CallScope {
+    std::exception_ptr error;
+    CallScope* outer;
+
+    static CallScope*& current() noexcept {
+        static thread_local CallScope* scope = nullptr;
+        return scope;
+    }
+    CallScope() noexcept : outer(current()) { current() = this; }
+    ~CallScope() { current() = outer; }
+    CallScope(const CallScope&) = delete;
+    CallScope& operator=(const CallScope&) = delete;
+};
+
+// What the error callable threw during the failing C call that just returned on this thread;
+// check() throws it in place of rtanim::Error.
+inline std::exception_ptr& pending_error() noexcept {
+    static thread_local std::exception_ptr pending;
+    return pending;
+}
+
+// For the calls whose status is ignored (destructors, cleanup): forget what their error
+// callable threw, or a later failing call would throw it.
+inline void drop_pending_error() noexcept { pending_error() = nullptr; }
+
+// noexcept: std::terminate rather than unwinding into C, should the catch-all ever not catch.
+inline uint32_t filter_trampoline(void* user, const RtaRay* ray, const RtaHit* hit) noexcept {
+    CallScope* scope = CallScope::current();
+    if (scope && scope->error) return 0;  // the call throws anyway: no point calling again
+    try {
+        return (*static_cast<const FilterFunction*>(user))(*ray, *hit) ? 1u : 0u;
+    } catch (...) {
+        // Rejected; the tracing member rethrows it (a direct C call just loses it).
+        if (scope) scope->error = std::current_exception();
+        return 0;
+    }
+}
+
+inline void error_trampoline(void* user, RtaStatus status, const char* message) noexcept {
+    try {
+        (*static_cast<const ErrorFunction*>(user))(status, std::string(message ? message : ""));
+    } catch (...) {
+        std::exception_ptr& pending = pending_error();
+        if (!pending) pending = std::current_exception();  // the first one: the callable's own
+    }
+}
+
+// The callables a Context handed to the library. Each stays until the Context is destroyed:
+// a frame committed with a filter may be traced, on another thread, after it is replaced.
+struct Callbacks {
+    std::mutex mutex;
+    std::vector<std::unique_ptr<FilterFunction>> filters;
+    std::vector<std::unique_ptr<ErrorFunction>> error_callbacks;
+};
+
+}  // namespace detail
+
 // ----- contiguous ranges ---------------------------------------------------------------------
 
 namespace detail {
@@ -224,7 +306,18 @@ private:
 namespace detail {
 
 inline void check(RtaContext* ctx, RtaStatus s, const char* call) {
-    if (s != RTA_OK) throw Error(s, rta_last_error(ctx), call);
+    if (s == RTA_OK) return;
+    if (std::exception_ptr e = std::exchange(pending_error(), nullptr)) std::rethrow_exception(e);
+    throw Error(s, rta_last_error(ctx), call);
+}
+
+// check() for a tracing call run under `scope`: a filter's exception first, then the status.
+inline void check_traced(RtaContext* ctx, CallScope& scope, RtaStatus s, const char* call) {
+    if (scope.error) {
+        drop_pending_error();
+        std::rethrow_exception(scope.error);
+    }
+    check(ctx, s, call);
 }
 
 inline void check_fits(std::size_t have, std::size_t need, const char* call, const char* what) {
@@ -311,7 +404,7 @@ public:
     }
     // Deletes the object now (if any); the handle is empty afterwards.
     void reset() noexcept {
-        if (ctx_ && id_.valid()) (void)rta_delete_object(ctx_, id_.value);
+        if (ctx_ && id_.valid() && rta_delete_object(ctx_, id_.value) != RTA_OK) detail::drop_pending_error();
         ctx_ = nullptr;
         id_ = ObjectId{};
     }
@@ -353,7 +446,7 @@ public:
         return std::exchange(id_, InstanceId{});
     }
     void reset() noexcept {
-        if (ctx_ && id_.valid()) (void)rta_remove_instance(ctx_, id_.value);
+        if (ctx_ && id_.valid() && rta_remove_instance(ctx_, id_.value) != RTA_OK) detail::drop_pending_error();
         ctx_ = nullptr;
         id_ = InstanceId{};
     }
@@ -368,18 +461,23 @@ private:
 class Context {
 public:
     // build_threads: threads of the context's own build pool (0: one per core).
-    explicit Context(uint32_t build_threads = 0) : ctx_(rta_context_new(build_threads)) {
+    explicit Context(uint32_t build_threads = 0)
+        : callbacks_(std::make_unique<detail::Callbacks>()), ctx_(rta_context_new(build_threads)) {
         if (!ctx_) throw Error(RTA_ERROR_INVALID_ARGUMENT, rta_last_error(nullptr), "rta_context_new");
     }
+    // Frees the context first: only then can no frame call the stored callables.
     ~Context() { rta_context_free(ctx_); }
 
     Context(const Context&) = delete;
     Context& operator=(const Context&) = delete;
-    Context(Context&& o) noexcept : ctx_(std::exchange(o.ctx_, nullptr)) {}
+    // The callables move along on the heap, so the pointers the library holds stay valid.
+    Context(Context&& o) noexcept
+        : callbacks_(std::move(o.callbacks_)), ctx_(std::exchange(o.ctx_, nullptr)) {}
     Context& operator=(Context&& o) noexcept {
         if (this != &o) {
             rta_context_free(ctx_);
             ctx_ = std::exchange(o.ctx_, nullptr);
+            callbacks_ = std::move(o.callbacks_);
         }
         return *this;
     }
@@ -441,6 +539,7 @@ public:
         } catch (...) {
             rta_end_object(ctx_);  // statuses ignored: best-effort cleanup
             rta_delete_object(ctx_, id.value);
+            detail::drop_pending_error();
             throw;
         }
         return id;
@@ -562,6 +661,54 @@ public:
     void remove_instance(InstanceId instance) {
         check(rta_remove_instance(ctx_, instance.value), "rta_remove_instance");
     }
+    // The instance's 32-bit mask from the next frame on (all ones until set): rays traced with
+    // a mask skip it when ray_mask & mask == 0; a mask of 0 hides it from every ray.
+    void set_instance_mask(InstanceId instance, uint32_t mask) {
+        check(rta_set_instance_mask(ctx_, instance.value, mask), "rta_set_instance_mask");
+    }
+
+    // --- callbacks
+
+    // Gives an object a hit filter, a callable invocable as FilterFunction (bool(const RtaRay&,
+    // const RtaHit&)), from the next end_frame on; frames committed before keep the filter
+    // they had. It runs inside the tracing calls, on their threads, concurrently and possibly
+    // more than once per candidate: it must be thread-safe, and its answer depend on its
+    // arguments only. Each filter set is kept until the Context is destroyed.
+    //
+    // An exception it throws rejects the candidate, and the tracing member that ran it
+    // rethrows it once the C call has returned (its results are then unspecified); later
+    // candidates of that call are rejected without calling the filter. A C call made directly
+    // through get() cannot rethrow: there the exception only rejects the candidate.
+    template <class F, class = std::enable_if_t<!std::is_same_v<std::decay_t<F>, std::nullptr_t>>>
+    void set_filter(ObjectId object, F&& filter) {
+        auto fn = std::make_unique<FilterFunction>(std::forward<F>(filter));
+        if (!*fn) return set_filter(object, nullptr);
+        void* user = fn.get();
+        keep(callbacks().filters, std::move(fn));  // before the call: a trace may use it at once
+        check(rta_object_set_filter(ctx_, object.value, detail::filter_trampoline, user), "rta_object_set_filter");
+    }
+    // Removes the object's filter from the next end_frame on.
+    void set_filter(ObjectId object, std::nullptr_t) {
+        check(rta_object_set_filter(ctx_, object.value, nullptr, nullptr), "rta_object_set_filter");
+    }
+
+    // Calls `callback` (invocable as ErrorFunction: void(RtaStatus, const std::string&)) with
+    // the status and message of every call on the context that fails, on its thread, before
+    // the wrapper throws rtanim::Error for it. If the callable throws, the wrapper member
+    // throws that exception instead of rtanim::Error (a destructor, which ignores failures,
+    // drops it). It may run on several threads at once. Kept until the Context is destroyed.
+    template <class F, class = std::enable_if_t<!std::is_same_v<std::decay_t<F>, std::nullptr_t>>>
+    void set_error_callback(F&& callback) {
+        auto fn = std::make_unique<ErrorFunction>(std::forward<F>(callback));
+        if (!*fn) return set_error_callback(nullptr);
+        void* user = fn.get();
+        keep(callbacks().error_callbacks, std::move(fn));
+        check(rta_set_error_callback(ctx_, detail::error_trampoline, user), "rta_set_error_callback");
+    }
+    // No error callback from now on.
+    void set_error_callback(std::nullptr_t) {
+        check(rta_set_error_callback(ctx_, nullptr, nullptr), "rta_set_error_callback");
+    }
 
     // instantiate as an owning handle (removed when the handle goes), with the current matrix
     // or with `m` (the current matrix is then left as it was).
@@ -577,45 +724,82 @@ public:
 
     // --- tracing (the last committed frame; thread-safe)
 
-    void trace(const RtaRay* rays, RtaHit* hits, std::size_t count, uint32_t flags = 0) const {
-        check(rta_trace(ctx_, rays, hits, count, flags), "rta_trace");
+    // `mask`: the rays' mask; they skip the instances whose mask shares no bit with it
+    // (rta_trace_masked and the other _masked calls; mask_all makes the unmasked call).
+    void trace(const RtaRay* rays, RtaHit* hits, std::size_t count, uint32_t flags = 0,
+               uint32_t mask = mask_all) const {
+        detail::CallScope scope;
+        if (mask == mask_all)
+            detail::check_traced(ctx_, scope, rta_trace(ctx_, rays, hits, count, flags), "rta_trace");
+        else
+            detail::check_traced(ctx_, scope, rta_trace_masked(ctx_, rays, hits, count, flags, mask),
+                                 "rta_trace_masked");
     }
     // Writes hits[0..rays.size()); throws if `hits` is shorter.
-    void trace(span<const RtaRay> rays, span<RtaHit> hits, uint32_t flags = 0) const {
+    void trace(span<const RtaRay> rays, span<RtaHit> hits, uint32_t flags = 0, uint32_t mask = mask_all) const {
         detail::check_fits(hits.size(), rays.size(), "rta_trace", "hits");
-        trace(rays.data(), hits.data(), rays.size(), flags);
+        trace(rays.data(), hits.data(), rays.size(), flags, mask);
     }
-    std::vector<RtaHit> trace(span<const RtaRay> rays, uint32_t flags = 0) const {
+    std::vector<RtaHit> trace(span<const RtaRay> rays, uint32_t flags = 0, uint32_t mask = mask_all) const {
         std::vector<RtaHit> hits(rays.size());
-        trace(rays.data(), hits.data(), rays.size(), flags);
+        trace(rays.data(), hits.data(), rays.size(), flags, mask);
         return hits;
     }
 
     // occluded[i] is 1 if anything lies within ray i's (tnear, tfar), else 0.
-    void occluded(const RtaRay* rays, uint8_t* occluded, std::size_t count, uint32_t flags = 0) const {
-        check(rta_occluded(ctx_, rays, occluded, count, flags), "rta_occluded");
+    void occluded(const RtaRay* rays, uint8_t* occluded, std::size_t count, uint32_t flags = 0,
+                  uint32_t mask = mask_all) const {
+        detail::CallScope scope;
+        if (mask == mask_all)
+            detail::check_traced(ctx_, scope, rta_occluded(ctx_, rays, occluded, count, flags), "rta_occluded");
+        else
+            detail::check_traced(ctx_, scope, rta_occluded_masked(ctx_, rays, occluded, count, flags, mask),
+                                 "rta_occluded_masked");
     }
-    void occluded(span<const RtaRay> rays, span<uint8_t> out, uint32_t flags = 0) const {
+    void occluded(span<const RtaRay> rays, span<uint8_t> out, uint32_t flags = 0, uint32_t mask = mask_all) const {
         detail::check_fits(out.size(), rays.size(), "rta_occluded", "the occlusion array");
-        occluded(rays.data(), out.data(), rays.size(), flags);
+        occluded(rays.data(), out.data(), rays.size(), flags, mask);
     }
-    std::vector<uint8_t> occluded(span<const RtaRay> rays, uint32_t flags = 0) const {
+    std::vector<uint8_t> occluded(span<const RtaRay> rays, uint32_t flags = 0, uint32_t mask = mask_all) const {
         std::vector<uint8_t> occ(rays.size());
-        occluded(rays.data(), occ.data(), rays.size(), flags);
+        occluded(rays.data(), occ.data(), rays.size(), flags, mask);
         return occ;
     }
 
     // Packets: entries 0..packet.count of the results are written.
-    void trace_packet(const RtaPacket& packet, RtaPacketHit& out) const {
-        check(rta_trace_packet(ctx_, &packet, &out), "rta_trace_packet");
+    void trace_packet(const RtaPacket& packet, RtaPacketHit& out, uint32_t mask = mask_all) const {
+        detail::CallScope scope;
+        if (mask == mask_all)
+            detail::check_traced(ctx_, scope, rta_trace_packet(ctx_, &packet, &out), "rta_trace_packet");
+        else
+            detail::check_traced(ctx_, scope, rta_trace_packet_masked(ctx_, &packet, &out, mask),
+                                 "rta_trace_packet_masked");
     }
-    void occluded_packet(const RtaPacket& packet, std::array<uint8_t, RTA_PACKET_MAX>& out) const {
-        check(rta_occluded_packet(ctx_, &packet, out.data()), "rta_occluded_packet");
+    void occluded_packet(const RtaPacket& packet, std::array<uint8_t, RTA_PACKET_MAX>& out,
+                         uint32_t mask = mask_all) const {
+        detail::CallScope scope;
+        if (mask == mask_all)
+            detail::check_traced(ctx_, scope, rta_occluded_packet(ctx_, &packet, out.data()), "rta_occluded_packet");
+        else
+            detail::check_traced(ctx_, scope, rta_occluded_packet_masked(ctx_, &packet, out.data(), mask),
+                                 "rta_occluded_packet_masked");
     }
 
 private:
     void check(RtaStatus s, const char* call) const { detail::check(ctx_, s, call); }
 
+    detail::Callbacks& callbacks() {
+        if (!callbacks_) callbacks_ = std::make_unique<detail::Callbacks>();  // moved from
+        return *callbacks_;
+    }
+    template <class T>
+    void keep(std::vector<std::unique_ptr<T>>& list, std::unique_ptr<T> fn) {
+        std::lock_guard<std::mutex> lock(callbacks_->mutex);  // editing calls may race
+        list.push_back(std::move(fn));
+    }
+
+    // Allocated before the context, so that a failed allocation leaks no context.
+    std::unique_ptr<detail::Callbacks> callbacks_;
     RtaContext* ctx_;
 };
 
@@ -624,7 +808,9 @@ private:
 class MatrixScope {
 public:
     explicit MatrixScope(Context& ctx) : ctx_(ctx.get()) { ctx.push_matrix(); }
-    ~MatrixScope() { rta_pop_matrix(ctx_); }
+    ~MatrixScope() {
+        if (rta_pop_matrix(ctx_) != RTA_OK) detail::drop_pending_error();
+    }
     MatrixScope(const MatrixScope&) = delete;
     MatrixScope& operator=(const MatrixScope&) = delete;
 

@@ -19,6 +19,7 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -28,6 +29,9 @@
 #include <fstream>
 #include <functional>
 #include <limits>
+#include <memory>
+#include <mutex>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <string>
@@ -202,8 +206,11 @@ struct RefScene {
     std::unordered_map<uint64_t, size_t> by_id;  // instance << 32 | prim
     V3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
 
-    void add(const Mesh& m, const M34& xf, ObjectId obj, InstanceId inst) {
+    // `keep`, if given, leaves out the triangles it refuses (the others keep their prim ids).
+    void add(const Mesh& m, const M34& xf, ObjectId obj, InstanceId inst,
+             const std::function<bool(uint32_t)>& keep = nullptr) {
         for (uint32_t i = 0; i < m.triangles(); ++i) {
+            if (keep && !keep(i)) continue;
             Tri t;
             V3* vs[3] = {&t.a, &t.b, &t.c};
             for (int k = 0; k < 3; ++k) {
@@ -352,7 +359,7 @@ Stats compare(const std::string& label, const RefScene& scene, const std::vector
 // Occlusion of rays cut before (x0.5) or after (x1.5) their unambiguous closest hit: nothing
 // lies nearer than that hit (else the ray would not be unambiguous), so the answers are known.
 void check_occlusion(const std::string& label, const Context& ctx, const std::vector<RtaRay>& rays,
-                     const std::vector<Ref>& refs) {
+                     const std::vector<Ref>& refs, uint32_t mask = rtanim::mask_all) {
     std::vector<RtaRay> cut;
     std::vector<uint8_t> want;
     for (size_t i = 0; i < rays.size(); ++i) {
@@ -363,7 +370,7 @@ void check_occlusion(const std::string& label, const Context& ctx, const std::ve
         cut.push_back(r);
         want.push_back(refs[i].hit && !before ? 1 : 0);
     }
-    const std::vector<uint8_t> occ = ctx.occluded(cut);
+    const std::vector<uint8_t> occ = ctx.occluded(cut, 0, mask);
     size_t ones = 0;
     for (size_t i = 0; i < cut.size(); ++i) {
         EXPECT(occ[i] == want[i], label << ": occluded " << int(occ[i]) << ", want " << int(want[i]) << " for "
@@ -377,7 +384,7 @@ void check_occlusion(const std::string& label, const Context& ctx, const std::ve
     for (size_t s = 0; s < cut.size(); s += RTA_PACKET_MAX) {
         const size_t n = std::min<size_t>(RTA_PACKET_MAX, cut.size() - s);
         rtanim::make_packet(&cut[s], n, packet);
-        ctx.occluded_packet(packet, pocc);
+        ctx.occluded_packet(packet, pocc, mask);
         for (size_t i = 0; i < n; ++i)
             EXPECT(pocc[i] == occ[s + i], label << ": packet occlusion differs for " << str(cut[s + i]));
     }
@@ -386,13 +393,14 @@ void check_occlusion(const std::string& label, const Context& ctx, const std::ve
 // Traces `rays` singly and in packets of `size`; packets must give bitwise the same t and the
 // same ids (which may differ only on an exact tie in t).
 void check_packets(const std::string& label, const Context& ctx, const std::vector<RtaRay>& rays,
-                   const std::vector<RtaHit>& single, size_t size, uint32_t packet_flags = 0) {
+                   const std::vector<RtaHit>& single, size_t size, uint32_t packet_flags = 0,
+                   uint32_t mask = rtanim::mask_all) {
     RtaPacket packet;
     RtaPacketHit out;
     for (size_t s = 0; s < rays.size(); s += size) {
         const size_t n = std::min(size, rays.size() - s);
         rtanim::make_packet(&rays[s], n, packet, packet_flags);
-        ctx.trace_packet(packet, out);
+        ctx.trace_packet(packet, out, mask);
         for (size_t i = 0; i < n; ++i) {
             const RtaHit p = rtanim::hit_at(out, i), &h = single[s + i];
             uint32_t pt, ht;
@@ -440,9 +448,10 @@ std::vector<RtaRay> make_rays(V3 lo, V3 hi, size_t n, uint32_t seed) {
 }
 
 // Traces single, in packets of 256 and 37 (one with the common-origin flag on rays that share
-// an origin), and checks everything against the reference.
-void check_all(const std::string& label, const Context& ctx, const RefScene& scene, const std::vector<RtaRay>& rays) {
-    const std::vector<RtaHit> hits = ctx.trace(rays);
+// an origin), and checks everything against the reference; `mask`: the rays' mask.
+void check_all(const std::string& label, const Context& ctx, const RefScene& scene, const std::vector<RtaRay>& rays,
+               uint32_t mask = rtanim::mask_all) {
+    const std::vector<RtaHit> hits = ctx.trace(rays, 0, mask);
     const std::vector<Ref> refs = scene.trace(rays);
     const Stats st = compare(label, scene, rays, refs, hits);
     if (std::getenv("RTANIM_TEST_VERBOSE"))
@@ -453,12 +462,12 @@ void check_all(const std::string& label, const Context& ctx, const RefScene& sce
     EXPECT(st.ambiguous * 20 <= rays.size(), label << ": " << st.ambiguous << " ambiguous rays of " << rays.size());
     // In-place overload gives the same as the vector one.
     std::vector<RtaHit> again(rays.size());
-    ctx.trace(rays.data(), again.data(), rays.size(), RTA_TRACE_COHERENT);
+    ctx.trace(rays.data(), again.data(), rays.size(), RTA_TRACE_COHERENT, mask);
     EXPECT(std::memcmp(again.data(), hits.data(), hits.size() * sizeof(RtaHit)) == 0,
            label << ": in-place trace differs");
-    check_packets(label, ctx, rays, hits, RTA_PACKET_MAX);
-    check_packets(label, ctx, rays, hits, 37);
-    check_occlusion(label, ctx, rays, refs);
+    check_packets(label, ctx, rays, hits, RTA_PACKET_MAX, 0, mask);
+    check_packets(label, ctx, rays, hits, 37, 0, mask);
+    check_occlusion(label, ctx, rays, refs, mask);
 }
 
 // ----- meshes --------------------------------------------------------------------------------
@@ -1206,6 +1215,271 @@ void test_spans() {
 #endif
 }
 
+
+// ----- instance masks, hit filters, the error callback ---------------------------------------
+
+// Filters every third triangle out of `m` (placed with `xf`) and checks single rays, packets
+// and occlusion against the brute force without those triangles; the filter must also have
+// changed something, and seen consistent arguments.
+void check_filtered(const std::string& label, const Mesh& m, Accel accel, const M34& xf, size_t n_rays) {
+    Context ctx(2);
+    const ObjectId o = ctx.add_mesh(m.xyz, m.idx, accel);
+    const InstanceId inst = ctx.create_instance(o, to_float(xf)).release();
+    ctx.end_frame();
+    const auto keep = [](uint32_t prim) { return prim % 3 != 0; };
+    RefScene scene;
+    scene.add(m, xf, o, inst, keep);
+    const std::vector<RtaRay> rays = make_rays(scene.lo, scene.hi, n_rays, 23);
+    const std::vector<RtaHit> plain = ctx.trace(rays);
+    std::atomic<size_t> calls{0}, inconsistent{0};
+    ctx.set_filter(o, [&](const RtaRay& r, const RtaHit& h) {
+        ++calls;
+        if (r.tfar != h.t || !(h.t > r.tnear) || h.instance_id != inst.value) ++inconsistent;
+        return keep(h.prim_id);
+    });
+    EXPECT(calls == 0 && std::memcmp(ctx.trace(rays).data(), plain.data(), plain.size() * sizeof(RtaHit)) == 0,
+           label << ": the filter applies before end_frame");
+    ctx.end_frame();
+    check_all(label, ctx, scene, rays);
+    EXPECT(calls > 0 && inconsistent == 0, label << ": " << inconsistent << " of " << calls << " calls inconsistent");
+    size_t dropped_first = 0;
+    for (const RtaHit& h : plain) dropped_first += rtanim::is_hit(h) && !keep(h.prim_id);
+    EXPECT(dropped_first > 0, label << ": no ray hit a dropped triangle first; the test proves nothing");
+}
+
+void test_filters() {
+    const Mesh t = torus(48, 24, 1.0, 0.35);
+    const M34 xf = m_mul(m_translate(0.3, 0, 0), m_rotate(40, {1, 0, 0}));
+    check_filtered("filtered torus/bvh", t, Accel::Bvh, xf, 1500);
+    check_filtered("filtered torus/kdtree", t, Accel::KdTree, xf, 1500);
+    check_filtered("filtered torus/grid", t, Accel::Grid, xf, 1500);
+    check_filtered("filtered bunny/bvh", read_off(scenes_dir() + "/bunny.off"), Accel::Bvh, m_identity(), 600);
+}
+
+struct Boom {
+    uint32_t prim;
+};
+
+void test_filter_lifetime_and_exceptions() {
+    const Mesh m = torus(24, 12, 1.0, 0.35);
+    std::optional<Context> holder(std::in_place, 1);
+    const ObjectId o = holder->add_mesh(m.xyz, m.idx);
+    holder->instantiate(o);
+    holder->end_frame();
+    const std::vector<RtaRay> rays = make_rays({-1.4, -1.4, -0.4}, {1.4, 1.4, 0.4}, 300, 5);
+    const std::vector<RtaHit> plain = holder->trace(rays);
+    const auto count_hits = [](const std::vector<RtaHit>& hs) {
+        return std::count_if(hs.begin(), hs.end(), [](const RtaHit& h) { return rtanim::is_hit(h); });
+    };
+    const auto same_as_plain = [&](const Context& c) {
+        const std::vector<RtaHit> hs = c.trace(rays);
+        return std::memcmp(hs.data(), plain.data(), plain.size() * sizeof(RtaHit)) == 0;
+    };
+    EXPECT(count_hits(plain) > 50, count_hits(plain) << " hits");
+
+    // The callables are temporaries: the Context keeps them, the replaced one included, which
+    // the committed frame still calls; and a move keeps them where the library points.
+    auto calls = std::make_shared<std::atomic<int>>(0);
+    holder->set_filter(o, [calls](const RtaRay&, const RtaHit&) { return ++*calls, false; });
+    holder->end_frame();
+    holder->set_filter(o, [](const RtaRay&, const RtaHit&) { return true; });
+    Context ctx = std::move(*holder);
+    holder.reset();
+    EXPECT(count_hits(ctx.trace(rays)) == 0 && *calls > 0, "the committed frame keeps its filter");
+    std::vector<uint8_t> occ = ctx.occluded(rays);
+    EXPECT(std::count(occ.begin(), occ.end(), 1) == 0, "occlusion keeps the filter too");
+    ctx.end_frame();
+    EXPECT(same_as_plain(ctx), "the replacement accepts everything");
+    ctx.set_filter(o, [](const RtaRay&, const RtaHit&) { return false; });
+    ctx.end_frame();
+    ctx.set_filter(o, nullptr);
+    EXPECT(count_hits(ctx.trace(rays)) == 0, "removal applies at end_frame");
+    ctx.end_frame();
+    EXPECT(same_as_plain(ctx), "removed");
+
+    // An exception rejects the candidate and comes out of the tracing member, whatever it is,
+    // and the filter is not called again within that call.
+    std::atomic<int> n{0};
+    ctx.set_filter(o, [&n](const RtaRay&, const RtaHit& h) {
+        if (++n == 5) throw Boom{h.prim_id};
+        return true;
+    });
+    ctx.end_frame();
+    RtaPacket packet;
+    rtanim::make_packet(rays.data(), RTA_PACKET_MAX, packet);
+    RtaPacketHit phit;
+    std::array<uint8_t, RTA_PACKET_MAX> pocc{};
+    const std::pair<const char*, std::function<void()>> calls_of[] = {
+        {"trace", [&] { ctx.trace(rays); }},
+        {"trace masked", [&] { ctx.trace(rays, 0, 1); }},
+        {"occluded", [&] { ctx.occluded(rays); }},
+        {"trace_packet", [&] { ctx.trace_packet(packet, phit); }},
+        {"occluded_packet masked", [&] { ctx.occluded_packet(packet, pocc, 3); }},
+    };
+    for (const auto& [what, call] : calls_of) {
+        n = 0;
+        bool caught = false;
+        try {
+            call();
+        } catch (const Boom& b) {
+            caught = b.prim < m.triangles();
+        }
+        EXPECT(caught && n == 5, what << ": Boom not rethrown, or the filter called " << n << " times");
+    }
+    n = 100;  // past the throwing call: the context traces as before, nothing left pending
+    EXPECT(same_as_plain(ctx), "after the exceptions");
+
+    // On threads: only the thread whose filter throws sees the exception.
+    thread_local bool throw_here = false;
+    ctx.set_filter(o, [](const RtaRay&, const RtaHit&) {
+        if (throw_here) throw std::runtime_error("mine");
+        return true;
+    });
+    ctx.end_frame();
+    std::string results[3];
+    std::vector<std::thread> threads;
+    for (int k = 0; k < 3; ++k)
+        threads.emplace_back([&, k] {
+            throw_here = k == 0;
+            try {
+                for (int i = 0; i < 10; ++i)
+                    if (!same_as_plain(ctx)) results[k] = "different hits";
+                if (results[k].empty()) results[k] = "ok";
+            } catch (const std::runtime_error& e) {
+                results[k] = e.what();
+            }
+        });
+    for (std::thread& t : threads) t.join();
+    EXPECT(results[0] == "mine" && results[1] == "ok" && results[2] == "ok",
+           results[0] << ", " << results[1] << ", " << results[2]);
+
+    // A filter may trace through the wrapper (its own nested calls just accept).
+    thread_local int depth = 0;
+    std::atomic<int> nested_hits{0}, nested{0};
+    ctx.set_filter(o, [&](const RtaRay& r, const RtaHit& h) {
+        if (depth > 0) return true;
+        RtaRay again = r;
+        again.tfar = r.tfar * 1.01f;
+        ++depth;
+        const RtaHit inner = ctx.trace(rtanim::span<const RtaRay>(&again, 1))[0];
+        --depth;
+        ++nested;
+        nested_hits += rtanim::is_hit(inner) && inner.t <= h.t;
+        return true;
+    });
+    ctx.end_frame();
+    EXPECT(same_as_plain(ctx) && nested > 0 && nested == nested_hits, nested_hits << " of " << nested);
+}
+
+void test_masks() {
+    const Mesh m = torus(32, 16, 1.0, 0.35);
+    Context ctx(2);
+    const ObjectId o = ctx.add_mesh(m.xyz, m.idx);
+    const std::pair<M34, uint32_t> placed[] = {
+        {m_identity(), 1},
+        {m_mul(m_translate(0.6, 0.3, 0.4), m_rotate(70, {1, 0, 0})), 2},
+        {m_mul(m_translate(-0.5, -0.4, -0.3), m_scale(0.8, 0.8, 0.8)), 1 | 4},
+    };
+    std::vector<InstanceId> insts;
+    RefScene all;
+    for (const auto& [xf, mask] : placed) {
+        insts.push_back(ctx.create_instance(o, to_float(xf)).release());
+        ctx.set_instance_mask(insts.back(), mask);
+        all.add(m, xf, o, insts.back());
+    }
+    ctx.end_frame();
+    const std::vector<RtaRay> rays = make_rays(all.lo, all.hi, 1500, 31);
+    check_all("masks: unmasked", ctx, all, rays);
+    for (uint32_t ray_mask : {1u, 2u, 4u, 6u}) {
+        RefScene seen;
+        for (size_t i = 0; i < insts.size(); ++i)
+            if (placed[i].second & ray_mask) seen.add(m, placed[i].first, o, insts[i]);
+        // Rays aimed at what the mask sees, so that each case has enough hits.
+        check_all("masks: ray mask " + std::to_string(ray_mask), ctx, seen,
+                  make_rays(seen.lo, seen.hi, 1000, ray_mask), ray_mask);
+    }
+    size_t hits = 0;
+    for (const RtaHit& h : ctx.trace(rays, 0, 8)) hits += rtanim::is_hit(h);
+    EXPECT(hits == 0, hits << " hits for a mask no instance shares");
+    // A mask of 0 hides the instance from every ray, from the next frame on.
+    ctx.set_instance_mask(insts[1], 0);
+    for (const RtaHit& h : ctx.trace(rays, 0, 2)) hits += rtanim::is_hit(h);
+    EXPECT(hits > 0, "the mask applies before end_frame");
+    ctx.end_frame();
+    RefScene rest;
+    rest.add(m, placed[0].first, o, insts[0]);
+    rest.add(m, placed[2].first, o, insts[2]);
+    check_all("masks: instance 1 hidden", ctx, rest, rays);
+    expect_error(ctx, RTA_ERROR_UNKNOWN_ID, "rta_set_instance_mask", "mask of an unknown instance",
+                 [&] { ctx.set_instance_mask(InstanceId{77}, 1); });
+    expect_error(ctx, RTA_ERROR_UNKNOWN_ID, "rta_object_set_filter", "filter of an unknown object",
+                 [&] { ctx.set_filter(ObjectId{77}, [](const RtaRay&, const RtaHit&) { return true; }); });
+}
+
+struct Strict {
+    RtaStatus status;
+    std::string message;
+};
+
+void test_error_callback() {
+    Context ctx(1);
+    std::vector<std::pair<RtaStatus, std::string>> seen;
+    std::mutex mutex;
+    std::vector<std::thread::id> on;
+    ctx.set_error_callback([&](RtaStatus s, const std::string& msg) {
+        std::lock_guard<std::mutex> lock(mutex);
+        seen.emplace_back(s, msg);
+        on.push_back(std::this_thread::get_id());
+    });
+    const std::string m1 = expect_error(ctx, RTA_ERROR_UNKNOWN_ID, "rta_delete_object", "unknown object",
+                                        [&] { ctx.delete_object(ObjectId{99}); });
+    const RtaRay r{0, 0, 0, 0, 0, 0, 1, 1};
+    const std::string m2 = expect_error(ctx, RTA_ERROR_INVALID_ARGUMENT, "rta_trace", "bad flags",
+                                        [&] { ctx.trace(rtanim::span<const RtaRay>(&r, 1), 0x80000000u); });
+    ctx.end_frame();
+    ctx.trace(rtanim::span<const RtaRay>(&r, 1));
+    EXPECT(seen.size() == 2, seen.size() << " failures seen");
+    if (seen.size() == 2) {
+        EXPECT(seen[0].first == RTA_ERROR_UNKNOWN_ID && seen[0].second == m1, seen[0].second);
+        EXPECT(seen[1].first == RTA_ERROR_INVALID_ARGUMENT && seen[1].second == m2, seen[1].second);
+    }
+    std::thread([&] {
+        try {
+            ctx.pop_matrix();
+        } catch (const rtanim::Error&) {
+        }
+    }).join();
+    EXPECT(seen.size() == 3 && seen.back().first == RTA_ERROR_INVALID_OPERATION && on.back() != on.front(),
+           "a failure on another thread is reported there");
+
+    // A callable that throws: its exception replaces rtanim::Error, for tracing calls too.
+    ctx.set_error_callback([](RtaStatus s, const std::string& msg) { throw Strict{s, msg}; });
+    for (int k = 0; k < 2; ++k) {
+        try {
+            if (k == 0)
+                ctx.remove_instance(InstanceId{5});
+            else
+                ctx.occluded(rtanim::span<const RtaRay>(&r, 1), 0x2);
+            fail("no exception");
+        } catch (const Strict& e) {
+            EXPECT(e.status == (k == 0 ? RTA_ERROR_UNKNOWN_ID : RTA_ERROR_INVALID_ARGUMENT) &&
+                       e.message == ctx.last_error(),
+                   e.message);
+        }
+    }
+    // A destructor ignores its failure and drops what the callable threw: it must not come
+    // out of the next failing call once the callable no longer throws.
+    { rtanim::Object gone(ctx.get(), ObjectId{12345}); }
+    ctx.set_error_callback([&](RtaStatus s, const std::string& msg) { seen.emplace_back(s, msg); });
+    expect_error(ctx, RTA_ERROR_UNKNOWN_ID, "rta_delete_object", "after a dropped exception",
+                 [&] { ctx.delete_object(ObjectId{98}); });
+    EXPECT(seen.size() == 4, seen.size());
+    ctx.set_error_callback(nullptr);
+    expect_error(ctx, RTA_ERROR_UNKNOWN_ID, "rta_delete_object", "callback removed",
+                 [&] { ctx.delete_object(ObjectId{97}); });
+    EXPECT(seen.size() == 4, "a removed callback is not called");
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -1225,6 +1499,10 @@ int main(int argc, char** argv) {
         {"lazy kd-tree and grid options", test_lazy_and_grid_options},
         {"Object and Instance handles", test_owning_handles},
         {"spans (std::span under C++20)", test_spans},
+        {"hit filters vs brute force", test_filters},
+        {"filter lifetime, exceptions, threads, nesting", test_filter_lifetime_and_exceptions},
+        {"instance and ray masks vs brute force", test_masks},
+        {"error callback", test_error_callback},
     };
     int passed = 0, failed = 0;
     std::printf("rtanim C++ wrapper tests (library %s)\n", rtanim::version().c_str());
