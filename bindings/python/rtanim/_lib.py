@@ -26,6 +26,8 @@ __all__ = [
     "RtaHit",
     "RtaPacket",
     "RtaPacketHit",
+    "RtaFilterFn",
+    "RtaErrorFn",
     "PROTOTYPES",
     "bundled_library",
 ]
@@ -161,6 +163,11 @@ class RtaObjectStats(ctypes.Structure):
     ]
 
 
+# The two callback types. ctypes takes the GIL around each call from C (whatever the thread),
+# and a Python exception must never leave one: ctypes would only print it and return garbage.
+RtaFilterFn = ctypes.CFUNCTYPE(c_uint32, ctypes.c_void_p, POINTER(RtaRay), POINTER(RtaHit))
+RtaErrorFn = ctypes.CFUNCTYPE(None, ctypes.c_void_p, c_int, c_char_p)
+
 _ctx_p = POINTER(RtaContext)
 _f32_p = POINTER(c_float)
 _u32_p = POINTER(c_uint32)
@@ -171,11 +178,26 @@ PROTOTYPES: Dict[str, Tuple[Any, List[Any]]] = {
     "rta_context_new": (_ctx_p, [c_uint32]),
     "rta_context_free": (None, [_ctx_p]),
     "rta_last_error": (c_char_p, [_ctx_p]),
+    "rta_object_set_filter": (RtaStatus, [_ctx_p, RtaObjectId, RtaFilterFn, ctypes.c_void_p]),
+    "rta_set_error_callback": (RtaStatus, [_ctx_p, RtaErrorFn, ctypes.c_void_p]),
     "rta_end_frame": (RtaStatus, [_ctx_p]),
     "rta_trace": (RtaStatus, [_ctx_p, POINTER(RtaRay), POINTER(RtaHit), c_size_t, c_uint32]),
+    "rta_trace_masked": (
+        RtaStatus,
+        [_ctx_p, POINTER(RtaRay), POINTER(RtaHit), c_size_t, c_uint32, c_uint32],
+    ),
     "rta_occluded": (RtaStatus, [_ctx_p, POINTER(RtaRay), _u8_p, c_size_t, c_uint32]),
+    "rta_occluded_masked": (
+        RtaStatus,
+        [_ctx_p, POINTER(RtaRay), _u8_p, c_size_t, c_uint32, c_uint32],
+    ),
     "rta_trace_packet": (RtaStatus, [_ctx_p, POINTER(RtaPacket), POINTER(RtaPacketHit)]),
+    "rta_trace_packet_masked": (
+        RtaStatus,
+        [_ctx_p, POINTER(RtaPacket), POINTER(RtaPacketHit), c_uint32],
+    ),
     "rta_occluded_packet": (RtaStatus, [_ctx_p, POINTER(RtaPacket), _u8_p]),
+    "rta_occluded_packet_masked": (RtaStatus, [_ctx_p, POINTER(RtaPacket), _u8_p, c_uint32]),
     "rta_begin_object": (RtaStatus, [_ctx_p, RtaAccel, RtaMotion, POINTER(RtaObjectId)]),
     "rta_push_triangles": (RtaStatus, [_ctx_p, _f32_p, c_uint32, _u32_p, c_uint32]),
     "rta_end_object": (RtaStatus, [_ctx_p]),
@@ -202,6 +224,7 @@ PROTOTYPES: Dict[str, Tuple[Any, List[Any]]] = {
     "rta_pop_matrix": (RtaStatus, [_ctx_p]),
     "rta_instantiate": (RtaStatus, [_ctx_p, RtaObjectId, POINTER(RtaInstanceId)]),
     "rta_set_transform": (RtaStatus, [_ctx_p, RtaInstanceId, _f32_p]),
+    "rta_set_instance_mask": (RtaStatus, [_ctx_p, RtaInstanceId, c_uint32]),
     "rta_remove_instance": (RtaStatus, [_ctx_p, RtaInstanceId]),
     "rta_version": (c_char_p, []),
 }

@@ -12,11 +12,16 @@ import contextlib
 import ctypes
 import enum
 import operator
+import sys
+import threading
+import traceback
 from dataclasses import dataclass
 from typing import (
     Any,
+    Callable,
     Dict,
     Iterator,
+    List,
     NamedTuple,
     Optional,
     Tuple,
@@ -41,7 +46,7 @@ from .arrays import (
     check_hits_out,
     make_rays,
 )
-from .errors import InvalidArgument, InvalidOperation, RtaError, error_for_status
+from .errors import InvalidArgument, InvalidOperation, RtaError, Status, error_for_status
 
 __all__ = [
     "Accel",
@@ -54,6 +59,8 @@ __all__ = [
     "Context",
     "Object",
     "Instance",
+    "FilterFn",
+    "ErrorFn",
     "C_API",
 ]
 
@@ -70,11 +77,17 @@ _hit_p = ctypes.POINTER(_lib.RtaHit)
 #: both ways against the header, and that each callable's source names its C function. When
 #: the C API grows, add the method here and to the header test's view of the world.
 C_API: Dict[str, str] = {
+    "rta_object_set_filter": "Context.set_filter",
+    "rta_set_error_callback": "Context.set_error_callback",
     "rta_end_frame": "Context.end_frame",
     "rta_trace": "Context.trace",
+    "rta_trace_masked": "Context.trace",
     "rta_occluded": "Context.occluded",
+    "rta_occluded_masked": "Context.occluded",
     "rta_trace_packet": "Context.trace_packet",
+    "rta_trace_packet_masked": "Context.trace_packet",
     "rta_occluded_packet": "Context.occluded_packet",
+    "rta_occluded_packet_masked": "Context.occluded_packet",
     "rta_context_new": "Context.__init__",
     "rta_context_free": "Context.close",
     "rta_last_error": "Context.last_error",
@@ -101,6 +114,7 @@ C_API: Dict[str, str] = {
     "rta_pop_matrix": "Context.pop_matrix",
     "rta_instantiate": "Context.instantiate",
     "rta_set_transform": "Context.set_transform",
+    "rta_set_instance_mask": "Context.set_instance_mask",
     "rta_remove_instance": "Context.remove_instance",
     "rta_version": "rtanim.version",
 }
@@ -307,6 +321,9 @@ class Object:
     def background_failures(self) -> int:
         return self.context.background_failures(self)
 
+    def set_filter(self, fn: Optional[FilterFn]) -> None:
+        self.context.set_filter(self, fn)
+
 
 class Instance:
     """A placement of an :class:`Object` in the scene; ``int(inst)`` is the library's id."""
@@ -338,12 +355,39 @@ class Instance:
     def set_transform(self, matrix: ArrayLike) -> None:
         self.context.set_transform(self, matrix)
 
+    def set_mask(self, mask: int) -> None:
+        self.context.set_instance_mask(self, mask)
+
     def remove(self) -> None:
         self.context.remove_instance(self)
 
 
 ObjectLike = Union[Object, int]
 InstanceLike = Union[Instance, int]
+
+#: A hit filter for :meth:`Context.set_filter`: ``fn(ray, hit)`` gets the ray as traced (world
+#: space, ``tfar`` set to the candidate's distance) and the candidate hit, as the C structs
+#: (valid during the call only: copy what you keep), and returns true to accept the hit.
+FilterFn = Callable[[_lib.RtaRay, _lib.RtaHit], bool]
+
+#: An error callback for :meth:`Context.set_error_callback`: ``fn(status, message)``.
+ErrorFn = Callable[[Union[Status, int], str], None]
+
+
+class _Slots(threading.local):
+    """Per thread: where callbacks put the exceptions they raise during the current wrapper
+    call (None outside one), so that the call raises them once the library has returned."""
+
+    slot: Optional[List[BaseException]] = None
+
+
+def _keep_exception(slots: _Slots, e: BaseException) -> None:
+    slot = slots.slot
+    if slot is not None:
+        slot.append(e)
+    else:  # called outside a method of Context (a raw rtanim.lib call): nowhere to raise it
+        print("rtanim: exception in a callback, outside a Context method:", file=sys.stderr)
+        traceback.print_exception(type(e), e, e.__traceback__, file=sys.stderr)
 
 
 class Context:
@@ -361,6 +405,10 @@ class Context:
     def __init__(self, build_threads: int = 0) -> None:
         self._ptr: Any = None
         self._open: Optional[Object] = None
+        # Every callback handed to the library, kept until the context is freed: a frame
+        # committed with a filter may still be traced (on another thread) after it is replaced.
+        self._callbacks: List[Any] = []
+        self._slots = _Slots()
         n = _u32(build_threads, "build_threads")
         ptr = _lib.lib.rta_context_new(n)
         if not ptr:
@@ -376,6 +424,7 @@ class Context:
         ptr, self._ptr = self._ptr, None
         if ptr:
             _lib.lib.rta_context_free(ptr)
+            self._callbacks.clear()  # only now can no frame call them any more
 
     @property
     def closed(self) -> bool:
@@ -417,9 +466,21 @@ class Context:
 
     def _call(self, name: str, *args: Any) -> None:
         ptr = self._handle()
-        status = getattr(_lib.lib, name)(ptr, *args)
+        # A fresh slot per call (the outer one saved: a filter may trace) collects what the
+        # filters and the error callback raise on this thread during the C call.
+        slots = self._slots
+        outer, slots.slot = slots.slot, []
+        try:
+            status = getattr(_lib.lib, name)(ptr, *args)
+        finally:
+            raised, slots.slot = slots.slot, outer
         if status != 0:
-            raise error_for_status(status, _decode(_lib.lib.rta_last_error(ptr)), name)
+            err = error_for_status(status, _decode(_lib.lib.rta_last_error(ptr)), name)
+            if raised:
+                raise raised[0] from err
+            raise err
+        if raised:
+            raise raised[0]
 
     # ----- ids -----------------------------------------------------------------------------------
 
@@ -710,6 +771,46 @@ class Context:
     def remove_instance(self, inst: InstanceLike) -> None:
         self._call("rta_remove_instance", self._instance_id(inst))
 
+    def set_instance_mask(self, inst: InstanceLike, mask: int) -> None:
+        """Sets an instance's 32-bit mask from the next frame on (``rta_set_instance_mask``;
+        all ones until set). Rays traced with ``mask=m`` skip it when ``m & mask == 0``; rays
+        traced without one see every instance whose mask is not 0."""
+        self._call("rta_set_instance_mask", self._instance_id(inst), _u32(mask, "mask"))
+
+    # ----- callbacks -----------------------------------------------------------------------------
+
+    def set_filter(self, obj: ObjectLike, fn: Optional[FilterFn]) -> None:
+        """Gives an object a hit filter, or removes it (``None``), from the next
+        :meth:`end_frame` on (``rta_object_set_filter``); frames committed before keep the
+        filter they had. ``fn(ray, hit)`` (see :data:`FilterFn`) returns true to accept a
+        candidate hit; a rejected triangle is as if absent for that ray. It applies to every
+        instance of the object, for single rays, packets and occlusion alike.
+
+        ``fn`` is called during the tracing calls, on their threads and possibly several times
+        per candidate, so its answer must depend on its arguments only. An exception it raises
+        rejects the candidate, and the tracing method raises it once the library returns. Each
+        filter set stays referenced until the context is closed, as the library may call it
+        until then."""
+        oid = self._object_id(obj)
+        if fn is None:
+            self._call("rta_object_set_filter", oid, _lib.RtaFilterFn(), None)
+            return
+        c_fn = _lib.RtaFilterFn(_filter_trampoline(fn, self._slots))
+        self._callbacks.append(c_fn)  # before the call: a concurrent trace may use it at once
+        self._call("rta_object_set_filter", oid, c_fn, None)
+
+    def set_error_callback(self, fn: Optional[ErrorFn]) -> None:
+        """Calls ``fn(status, message)`` for every call on the context that fails, or no
+        longer (``None``) (``rta_set_error_callback``). It runs inside the failing call, on its
+        thread, before the method raises its :class:`RtaError` (which it does as before); an
+        exception ``fn`` raises is raised by that method instead, chained to the RtaError."""
+        if fn is None:
+            self._call("rta_set_error_callback", _lib.RtaErrorFn(), None)
+            return
+        c_fn = _lib.RtaErrorFn(_error_trampoline(fn, self._slots))
+        self._callbacks.append(c_fn)
+        self._call("rta_set_error_callback", c_fn, None)
+
     # ----- frames and tracing --------------------------------------------------------------------
 
     def end_frame(self) -> None:
@@ -753,6 +854,7 @@ class Context:
         out: Union[NDArray[Any], Hits, None] = None,
         coherent: bool = False,
         flags: int = 0,
+        mask: Optional[int] = None,
     ) -> Hits:
         """Closest hits against the last committed frame (``rta_trace``).
 
@@ -761,14 +863,18 @@ class Context:
         ``trace(origins, directions, tnear=0, tfar=inf)`` with (..., 3) arrays (and scalars or
         arrays for the interval) that are packed into one. ``out``: an optional C-contiguous
         :data:`HIT_DTYPE` array of the same size to fill in place. Returns :class:`Hits` over
-        the filled array, shaped like the rays. ``coherent`` sets RTA_TRACE_COHERENT.
+        the filled array, shaped like the rays. ``coherent`` sets RTA_TRACE_COHERENT. ``mask``:
+        the rays' 32-bit mask (``rta_trace_masked``); they skip the instances whose mask
+        (:meth:`set_instance_mask`) shares no bit with it.
         """
         rays = self._rays(rays_or_origins, directions, tnear, tfar)
         f = self._flags(coherent, flags)
         hits = np.empty(rays.shape, HIT_DTYPE) if out is None else check_hits_out(out, rays.size)
-        self._call(
-            "rta_trace", rays.ctypes.data_as(_ray_p), hits.ctypes.data_as(_hit_p), rays.size, f
-        )
+        args = (rays.ctypes.data_as(_ray_p), hits.ctypes.data_as(_hit_p), rays.size, f)
+        if mask is None:
+            self._call("rta_trace", *args)
+        else:
+            self._call("rta_trace_masked", *args, _u32(mask, "mask"))
         return Hits(hits)
 
     def occluded(
@@ -781,9 +887,11 @@ class Context:
         out: Optional[NDArray[Any]] = None,
         coherent: bool = False,
         flags: int = 0,
+        mask: Optional[int] = None,
     ) -> NDArray[Any]:
         """Whether anything lies within (tnear, tfar) of each ray (``rta_occluded``), as a bool
-        array shaped like the rays (``out``: optional bool/uint8 array to fill in place)."""
+        array shaped like the rays (``out``: optional bool/uint8 array to fill in place).
+        ``mask``: the rays' mask, as for :meth:`trace` (``rta_occluded_masked``)."""
         rays = self._rays(rays_or_origins, directions, tnear, tfar)
         f = self._flags(coherent, flags)
         if out is None:
@@ -792,9 +900,11 @@ class Context:
         else:
             res = out
             buf = check_flags_out(out, rays.size)
-        self._call(
-            "rta_occluded", rays.ctypes.data_as(_ray_p), buf.ctypes.data_as(_u8_p), rays.size, f
-        )
+        args = (rays.ctypes.data_as(_ray_p), buf.ctypes.data_as(_u8_p), rays.size, f)
+        if mask is None:
+            self._call("rta_occluded", *args)
+        else:
+            self._call("rta_occluded_masked", *args, _u32(mask, "mask"))
         return res.view(np.bool_) if out is None else res
 
     # ----- packets -------------------------------------------------------------------------------
@@ -826,13 +936,19 @@ class Context:
         tfar: Optional[ArrayLike] = None,
         *,
         common_origin: bool = False,
+        mask: Optional[int] = None,
     ) -> Hits:
         """Closest hits of 1..256 rays traced together (``rta_trace_packet``); same inputs as
-        :meth:`trace`. ``common_origin`` promises all rays start at ray 0's origin. Returns
+        :meth:`trace`. ``common_origin`` promises all rays start at ray 0's origin. ``mask``:
+        the rays' mask, as for :meth:`trace` (``rta_trace_packet_masked``). Returns
         :class:`Hits` of shape (n,)."""
         p, n = self._packet(rays_or_origins, directions, tnear, tfar, common_origin)
         out = _lib.RtaPacketHit()
-        self._call("rta_trace_packet", ctypes.byref(p), ctypes.byref(out))
+        if mask is None:
+            self._call("rta_trace_packet", ctypes.byref(p), ctypes.byref(out))
+        else:
+            m = _u32(mask, "mask")
+            self._call("rta_trace_packet_masked", ctypes.byref(p), ctypes.byref(out), m)
         hits = np.empty(n, HIT_DTYPE)
         for name in HIT_DTYPE.names or ():
             hits[name] = np.ctypeslib.as_array(getattr(out, name))[:n]
@@ -846,12 +962,50 @@ class Context:
         tfar: Optional[ArrayLike] = None,
         *,
         common_origin: bool = False,
+        mask: Optional[int] = None,
     ) -> NDArray[np.bool_]:
-        """Occlusion of 1..256 rays traced together (``rta_occluded_packet``): bool array (n,)."""
+        """Occlusion of 1..256 rays traced together (``rta_occluded_packet``): bool array (n,).
+        ``mask``: the rays' mask, as for :meth:`trace` (``rta_occluded_packet_masked``)."""
         p, n = self._packet(rays_or_origins, directions, tnear, tfar, common_origin)
         occ = np.zeros(PACKET_MAX, np.uint8)  # the C side may use all RTA_PACKET_MAX bytes
-        self._call("rta_occluded_packet", ctypes.byref(p), occ.ctypes.data_as(_u8_p))
+        args = (ctypes.byref(p), occ.ctypes.data_as(_u8_p))
+        if mask is None:
+            self._call("rta_occluded_packet", *args)
+        else:
+            self._call("rta_occluded_packet_masked", *args, _u32(mask, "mask"))
         return occ[:n].view(np.bool_)
+
+
+def _filter_trampoline(fn: FilterFn, slots: _Slots) -> Callable[[Any, Any, Any], int]:
+    """The C filter calling ``fn``. It holds ``slots``, not the Context: the Context holds it,
+    and a cycle would leave freeing the context to the garbage collector."""
+
+    def call(_user: Any, ray: Any, hit: Any) -> int:
+        slot = slots.slot
+        if slot:  # this call raises already; the answer no longer matters
+            return 0
+        try:
+            return 1 if fn(ray[0], hit[0]) else 0
+        except BaseException as e:  # never into C: reject, and raise after the call
+            _keep_exception(slots, e)
+            return 0
+
+    return call
+
+
+def _error_trampoline(fn: ErrorFn, slots: _Slots) -> Callable[[Any, int, Optional[bytes]], None]:
+    """The C error callback calling ``fn`` (holding ``slots`` for the reason above)."""
+
+    def call(_user: Any, status: int, message: Optional[bytes]) -> None:
+        try:
+            fn(Status(status) if status in _STATUSES else status, _decode(message))
+        except BaseException as e:
+            _keep_exception(slots, e)
+
+    return call
+
+
+_STATUSES = {int(s) for s in Status}
 
 
 def _decode(msg: Optional[bytes]) -> str:

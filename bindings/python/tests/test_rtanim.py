@@ -118,10 +118,13 @@ class World:
         self.tris = np.zeros((0, 3, 3))
         self.ids = np.zeros((0, 3), dtype=np.int64)  # instance, object, prim
 
-    def add(self, inst, vertices, triangles, matrix=np.eye(4)):
-        w = transform(vertices, matrix)[triangles.astype(np.int64)]
-        n = len(triangles)
-        ids = np.stack([np.full(n, int(inst)), np.full(n, int(inst.object)), np.arange(n)], -1)
+    def add(self, inst, vertices, triangles, matrix=np.eye(4), keep=None):
+        """Adds an instance's triangles; ``keep`` (bool per triangle), if given, leaves out the
+        others while the kept ones keep their prim ids."""
+        prims = np.arange(len(triangles)) if keep is None else np.nonzero(keep)[0]
+        w = transform(vertices, matrix)[triangles.astype(np.int64)[prims]]
+        n = len(prims)
+        ids = np.stack([np.full(n, int(inst)), np.full(n, int(inst.object)), prims], -1)
         self.tris = np.concatenate([self.tris, w])
         self.ids = np.concatenate([self.ids, ids])
         return self
@@ -336,6 +339,8 @@ _C_TYPES = {
     "RtaHit": _lib.RtaHit,
     "RtaPacket": _lib.RtaPacket,
     "RtaPacketHit": _lib.RtaPacketHit,
+    "RtaFilterFn": _lib.RtaFilterFn,
+    "RtaErrorFn": _lib.RtaErrorFn,
 }
 
 
@@ -349,6 +354,8 @@ def _ctype(decl, is_param):
     base = words[0]
     if base == "char" and stars == 1:
         return ctypes.c_char_p
+    if base == "void" and stars == 1:
+        return ctypes.c_void_p
     t = _C_TYPES[base]
     for _ in range(stars):
         t = ctypes.POINTER(t)
@@ -1285,3 +1292,288 @@ def test_intersector_on_bunny(rng):
     with rtanim.RayMeshIntersector(v, f, accel="kdtree") as mesh:
         per_ray = check_intersector(mesh, v, f, o, d, min_multi=2)
     assert (per_ray > 0).mean() > 0.3
+
+
+# ----- instance masks, hit filters, the error callback ----------------------------------------
+
+
+def test_callback_types_mirror_the_header():
+    found = re.findall(r"typedef ([\w \*]+?)\s*\(\*(Rta\w+Fn)\)\(([^)]*)\);", _header_text())
+    assert sorted(name for _, name, _ in found) == ["RtaErrorFn", "RtaFilterFn"]
+    for ret, name, params in found:
+        fn_type = getattr(_lib, name)
+        assert fn_type._restype_ is _ctype(ret + " result", True), name
+        ps = [p.strip() for p in params.split(",")]
+        assert [_ctype(p, True) for p in ps] == list(fn_type._argtypes_), name
+
+
+def drop_every_third(calls):
+    """The test filter: rejects the triangles whose index is a multiple of 3. It appends to
+    ``calls`` what it sees, and fails the test later if a candidate's ray and hit disagree
+    (the ray's tfar is the candidate's distance)."""
+
+    def keep(ray, hit):
+        calls.append(hit.t == ray.tfar and ray.tnear < hit.t and hit.instance_id != rtanim.INVALID_ID)
+        return hit.prim_id % 3 != 0
+
+    return keep
+
+
+def check_filtered(ctx, rng, vertices, triangles, accel, matrix, n_rays):
+    """Instantiates a mesh with ``matrix``, traces rays without a filter, sets
+    :func:`drop_every_third`, and checks single rays, occlusion and packets against the brute
+    force over the triangles the filter keeps."""
+    obj = ctx.add_mesh(vertices, triangles, accel=accel)
+    inst = ctx.instantiate(obj, matrix=matrix)
+    ctx.end_frame()
+    keep = np.arange(len(triangles)) % 3 != 0
+    world = World().add(inst, vertices, triangles, matrix, keep=keep)
+    rays = random_rays(rng, n_rays, *bounds(world))
+    plain = ctx.trace(rays)
+    calls = []
+    obj.set_filter(drop_every_third(calls))
+    assert np.array_equal(ctx.trace(rays).t, plain.t) and not calls, "used before end_frame"
+    ctx.end_frame()
+
+    hits = ctx.trace(rays)
+    check_hits(world, rays, hits, min_hit_fraction=0.1)
+    # Segments cut around the unfiltered first hit: those past a dropped triangle must see
+    # through it.
+    cut = segments(rng, rays, plain)
+    check_occlusion(world, cut, ctx.occluded(cut))
+    for a in range(0, n_rays, rtanim.PACKET_MAX):
+        sl = slice(a, a + rtanim.PACKET_MAX)
+        assert np.array_equal(ctx.trace_packet(rays[sl]).t, hits.t[sl]), "packet hits"
+        assert np.array_equal(ctx.occluded_packet(cut[sl]), ctx.occluded(cut[sl])), "packets"
+    # The filter changed something: some unfiltered first hits are on dropped triangles, and
+    # no filtered one is.
+    assert (plain.prim_id[plain.mask] % 3 == 0).any(), "no ray hit a dropped triangle first"
+    assert not (hits.prim_id[hits.mask] % 3 == 0).any()
+    assert calls and all(calls), f"{calls.count(False)} of {len(calls)} calls had bad arguments"
+    return obj, rays, plain
+
+
+@pytest.mark.parametrize("accel", ["bvh", "kdtree", "grid"])
+def test_filter_drops_triangles_like_brute_force(ctx, rng, accel):
+    v, t = torus(nu=24, nv=12)
+    m = m_translate(0.3, 0, 0) @ m_rotate(40, (1, 0, 0))
+    check_filtered(ctx, rng, v, t, accel, m, 600)
+
+
+def test_filter_on_bunny_like_brute_force(ctx, rng):
+    v, t = rtanim.read_off(scene_file("bunny.off"))
+    check_filtered(ctx, rng, v, t, "bvh", m_rotate(30, (0, 1, 0)) @ m_scale(2, 2, 2), 300)
+
+
+def test_replaced_filters_stay_alive_and_frames_keep_theirs(ctx, rng):
+    v, t = torus(nu=24, nv=12)
+    obj = ctx.add_mesh(v, t)
+    ctx.instantiate(obj)
+    ctx.end_frame()
+    rays = random_rays(rng, 200, (-1.5, -1.5, -0.5), (1.5, 1.5, 0.5))
+    plain = ctx.trace(rays)
+    assert plain.count > 50
+    ctx.set_filter(obj, lambda ray, hit: False)
+    ctx.end_frame()
+    assert ctx.trace(rays).count == 0
+    # Replaced by a filter accepting all: the committed frame keeps calling the first one,
+    # which only the Context references now (a freed callback would crash here).
+    ctx.set_filter(obj, lambda ray, hit: True)
+    gc.collect()
+    assert ctx.trace(rays).count == 0 and not ctx.occluded(rays).any()
+    ctx.end_frame()
+    assert np.array_equal(ctx.trace(rays).t, plain.t)
+    ctx.set_filter(obj, lambda ray, hit: False)
+    ctx.end_frame()
+    ctx.set_filter(obj, None)
+    assert ctx.trace(rays).count == 0, "removal applies at end_frame"
+    ctx.end_frame()
+    assert np.array_equal(ctx.trace(rays).t, plain.t)
+
+
+@pytest.mark.parametrize("how", ["trace", "occluded", "trace_packet", "occluded_packet"])
+def test_filter_exceptions_reject_and_are_raised_after_the_call(ctx, rng, how):
+    v, t = torus(nu=24, nv=12)
+    obj = ctx.add_mesh(v, t)
+    ctx.instantiate(obj)
+    ctx.end_frame()
+    rays = random_rays(rng, 200, (-1.5, -1.5, -0.5), (1.5, 1.5, 0.5))
+    seen = []
+
+    class Boom(Exception):
+        pass
+
+    def filt(ray, hit):
+        seen.append(int(hit.prim_id))
+        if len(seen) == 5:
+            raise Boom(f"at prim {hit.prim_id}")
+        return True
+
+    ctx.set_filter(obj, filt)
+    ctx.end_frame()
+    with pytest.raises(Boom) as e:
+        getattr(ctx, how)(rays)
+    assert e.value.args[0] == f"at prim {seen[4]}"
+    assert len(seen) == 5, "the filter is not called again once the call is failing"
+    # Nothing is left pending: the next calls trace normally.
+    seen.append(None)  # past the 5th call: no more raising
+    assert ctx.trace(rays).count > 50
+    assert ctx.occluded(rays).any()
+
+
+def test_filter_exceptions_in_threads_stay_on_their_thread(ctx, rng):
+    v, t = torus(nu=24, nv=12)
+    obj = ctx.add_mesh(v, t)
+    ctx.instantiate(obj)
+    ctx.end_frame()
+    rays = random_rays(rng, 256, (-1.5, -1.5, -0.5), (1.5, 1.5, 0.5))
+    expected = ctx.trace(rays).t.copy()
+    bad = threading.local()  # only the thread that sets it raises
+
+    def filt(ray, hit):
+        if getattr(bad, "raise_", False):
+            raise KeyError("mine")
+        return True
+
+    ctx.set_filter(obj, filt)
+    ctx.end_frame()
+    results = {}
+
+    def worker(k):
+        bad.raise_ = k == 0
+        try:
+            for _ in range(20):
+                results[k] = np.array_equal(ctx.trace(rays).t, expected)
+        except KeyError as e:
+            results[k] = e.args[0]
+
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(3)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert results == {0: "mine", 1: True, 2: True}
+
+
+def test_a_filter_may_trace(ctx, rng):
+    v, t = torus(nu=24, nv=12)
+    obj = ctx.add_mesh(v, t)
+    ctx.instantiate(obj)
+    ctx.end_frame()
+    rays = random_rays(rng, 64, (-1.5, -1.5, -0.5), (1.5, 1.5, 0.5))
+    plain = ctx.trace(rays)
+    nested = []
+    depth = [0]
+
+    def filt(ray, hit):
+        # The candidate's ray traced again from inside the filter (whose own calls then just
+        # accept): it must hit too, no farther than the candidate.
+        if depth[0] > 0:
+            return True
+        o = [ray.org_x, ray.org_y, ray.org_z]
+        d = [ray.dir_x, ray.dir_y, ray.dir_z]
+        depth[0] += 1
+        try:
+            h = ctx.trace(o, d, tnear=ray.tnear, tfar=ray.tfar * 1.01)
+        finally:
+            depth[0] -= 1
+        nested.append(bool(h.mask) and float(h.t) <= hit.t)
+        return True
+
+    ctx.set_filter(obj, filt)
+    ctx.end_frame()
+    assert np.array_equal(ctx.trace(rays).t, plain.t)
+    assert nested and all(nested)
+
+
+def test_masks_hide_instances(ctx, rng):
+    v, t = torus(nu=24, nv=12)
+    obj = ctx.add_mesh(v, t)
+    placed = [(m_translate(0, 0, 0), 1), (m_translate(0.6, 0.3, 0.4) @ m_rotate(70, (1, 0, 0)), 2),
+              (m_translate(-0.5, -0.4, -0.3) @ m_scale(0.8, 0.8, 0.8), 1 | 4)]
+    insts = []
+    for m, mask in placed:
+        inst = ctx.instantiate(obj, matrix=m)
+        inst.set_mask(mask)
+        insts.append((inst, m, mask))
+    ctx.end_frame()
+    everything = World()
+    for inst, m, _ in insts:
+        everything.add(inst, v, t, m)
+    rays = random_rays(rng, 500, *bounds(everything))
+    check_hits(everything, rays, ctx.trace(rays), min_hit_fraction=0.3)
+    for ray_mask in (1, 2, 4, 6, 0xFFFFFFFF):
+        world = World()
+        for inst, m, mask in insts:
+            if mask & ray_mask:
+                world.add(inst, v, t, m)
+        hits = ctx.trace(rays, mask=ray_mask)
+        check_hits(world, rays, hits, min_hit_fraction=0.1)
+        cut = segments(rng, rays, hits)
+        check_occlusion(world, cut, ctx.occluded(cut, mask=ray_mask, coherent=True))
+        for a in range(0, len(rays), rtanim.PACKET_MAX):
+            sl = slice(a, a + rtanim.PACKET_MAX)
+            assert np.array_equal(ctx.trace_packet(rays[sl], mask=ray_mask).t, hits.t[sl])
+            occ = ctx.occluded_packet(cut[sl], mask=ray_mask)
+            assert np.array_equal(occ, ctx.occluded(cut[sl], mask=ray_mask))
+    assert ctx.trace(rays, mask=8).count == 0 and not ctx.occluded(rays, mask=8).any()
+    # A mask of 0 hides an instance from every ray, masked or not.
+    ctx.set_instance_mask(insts[1][0], 0)
+    assert ctx.trace(rays, mask=2).count > 0, "masks apply at end_frame"
+    ctx.end_frame()
+    assert ctx.trace(rays, mask=2).count == 0
+    rest = World().add(insts[0][0], v, t, insts[0][1]).add(insts[2][0], v, t, insts[2][1])
+    check_hits(rest, rays, ctx.trace(rays), min_hit_fraction=0.1)
+
+
+def test_mask_refusals(ctx):
+    v, t = torus(nu=8, nv=4)
+    inst = ctx.instantiate(ctx.add_mesh(v, t))
+    with pytest.raises(rtanim.UnknownId) as e:
+        ctx.set_instance_mask(inst.id + 5, 1)
+    assert e.value.call == "rta_set_instance_mask"
+    with pytest.raises(rtanim.InvalidArgument) as e:
+        ctx.set_instance_mask(inst, 1 << 32)
+    assert e.value.call is None
+    with pytest.raises(rtanim.InvalidArgument):
+        ctx.trace([0, 0, 0], [0, 0, 1], mask=-1)
+    with pytest.raises(rtanim.UnknownId) as e:
+        ctx.set_filter(12345, lambda ray, hit: True)
+    assert e.value.call == "rta_object_set_filter"
+
+
+def test_error_callback_sees_every_failure(ctx):
+    seen = []
+    ctx.set_error_callback(lambda status, message: seen.append((status, message, threading.get_ident())))
+    with pytest.raises(rtanim.UnknownId) as e1:
+        ctx.delete_object(12345)
+    with pytest.raises(rtanim.InvalidArgument) as e2:
+        ctx.trace([0, 0, 0], [0, 0, 1], flags=0x80000000)
+    ctx.end_frame()
+    ctx.trace([0, 0, 0], [0, 0, 1])
+    me = threading.get_ident()
+    assert seen == [
+        (rtanim.Status.ERROR_UNKNOWN_ID, e1.value.message, me),
+        (rtanim.Status.ERROR_INVALID_ARGUMENT, e2.value.message, me),
+    ]
+    assert isinstance(seen[0][0], rtanim.Status) and "12345" in seen[0][1]
+    # On another thread: called there.
+    th = threading.Thread(target=lambda: pytest.raises(rtanim.InvalidOperation, ctx.pop_matrix))
+    th.start()
+    th.join()
+    assert len(seen) == 3 and seen[2][0] == rtanim.Status.ERROR_INVALID_OPERATION
+    assert seen[2][2] not in (me, None)
+    # A callback that raises: its exception replaces the RtaError, which becomes its cause.
+    def strict(status, message):
+        raise RuntimeError(f"strict: {message}")
+
+    ctx.set_error_callback(strict)
+    with pytest.raises(RuntimeError) as e3:
+        ctx.remove_instance(777)
+    assert isinstance(e3.value.__cause__, rtanim.UnknownId)
+    assert str(e3.value) == f"strict: {e3.value.__cause__.message}"
+    ctx.end_frame()  # nothing left pending
+    ctx.set_error_callback(None)
+    with pytest.raises(rtanim.UnknownId):
+        ctx.remove_instance(777)
+    assert len(seen) == 3
