@@ -188,3 +188,44 @@ fn a_held_frame_is_immutable() {
     assert_eq!(held.intersect(&r), before);
     assert_eq!(scene.frame().number(), held.number() + 1);
 }
+
+/// A commit with no edit since the last one publishes the next frame number with the same
+/// content; the first edit after it is committed as usual (every kind of edit marks the scene
+/// changed: the reference, masks, filters and misuse tests commit each kind).
+#[test]
+fn a_commit_without_edits_renumbers_the_frame_and_the_next_edit_still_lands() {
+    let mut scene = rtanim::Scene::new(1).unwrap();
+    let m = grid(4, 0.0);
+    let obj = scene
+        .begin_object(rtanim::AccelKind::Bvh, rtanim::Motion::Static)
+        .unwrap();
+    scene.push_triangles(&m.vertices, &m.triangles).unwrap();
+    scene.end_object().unwrap();
+    let inst = scene.instantiate(obj).unwrap();
+    let first = scene.end_frame().unwrap();
+    let r = rtanim::Ray::new(glam::Vec3::new(1.0, 1.0, -5.0), glam::Vec3::Z);
+    let hit = first.intersect(&r);
+    assert!(hit.is_hit());
+    for k in 1..=3 {
+        let again = scene.end_frame().unwrap();
+        assert_eq!(again.number(), first.number() + k);
+        assert_eq!(again.intersect(&r), hit);
+        assert_eq!(again.instance_count(), first.instance_count());
+    }
+    scene
+        .set_transform(
+            inst,
+            glam::Affine3A::from_translation(glam::Vec3::new(0.0, 0.0, 1.0)),
+        )
+        .unwrap();
+    let moved = scene.end_frame().unwrap();
+    assert_eq!(moved.intersect(&r).t, hit.t + 1.0);
+    // A failed edit marks the scene too (harmlessly): the commit after it is the same frame.
+    assert!(scene
+        .set_transform(inst + 9, glam::Affine3A::IDENTITY)
+        .is_err());
+    let after_failure = scene.end_frame().unwrap();
+    assert_eq!(after_failure.intersect(&r), moved.intersect(&r));
+    scene.remove_instance(inst).unwrap();
+    assert!(!scene.end_frame().unwrap().intersect(&r).is_hit());
+}

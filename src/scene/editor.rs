@@ -89,6 +89,10 @@ pub struct Scene {
     packet_stats: Option<Arc<PacketCounters>>,
     /// What the last commit had to report though it succeeded (a failed background rebuild).
     commit_warning: Option<String>,
+    /// An edit since the last commit may change the next frame (a conservative flag, set by
+    /// every call that could, failed ones included): without one, a commit republishes the
+    /// last frame's snapshot (commit cost proportional to change, reference 4).
+    changed: bool,
 }
 
 fn check_finite(xyz: &[[f32; 3]], what: &str) -> Result<()> {
@@ -126,6 +130,7 @@ impl Scene {
             committed: 0,
             packet_stats: None,
             commit_warning: None,
+            changed: true,
         })
     }
 
@@ -143,6 +148,7 @@ impl Scene {
     /// for the frames committed from now on. Off by default: then tracing threads write
     /// nothing shared.
     pub fn set_packet_stats(&mut self, on: bool) {
+        self.changed = true;
         self.packet_stats = on.then(|| self.packet_stats.take().unwrap_or_default());
     }
 
@@ -301,6 +307,7 @@ impl Scene {
     /// Chooses the builder of an object: for an open object at `end_object`, for a built one
     /// at the next `end_frame` (which rebuilds it).
     pub fn set_build(&mut self, id: ObjectId, build: BuildKind) -> Result<()> {
+        self.changed = true;
         if let Some(o) = self.open.as_mut().filter(|o| o.id == id) {
             o.engine.check_build(build)?;
             o.build = build;
@@ -319,6 +326,7 @@ impl Scene {
     /// once a ray reaches them. For an open object at `end_object`, for a built one at the
     /// next `end_frame` (which rebuilds it). Only engines that can (the kd-tree) accept it.
     pub fn set_lazy_build(&mut self, id: ObjectId, lazy: bool) -> Result<()> {
+        self.changed = true;
         if let Some(o) = self.open.as_mut().filter(|o| o.id == id) {
             o.engine.check_lazy(lazy)?;
             o.lazy = lazy;
@@ -338,6 +346,7 @@ impl Scene {
     /// grid objects accept them; the density must be 0 (the default) or a positive finite
     /// number of cells per triangle.
     pub fn set_grid_options(&mut self, id: ObjectId, options: GridOptions) -> Result<()> {
+        self.changed = true;
         let d = options.cells_per_triangle;
         if !(d.is_finite() && d >= 0.0) {
             return Err(Error::invalid_argument(format!(
@@ -362,6 +371,7 @@ impl Scene {
     /// (frames committed before keep the filter they had): every candidate hit on the
     /// object's triangles goes to it, and only those it accepts count.
     pub fn set_filter(&mut self, id: ObjectId, filter: Option<Arc<dyn HitFilter>>) -> Result<()> {
+        self.changed = true;
         if let Some(o) = self.open.as_mut().filter(|o| o.id == id) {
             o.filter = filter;
             return Ok(());
@@ -374,6 +384,7 @@ impl Scene {
     /// Chooses how a built object follows `update_vertices` from now on. The object's engine
     /// must support it, and a static object takes only `UpdateKind::Default`.
     pub fn set_update(&mut self, id: ObjectId, update: UpdateKind) -> Result<()> {
+        self.changed = true;
         let o = self.object(id)?;
         o.engine.check_update(o.motion, update)?;
         self.objects[id as usize].as_mut().expect("checked").update = update;
@@ -382,6 +393,7 @@ impl Scene {
 
     /// Sets the SAH growth factor past which `UpdateKind::RefitOrRebuild` rebuilds (> 1).
     pub fn set_rebuild_threshold(&mut self, id: ObjectId, factor: f32) -> Result<()> {
+        self.changed = true;
         self.object(id)?;
         if !(factor.is_finite() && factor >= 1.0) {
             return Err(Error::invalid_argument(format!(
@@ -421,6 +433,7 @@ impl Scene {
 
     /// Replaces all vertices of a deformable or dynamic object from the next frame on.
     pub fn update_vertices(&mut self, id: ObjectId, vertices: &[[f32; 3]]) -> Result<()> {
+        self.changed = true;
         let slot = self.object(id)?;
         if slot.motion == Motion::Static {
             return Err(Error::invalid_operation(format!(
@@ -444,6 +457,7 @@ impl Scene {
 
     /// Deletes an object and every instance of it, from the next frame on.
     pub fn delete_object(&mut self, id: ObjectId) -> Result<()> {
+        self.changed = true;
         self.object(id)?;
         self.objects[id as usize] = None;
         for i in self.instances.iter_mut() {
@@ -473,6 +487,7 @@ impl Scene {
 
     /// Places an object with the current matrix.
     pub fn instantiate(&mut self, object: ObjectId) -> Result<InstanceId> {
+        self.changed = true;
         self.object(object)?;
         let id = self.instances.len();
         if id >= INVALID_ID as usize {
@@ -488,6 +503,7 @@ impl Scene {
     }
 
     pub fn set_transform(&mut self, id: InstanceId, m: Affine3A) -> Result<()> {
+        self.changed = true;
         self.instance_mut(id)?;
         check_matrix(&m, "transform")?;
         self.instance_mut(id)?.transform = m;
@@ -497,11 +513,13 @@ impl Scene {
     /// Sets an instance's mask (all ones until set), from the next `end_frame` on: a ray
     /// traced with mask `m` skips the instance when `m & mask == 0`.
     pub fn set_instance_mask(&mut self, id: InstanceId, mask: u32) -> Result<()> {
+        self.changed = true;
         self.instance_mut(id)?.mask = mask;
         Ok(())
     }
 
     pub fn remove_instance(&mut self, id: InstanceId) -> Result<()> {
+        self.changed = true;
         self.instance_mut(id)?;
         self.instances[id as usize] = None;
         Ok(())
@@ -518,6 +536,14 @@ impl Scene {
                 "end_frame while object {} is open",
                 o.id
             )));
+        }
+        if !self.changed {
+            let frame = self.frames.current().renumbered(self.committed + 1);
+            fault::reach("end_frame:publish")?;
+            self.frames.publish(frame);
+            self.committed += 1;
+            self.commit_warning = None;
+            return Ok(self.frames.current());
         }
         // New object versions, computed without touching the slots so a failure changes nothing.
         // Every list here grows with the scene, so each is reserved fallibly up front (counted
@@ -617,6 +643,7 @@ impl Scene {
         self.frames.publish(frame);
         self.committed = number;
         self.commit_warning = warning;
+        self.changed = false;
         for (i, v) in updated {
             // (Every index is a live object's: `updated` was made from them above.)
             if let Some(slot) = self.objects[i].as_mut() {

@@ -88,6 +88,12 @@ impl FrameInstance {
 
 pub struct Frame {
     number: u64,
+    /// What the commit built; shared with the frames after it while nothing changes.
+    snapshot: Arc<Snapshot>,
+}
+
+/// The instances of a frame and the top level over them: what tracing reads.
+pub(crate) struct Snapshot {
     pub(super) instances: Vec<FrameInstance>,
     /// BVH over `instances` (its primitive indices are instance slots).
     pub(super) top: InstanceTree,
@@ -100,9 +106,11 @@ impl Frame {
     pub fn empty() -> Self {
         Self {
             number: 0,
-            instances: Vec::new(),
-            top: InstanceTree::empty(),
-            packet_stats: None,
+            snapshot: Arc::new(Snapshot {
+                instances: Vec::new(),
+                top: InstanceTree::empty(),
+                packet_stats: None,
+            }),
         }
     }
 
@@ -116,12 +124,24 @@ impl Frame {
         instances.retain(|i| !i.geom.accel.bounds().is_empty());
         let mut bounds: Vec<Aabb> = try_vec(instances.len())?;
         bounds.extend(instances.iter().map(FrameInstance::world_bounds));
+        let top = InstanceTree::build(&bounds)?;
         Ok(Self {
             number,
-            instances,
-            top: InstanceTree::build(&bounds)?,
-            packet_stats,
+            snapshot: Arc::new(Snapshot {
+                instances,
+                top,
+                packet_stats,
+            }),
         })
+    }
+
+    /// Frame `number`, the same as this one: a commit in which nothing changed costs one
+    /// shared reference, whatever the scene's size.
+    pub(crate) fn renumbered(&self, number: u64) -> Self {
+        Self {
+            number,
+            snapshot: self.snapshot.clone(),
+        }
     }
 
     /// Commit counter: 0 for the initial empty frame, then 1, 2, ... per `end_frame`.
@@ -131,18 +151,20 @@ impl Frame {
 
     /// Number of visible instances.
     pub fn instance_count(&self) -> usize {
-        self.instances.len()
+        self.snapshot.instances.len()
     }
 
     /// World bounds of everything visible.
     pub fn bounds(&self) -> Aabb {
-        if self.instances.is_empty() {
+        if self.snapshot.instances.is_empty() {
             Aabb::EMPTY
         } else {
-            self.top.bounds()
+            self.snapshot.top.bounds()
         }
     }
+}
 
+impl Snapshot {
     pub(super) fn make_hit(&self, inst: usize, h: &ObjHit) -> Hit {
         let fi = &self.instances[inst];
         let tri = fi.geom.mesh.triangle(h.prim);
@@ -185,12 +207,14 @@ impl Frame {
             instance_id: fi.instance_id,
         }
     }
+}
 
+impl Frame {
     /// The frame's tracing calls for rays of mask `mask`: an instance is skipped by a ray
     /// when `mask & instance_mask == 0` (every instance's mask is all ones unless set).
     #[inline]
     pub fn with_mask(&self, mask: u32) -> Tracer<'_> {
-        Tracer::new(self, mask)
+        Tracer::new(&self.snapshot, mask)
     }
 
     /// Closest hit of one ray.

@@ -6,7 +6,9 @@ use glam::Vec3;
 
 use super::coherent::coherent_packets;
 use super::filter::HitFilter;
-use super::frame::{Frame, FrameInstance};
+#[cfg(doc)]
+use super::frame::Frame;
+use super::frame::{FrameInstance, Snapshot};
 use crate::accel::{ObjHit, PacketQuery, PooledPacket, NO_PRIM, PACKET_MAX};
 use crate::error::{Error, Result};
 use crate::math::{Ray, RayPre};
@@ -15,7 +17,7 @@ use crate::types::{Hit, PacketHits, PacketRays};
 /// A frame's tracing calls for rays of one mask ([`Frame::with_mask`]).
 #[derive(Clone, Copy)]
 pub struct Tracer<'f> {
-    frame: &'f Frame,
+    frame: &'f Snapshot,
     mask: u32,
     /// The power of two the traced rays' directions were scaled by (`Ray::range_scale`), 1
     /// for rays traced as given: filters see the rays and distances the caller gave.
@@ -23,7 +25,7 @@ pub struct Tracer<'f> {
 }
 
 impl<'f> Tracer<'f> {
-    pub(super) fn new(frame: &'f Frame, mask: u32) -> Self {
+    pub(super) fn new(frame: &'f Snapshot, mask: u32) -> Self {
         Self {
             frame,
             mask,
