@@ -462,6 +462,24 @@ RtaStatus rta_push_triangles(RtaContext *ctx,
                              uint32_t triangle_count);
 
 /*
+ Gives a dynamic object a new mesh from the next frame on: `triangle_count` triangles (3
+ indices each, into `vertex_count` vertices of 3 floats each), numbered as given and built
+ at the next `rta_end_frame` with the object's builder (a topology change). Validated as
+ `rta_push_triangles`; objects created with another motion refuse it
+ (`RTA_ERROR_INVALID_OPERATION`). Until that commit, `rta_update_vertices` takes the new
+ mesh's vertex count and moves its vertices.
+
+ # Safety
+ `ctx` is a live context; the arrays hold the given counts (or are NULL with count 0).
+ */
+RtaStatus rta_replace_triangles(RtaContext *ctx,
+                                RtaObjectId object,
+                                const float *xyz,
+                                uint32_t vertex_count,
+                                const uint32_t *indices,
+                                uint32_t triangle_count);
+
+/*
  Closes the open object and builds its acceleration structure on the context's threads.
 
  # Safety
@@ -673,6 +691,15 @@ RtaStatus rta_set_transform(RtaContext *ctx, RtaInstanceId instance, const float
  `ctx` is a live context.
  */
 RtaStatus rta_set_instance_mask(RtaContext *ctx, RtaInstanceId instance, uint32_t mask);
+
+/*
+ Points an instance at another built object from the next frame on, keeping its transform
+ and mask: pose switching (prebuilt poses of an animated character, each its own object).
+
+ # Safety
+ `ctx` is a live context.
+ */
+RtaStatus rta_set_instance_object(RtaContext *ctx, RtaInstanceId instance, RtaObjectId object);
 
 /*
  Removes an instance from the next frame on. Its id is never reused.

@@ -959,9 +959,19 @@ fn null_context_every_entry_point() {
                 "rta_set_error_callback",
                 Box::new(move || rta_set_error_callback(n, None, null_mut())),
             ),
+            (
+                "rta_set_instance_object",
+                Box::new(|| rta_set_instance_object(n, fx.inst[0], fx.obj_b)),
+            ),
+            (
+                "rta_replace_triangles",
+                Box::new(|| {
+                    rta_replace_triangles(n, fx.obj_b, QUAD_XYZ.as_ptr(), 4, QUAD_IDX.as_ptr(), 2)
+                }),
+            ),
         ]
     };
-    assert_eq!(calls.len(), 36, "every entry point that takes a context");
+    assert_eq!(calls.len(), 38, "every entry point that takes a context");
     for (name, call) in &calls {
         expect_fail_null(&format!("{name}(NULL, ...)"), call);
     }

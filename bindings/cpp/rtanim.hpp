@@ -527,6 +527,23 @@ public:
     // Closes the open object and builds its acceleration structure.
     void end_object() { check(rta_end_object(ctx_), "rta_end_object"); }
 
+    // Gives a dynamic object a new mesh (a topology change), built at the next end_frame:
+    // arguments as push_triangles'. Until then update_vertices takes the new vertex count.
+    void replace_triangles(ObjectId object, const float* xyz, uint32_t vertex_count,
+                           const uint32_t* indices, uint32_t triangle_count) {
+        check(rta_replace_triangles(ctx_, object.value, xyz, vertex_count, indices,
+                                    triangle_count),
+              "rta_replace_triangles");
+    }
+
+    // The same with views or ranges, as push_triangles.
+    template <class Vertices, class Indices>
+    void replace_triangles(ObjectId object, const Vertices& vertices, const Indices& indices) {
+        auto v = detail::triples<float>(vertices, "rta_replace_triangles", "vertices");
+        auto t = detail::triples<uint32_t>(indices, "rta_replace_triangles", "indices");
+        replace_triangles(object, v.first, v.second, t.first, t.second);
+    }
+
     // begin_object + push_triangles + end_object. If pushing or building fails, the half-made
     // object is closed and deleted before the error propagates, so no object is left open.
     ObjectId add_mesh(const float* xyz, uint32_t vertex_count, const uint32_t* indices,
@@ -660,6 +677,12 @@ public:
     }
     void remove_instance(InstanceId instance) {
         check(rta_remove_instance(ctx_, instance.value), "rta_remove_instance");
+    }
+    // Points an instance at another built object from the next frame on, keeping its
+    // transform and mask (pose switching among prebuilt poses).
+    void set_instance_object(InstanceId instance, ObjectId object) {
+        check(rta_set_instance_object(ctx_, instance.value, object.value),
+              "rta_set_instance_object");
     }
     // The instance's 32-bit mask from the next frame on (all ones until set): rays traced with
     // a mask skip it when ray_mask & mask == 0; a mask of 0 hides it from every ray.

@@ -1416,6 +1416,39 @@ void test_masks() {
                  [&] { ctx.set_filter(ObjectId{77}, [](const RtaRay&, const RtaHit&) { return true; }); });
 }
 
+// Pose switching: the instance shows the other object from the next frame on; a dynamic
+// object's new mesh replaces its old one at the next frame.
+void test_poses_and_topology() {
+    const Mesh small = torus(24, 12, 0.6, 0.2);
+    const Mesh big = torus(40, 16, 1.2, 0.4);
+    Context ctx(2);
+    const ObjectId a = ctx.add_mesh(small.xyz, small.idx);
+    const ObjectId b = ctx.add_mesh(big.xyz, big.idx);
+    const InstanceId inst = ctx.create_instance(a, to_float(m_identity())).release();
+    ctx.end_frame();
+    RefScene first;
+    first.add(small, m_identity(), a, inst);
+    check_all("poses: first", ctx, first, make_rays(first.lo, first.hi, 800, 5));
+    ctx.set_instance_object(inst, b);
+    ctx.end_frame();
+    RefScene second;
+    second.add(big, m_identity(), b, inst);
+    check_all("poses: switched", ctx, second, make_rays(second.lo, second.hi, 800, 6));
+    expect_error(ctx, RTA_ERROR_UNKNOWN_ID, "rta_set_instance_object", "pose of an unknown object",
+                 [&] { ctx.set_instance_object(inst, ObjectId{77}); });
+
+    const ObjectId dyn = ctx.add_mesh(small.xyz, small.idx, rtanim::Accel::Bvh, rtanim::Motion::Dynamic);
+    ctx.remove_instance(inst);
+    const InstanceId di = ctx.create_instance(dyn, to_float(m_identity())).release();
+    ctx.replace_triangles(dyn, big.xyz, big.idx);
+    ctx.end_frame();
+    RefScene replaced;
+    replaced.add(big, m_identity(), dyn, di);
+    check_all("topology: replaced", ctx, replaced, make_rays(replaced.lo, replaced.hi, 800, 7));
+    expect_error(ctx, RTA_ERROR_INVALID_OPERATION, "rta_replace_triangles", "static object",
+                 [&] { ctx.replace_triangles(a, big.xyz, big.idx); });
+}
+
 struct Strict {
     RtaStatus status;
     std::string message;
@@ -1503,6 +1536,7 @@ int main(int argc, char** argv) {
         {"filter lifetime, exceptions, threads, nesting", test_filter_lifetime_and_exceptions},
         {"instance and ray masks vs brute force", test_masks},
         {"error callback", test_error_callback},
+        {"pose switching and topology changes vs brute force", test_poses_and_topology},
     };
     int passed = 0, failed = 0;
     std::printf("rtanim C++ wrapper tests (library %s)\n", rtanim::version().c_str());

@@ -66,6 +66,38 @@ pub unsafe extern "C" fn rta_push_triangles(
     })
 }
 
+/// Gives a dynamic object a new mesh from the next frame on: `triangle_count` triangles (3
+/// indices each, into `vertex_count` vertices of 3 floats each), numbered as given and built
+/// at the next `rta_end_frame` with the object's builder (a topology change). Validated as
+/// `rta_push_triangles`; objects created with another motion refuse it
+/// (`RTA_ERROR_INVALID_OPERATION`). Until that commit, `rta_update_vertices` takes the new
+/// mesh's vertex count and moves its vertices.
+///
+/// # Safety
+/// `ctx` is a live context; the arrays hold the given counts (or are NULL with count 0).
+#[no_mangle]
+pub unsafe extern "C" fn rta_replace_triangles(
+    ctx: *mut RtaContext,
+    object: RtaObjectId,
+    xyz: *const f32,
+    vertex_count: u32,
+    indices: *const u32,
+    triangle_count: u32,
+) -> RtaStatus {
+    with_context(ctx, |c| {
+        // SAFETY: the arrays' sizes are the caller's contract.
+        let v = unsafe { vertices(xyz, vertex_count)? };
+        let t = unsafe {
+            c_slice(
+                indices as *const [u32; 3],
+                triangle_count as usize,
+                "indices",
+            )?
+        };
+        c.scene().replace_triangles(object, v, t)
+    })
+}
+
 /// Closes the open object and builds its acceleration structure on the context's threads.
 ///
 /// # Safety

@@ -159,6 +159,20 @@ pub unsafe extern "C" fn rta_set_instance_mask(
     with_context(ctx, |c| c.scene().set_instance_mask(instance, mask))
 }
 
+/// Points an instance at another built object from the next frame on, keeping its transform
+/// and mask: pose switching (prebuilt poses of an animated character, each its own object).
+///
+/// # Safety
+/// `ctx` is a live context.
+#[no_mangle]
+pub unsafe extern "C" fn rta_set_instance_object(
+    ctx: *mut RtaContext,
+    instance: RtaInstanceId,
+    object: RtaObjectId,
+) -> RtaStatus {
+    with_context(ctx, |c| c.scene().set_instance_object(instance, object))
+}
+
 /// Removes an instance from the next frame on. Its id is never reused.
 ///
 /// # Safety

@@ -104,6 +104,27 @@ fn check_finite(xyz: &[[f32; 3]], what: &str) -> Result<()> {
     }
 }
 
+/// Finite vertices and indices in range, as `push_triangles` and `replace_triangles` need.
+fn check_mesh(vertices: &[[f32; 3]], indices: &[[u32; 3]]) -> Result<()> {
+    check_finite(vertices, "vertex")?;
+    if let Some(t) = indices
+        .iter()
+        .position(|t| t.iter().any(|&i| i as usize >= vertices.len()))
+    {
+        return Err(Error::invalid_argument(format!(
+            "triangle {t} has index {:?}, out of range for {} vertices",
+            indices[t],
+            vertices.len()
+        )));
+    }
+    if vertices.len() >= INVALID_ID as usize || indices.len() >= INVALID_ID as usize {
+        return Err(Error::invalid_argument(
+            "a mesh holds at most 2^32 - 2 vertices and triangles",
+        ));
+    }
+    Ok(())
+}
+
 impl Scene {
     /// A scene whose builds run on a pool of `build_threads` threads (0: one per core).
     pub fn new(build_threads: u32) -> Result<Self> {
@@ -227,17 +248,7 @@ impl Scene {
                 "push_triangles outside begin_object/end_object",
             ));
         };
-        check_finite(vertices, "vertex")?;
-        if let Some(t) = indices
-            .iter()
-            .position(|t| t.iter().any(|&i| i as usize >= vertices.len()))
-        {
-            return Err(Error::invalid_argument(format!(
-                "triangle {t} has index {:?}, out of range for {} vertices",
-                indices[t],
-                vertices.len()
-            )));
-        }
+        check_mesh(vertices, indices)?;
         let base = open.vertices.len();
         if base + vertices.len() > INVALID_ID as usize
             || open.triangles.len() + indices.len() >= INVALID_ID as usize
@@ -440,7 +451,7 @@ impl Scene {
                 "object {id} is static; create it with RTA_MOTION_DEFORMABLE or RTA_MOTION_DYNAMIC to update vertices"
             )));
         }
-        let n = slot.geom.mesh.vertices.len();
+        let n = slot.vertex_count();
         if vertices.len() != n {
             return Err(Error::invalid_argument(format!(
                 "object {id} has {n} vertices, update gives {}",
@@ -452,6 +463,36 @@ impl Scene {
         v.try_reserve_exact(n)?;
         v.extend(vertices.iter().map(|&p| Vec3::from(p)));
         self.objects[id as usize].as_mut().expect("checked").pending = Some(v);
+        Ok(())
+    }
+
+    /// Gives a dynamic object a new mesh (any number of vertices and triangles, numbered as
+    /// given), built at the next `end_frame` with the object's builder: a topology change.
+    /// `update_vertices` before that commit moves the new mesh's vertices.
+    pub fn replace_triangles(
+        &mut self,
+        id: ObjectId,
+        vertices: &[[f32; 3]],
+        indices: &[[u32; 3]],
+    ) -> Result<()> {
+        self.changed = true;
+        let slot = self.object(id)?;
+        if slot.motion != Motion::Dynamic {
+            return Err(Error::invalid_operation(format!(
+                "object {id} is not dynamic; only RTA_MOTION_DYNAMIC objects change topology"
+            )));
+        }
+        check_mesh(vertices, indices)?;
+        let mut v = Vec::new();
+        v.try_reserve_exact(vertices.len())?;
+        v.extend(vertices.iter().map(|&p| Vec3::from(p)));
+        let mut t = Vec::new();
+        t.try_reserve_exact(indices.len())?;
+        t.extend_from_slice(indices);
+        let slot = self.objects[id as usize].as_mut().expect("checked");
+        slot.replacement = Some(TriangleMesh::new(v, Arc::new(t)));
+        // Vertices given for the old mesh do not fit the new one.
+        slot.pending = None;
         Ok(())
     }
 
@@ -468,9 +509,9 @@ impl Scene {
         Ok(())
     }
 
-    /// Number of vertices of a built object.
+    /// Number of vertices of a built object (of its new mesh, after `replace_triangles`).
     pub fn object_vertex_count(&self, id: ObjectId) -> Result<usize> {
-        Ok(self.object(id)?.geom.mesh.vertices.len())
+        Ok(self.object(id)?.vertex_count())
     }
 
     // ----- matrix stack --------------------------------------------------------------------
@@ -515,6 +556,16 @@ impl Scene {
     pub fn set_instance_mask(&mut self, id: InstanceId, mask: u32) -> Result<()> {
         self.changed = true;
         self.instance_mut(id)?.mask = mask;
+        Ok(())
+    }
+
+    /// Points an instance at another built object from the next `end_frame` on, keeping its
+    /// transform and mask (pose switching: prebuilt poses of a character, reference 4.3).
+    pub fn set_instance_object(&mut self, id: InstanceId, object: ObjectId) -> Result<()> {
+        self.changed = true;
+        self.instance_mut(id)?;
+        self.object(object)?;
+        self.instance_mut(id)?.object = object;
         Ok(())
     }
 

@@ -49,6 +49,9 @@ pub(crate) struct ObjectSlot {
     pub geom: Arc<ObjectGeom>,
     /// Vertices given by `update_vertices`, applied at the next `end_frame`.
     pub pending: Option<Vec<Vec3>>,
+    /// A new mesh given by `replace_triangles` (a dynamic object's topology change), built at
+    /// the next `end_frame`; `pending`, if set after it, moves its vertices.
+    pub replacement: Option<TriangleMesh>,
     /// The builder changed: rebuild at the next `end_frame` even without new vertices.
     pub rebuild_requested: bool,
     pub sah_at_build: f32,
@@ -96,6 +99,7 @@ impl ObjectSlot {
             rebuild_threshold: DEFAULT_REBUILD_THRESHOLD,
             geom: Arc::new(geom),
             pending: None,
+            replacement: None,
             rebuild_requested: false,
             sah_at_build,
             last_update_ms: ms,
@@ -111,7 +115,15 @@ impl ObjectSlot {
     }
 
     pub fn needs_new_version(&self) -> bool {
-        self.pending.is_some() || self.rebuild_requested
+        self.pending.is_some() || self.rebuild_requested || self.replacement.is_some()
+    }
+
+    /// The vertex count `update_vertices` must give: the new mesh's, after `replace_triangles`.
+    pub fn vertex_count(&self) -> usize {
+        match &self.replacement {
+            Some(m) => m.vertices.len(),
+            None => self.geom.mesh.vertices.len(),
+        }
     }
 
     /// Computes the next version (without changing anything).
@@ -124,8 +136,12 @@ impl ObjectSlot {
             grid: self.grid,
         };
         // Copied, not taken: `pending` must survive a failure. The connectivity is shared.
-        let vertices = self.pending.as_ref().unwrap_or(&self.geom.mesh.vertices);
-        let mesh = TriangleMesh::new(try_copy(vertices)?, self.geom.mesh.triangles.clone());
+        let (base, triangles) = match &self.replacement {
+            Some(m) => (&m.vertices, &m.triangles),
+            None => (&self.geom.mesh.vertices, &self.geom.mesh.triangles),
+        };
+        let vertices = self.pending.as_ref().unwrap_or(base);
+        let mesh = TriangleMesh::new(try_copy(vertices)?, triangles.clone());
         let rebuild = |mesh: TriangleMesh| -> Result<ObjectGeom> {
             // In the spare's memory, where the engine can and no frame holds the spare.
             if self.engine.rebuilds_in_place {
@@ -169,7 +185,9 @@ impl ObjectSlot {
             job_taken: false,
             job_failure: None,
         };
-        let geom = if self.rebuild_requested || self.pending.is_none() {
+        // A new topology is always built afresh (no refit, no background tree of the old one).
+        let geom = if self.rebuild_requested || self.pending.is_none() || self.replacement.is_some()
+        {
             out.rebuilt = true;
             rebuild(mesh)?
         } else {
@@ -229,6 +247,10 @@ impl ObjectSlot {
             if let Ok(mut s) = self.spare.lock() {
                 *s = Some(old);
             }
+        }
+        if self.replacement.take().is_some() {
+            // A background tree of the old topology cannot serve the new one.
+            self.job = None;
         }
         self.pending = None;
         self.rebuild_requested = false;

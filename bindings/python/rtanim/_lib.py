@@ -225,6 +225,8 @@ PROTOTYPES: Dict[str, Tuple[Any, List[Any]]] = {
     "rta_instantiate": (RtaStatus, [_ctx_p, RtaObjectId, POINTER(RtaInstanceId)]),
     "rta_set_transform": (RtaStatus, [_ctx_p, RtaInstanceId, _f32_p]),
     "rta_set_instance_mask": (RtaStatus, [_ctx_p, RtaInstanceId, c_uint32]),
+    "rta_set_instance_object": (RtaStatus, [_ctx_p, RtaInstanceId, RtaObjectId]),
+    "rta_replace_triangles": (RtaStatus, [_ctx_p, RtaObjectId, _f32_p, c_uint32, _u32_p, c_uint32]),
     "rta_remove_instance": (RtaStatus, [_ctx_p, RtaInstanceId]),
     "rta_version": (c_char_p, []),
 }

@@ -115,6 +115,8 @@ C_API: Dict[str, str] = {
     "rta_instantiate": "Context.instantiate",
     "rta_set_transform": "Context.set_transform",
     "rta_set_instance_mask": "Context.set_instance_mask",
+    "rta_set_instance_object": "Context.set_instance_object",
+    "rta_replace_triangles": "Context.replace_triangles",
     "rta_remove_instance": "Context.remove_instance",
     "rta_version": "rtanim.version",
 }
@@ -289,6 +291,9 @@ class Object:
     def update_vertices(self, vertices: ArrayLike) -> None:
         self.context.update_vertices(self, vertices)
 
+    def replace_triangles(self, vertices: ArrayLike, triangles: ArrayLike) -> None:
+        self.context.replace_triangles(self, vertices, triangles)
+
     def instantiate(self, matrix: Optional[ArrayLike] = None) -> Instance:
         return self.context.instantiate(self, matrix)
 
@@ -357,6 +362,9 @@ class Instance:
 
     def set_mask(self, mask: int) -> None:
         self.context.set_instance_mask(self, mask)
+
+    def set_object(self, obj: ObjectLike) -> None:
+        self.context.set_instance_object(self, obj)
 
     def remove(self) -> None:
         self.context.remove_instance(self)
@@ -607,6 +615,24 @@ class Context:
         v = as_vertices(vertices)
         self._call("rta_update_vertices", oid, v.ctypes.data_as(_f32_p), v.shape[0])
 
+    def replace_triangles(self, obj: ObjectLike, vertices: ArrayLike, triangles: ArrayLike) -> None:
+        """Gives a dynamic object a new mesh, built at the next :meth:`end_frame`
+        (``rta_replace_triangles``: a topology change); arrays as :meth:`push_triangles`. Until
+        that commit, :meth:`update_vertices` takes the new mesh's vertex count."""
+        oid = self._object_id(obj)
+        v = as_vertices(vertices)
+        t = as_triangles(triangles)
+        self._call(
+            "rta_replace_triangles",
+            oid,
+            v.ctypes.data_as(_f32_p),
+            v.shape[0],
+            t.ctypes.data_as(_u32_p),
+            t.shape[0],
+        )
+        if isinstance(obj, Object):
+            obj.vertex_count, obj.triangle_count = v.shape[0], t.shape[0]
+
     def delete_object(self, obj: ObjectLike) -> None:
         """Deletes an object and all its instances from the next frame on."""
         self._call("rta_delete_object", self._object_id(obj))
@@ -776,6 +802,13 @@ class Context:
         all ones until set). Rays traced with ``mask=m`` skip it when ``m & mask == 0``; rays
         traced without one see every instance whose mask is not 0."""
         self._call("rta_set_instance_mask", self._instance_id(inst), _u32(mask, "mask"))
+
+    def set_instance_object(self, inst: InstanceLike, obj: ObjectLike) -> None:
+        """Points an instance at another built object from the next frame on, keeping its
+        transform and mask (``rta_set_instance_object``: pose switching)."""
+        self._call("rta_set_instance_object", self._instance_id(inst), self._object_id(obj))
+        if isinstance(inst, Instance):
+            inst.object = obj if isinstance(obj, Object) else None
 
     # ----- callbacks -----------------------------------------------------------------------------
 

@@ -1577,3 +1577,48 @@ def test_error_callback_sees_every_failure(ctx):
     with pytest.raises(rtanim.UnknownId):
         ctx.remove_instance(777)
     assert len(seen) == 3
+
+
+def test_pose_switching_shows_the_other_object(ctx, rng):
+    v, t = torus(nu=24, nv=12)
+    small = ctx.add_mesh(v * np.float32(0.5), t)
+    big = ctx.add_mesh(v, t)
+    inst = ctx.instantiate(small)
+    ctx.end_frame()
+    world = World()
+    world.add(inst, v * np.float32(0.5), t)
+    rays = random_rays(rng, 400, *bounds(world))
+    check_hits(world, rays, ctx.trace(rays), min_hit_fraction=0.05)
+    inst.set_object(big)
+    assert inst.object is big
+    ctx.end_frame()
+    world = World()
+    world.add(inst, v, t)
+    hits = ctx.trace(rays)
+    check_hits(world, rays, hits, min_hit_fraction=0.1)
+    assert set(hits.object_id[hits.instance_id == inst.id]) == {big.id}
+    with pytest.raises(rtanim.UnknownId) as e:
+        ctx.set_instance_object(inst, big.id + 7)
+    assert e.value.call == "rta_set_instance_object"
+
+
+def test_replace_triangles_changes_a_dynamic_objects_topology(ctx, rng):
+    v, t = torus(nu=16, nv=8)
+    obj = ctx.add_mesh(v, t, motion=rtanim.Motion.DYNAMIC)
+    inst = ctx.instantiate(obj)
+    ctx.end_frame()
+    v2, t2 = torus(nu=30, nv=10)
+    v2 = v2 * np.float32(1.3)
+    obj.replace_triangles(v2, t2)
+    assert (obj.vertex_count, obj.triangle_count) == (len(v2), len(t2))
+    with pytest.raises(rtanim.InvalidArgument):
+        obj.update_vertices(v)  # the old mesh's vertex count
+    ctx.end_frame()
+    world = World()
+    world.add(inst, v2, t2)
+    rays = random_rays(rng, 400, *bounds(world))
+    check_hits(world, rays, ctx.trace(rays), min_hit_fraction=0.1)
+    static = ctx.add_mesh(v, t)
+    with pytest.raises(rtanim.InvalidOperation) as e:
+        ctx.replace_triangles(static, v2, t2)
+    assert e.value.call == "rta_replace_triangles"
