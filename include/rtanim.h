@@ -114,6 +114,44 @@ typedef uint32_t (*RtaFilterFn)(void *user_data, const RtaRay *ray, const RtaHit
 typedef void (*RtaErrorFn)(void *user_data, RtaStatus status, const char *message);
 
 /*
+ What the last `rta_end_frame` did (`rta_frame_stats`).
+ */
+typedef struct {
+  /*
+   The frame's number: 0 before the first commit, then 1, 2, ... per `rta_end_frame`.
+   */
+  uint64_t frame;
+  /*
+   Milliseconds spent updating objects (refits, rebuilds), collecting the instances and
+   building the top level, and in the whole commit.
+   */
+  double update_ms;
+  double top_level_ms;
+  double commit_ms;
+  /*
+   Live objects, and what the commit did with them: first built since the previous
+   commit (`rta_end_object`), rebuilt, refitted, given a finished asynchronous rebuild, or
+   left alone.
+   */
+  uint32_t objects;
+  uint32_t built;
+  uint32_t rebuilt;
+  uint32_t refitted;
+  uint32_t swapped;
+  uint32_t unchanged;
+  /*
+   Instances in the frame (those of empty objects left out), and the triangles they show
+   (an object's triangles once per instance).
+   */
+  uint64_t instances;
+  uint64_t triangles;
+  /*
+   Heap bytes of every object's structure and mesh and of the frame's top level.
+   */
+  uint64_t memory_bytes;
+} RtaFrameStats;
+
+/*
  Up to `RTA_PACKET_MAX` rays, structure of arrays. `count` is 1..=RTA_PACKET_MAX; only the
  first `count` entries are read. No alignment beyond `float`'s is required.
  */
@@ -316,6 +354,15 @@ RtaStatus rta_set_error_callback(RtaContext *ctx, RtaErrorFn callback, void *use
  `ctx` is a live context.
  */
 RtaStatus rta_end_frame(RtaContext *ctx);
+
+/*
+ What the last `rta_end_frame` did: times, what happened to each kind of object, instance
+ and triangle counts, memory (all zero before the first commit).
+
+ # Safety
+ `ctx` is a live context; `out` is writable.
+ */
+RtaStatus rta_frame_stats(const RtaContext *ctx, RtaFrameStats *out);
 
 /*
  Closest hits of `count` rays against the last committed frame.

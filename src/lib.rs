@@ -19,7 +19,7 @@ mod types;
 pub use accel::PACKET_MAX;
 pub use error::{Error, Result, Status};
 pub use math::Ray;
-pub use scene::{Frame, FrameSource, HitFilter, MatrixStack, Scene, Tracer};
+pub use scene::{Frame, FrameSource, FrameStats, HitFilter, MatrixStack, Scene, Tracer};
 pub use types::{
     AccelKind, BuildKind, GridOptions, Hit, InstanceId, Motion, ObjectId, PacketHits, PacketRays,
     UpdateKind, INVALID_ID,

@@ -822,6 +822,9 @@ fn null_context_every_entry_point() {
     let stats_out = &mut stats as *mut RtaObjectStats;
     let mut count = JUNK_COUNT;
     let count_out = &mut count as *mut u64;
+    let mut frame_stats: RtaFrameStats = unsafe { std::mem::zeroed() };
+    frame_stats.frame = JUNK_COUNT;
+    let frame_out = &mut frame_stats as *mut RtaFrameStats;
     let mut built = [JUNK_COUNT; 2];
     let (nodes_out, refs_out) = (&mut built[0] as *mut u64, &mut built[1] as *mut u64);
     let (h, o, po, oid) = (
@@ -969,9 +972,13 @@ fn null_context_every_entry_point() {
                     rta_replace_triangles(n, fx.obj_b, QUAD_XYZ.as_ptr(), 4, QUAD_IDX.as_ptr(), 2)
                 }),
             ),
+            (
+                "rta_frame_stats",
+                Box::new(move || rta_frame_stats(n, frame_out)),
+            ),
         ]
     };
-    assert_eq!(calls.len(), 38, "every entry point that takes a context");
+    assert_eq!(calls.len(), 39, "every entry point that takes a context");
     for (name, call) in &calls {
         expect_fail_null(&format!("{name}(NULL, ...)"), call);
     }
@@ -990,6 +997,10 @@ fn null_context_every_entry_point() {
         "packet hits written with a NULL context"
     );
     assert_eq!(out_id, JUNK_ID, "out id written with a NULL context");
+    assert_eq!(
+        frame_stats.frame, JUNK_COUNT,
+        "frame stats written with a NULL context"
+    );
     assert!(is_junk_stats(&stats), "stats written with a NULL context");
     // Failures without a context are not reported through a live context.
     assert_eq!(last_error(fx.ctx), fx_sentinel);

@@ -633,6 +633,12 @@ public:
         check(rta_object_set_grid_options(ctx_, object.value, cells_per_triangle, static_cast<RtaGridFlags>(flags)),
               "rta_object_set_grid_options");
     }
+    // What the last end_frame did: times, what happened to each object, counts, memory.
+    RtaFrameStats frame_stats() const {
+        RtaFrameStats out{};
+        check(rta_frame_stats(ctx_, &out), "rta_frame_stats");
+        return out;
+    }
     // Settings in force and figures of a built object's structure.
     RtaObjectStats stats(ObjectId object) const {
         RtaObjectStats out{};

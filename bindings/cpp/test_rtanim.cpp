@@ -1447,6 +1447,11 @@ void test_poses_and_topology() {
     check_all("topology: replaced", ctx, replaced, make_rays(replaced.lo, replaced.hi, 800, 7));
     expect_error(ctx, RTA_ERROR_INVALID_OPERATION, "rta_replace_triangles", "static object",
                  [&] { ctx.replace_triangles(a, big.xyz, big.idx); });
+    const RtaFrameStats s = ctx.frame_stats();
+    EXPECT(s.frame == 3 && s.objects == 3 && s.built == 1 && s.rebuilt == 1 && s.instances == 1,
+           "frame stats: frame " << s.frame << ", objects " << s.objects << ", built " << s.built
+                                 << ", instances " << s.instances);
+    EXPECT(s.triangles == big.triangles(), s.triangles << " triangles");
 }
 
 struct Strict {

@@ -9,8 +9,8 @@ use super::guard::{
     c_slice, c_slice_mut, check_array, check_disjoint, non_null, with_context, RtaStatus,
 };
 use super::types::{
-    RtaHit, RtaPacket, RtaPacketHit, RtaRay, RTA_PACKET_COMMON_ORIGIN, RTA_PACKET_MAX,
-    RTA_TRACE_COHERENT,
+    RtaFrameStats, RtaHit, RtaPacket, RtaPacketHit, RtaRay, RTA_PACKET_COMMON_ORIGIN,
+    RTA_PACKET_MAX, RTA_TRACE_COHERENT,
 };
 use crate::error::{Error, Result, Status};
 use crate::{PacketHits, PacketRays, Ray};
@@ -32,6 +32,40 @@ pub unsafe extern "C" fn rta_end_frame(ctx: *mut RtaContext) -> RtaStatus {
         if let Some(w) = scene.commit_warning() {
             c.set_error(&Error::new(Status::Internal, w));
         }
+        Ok(())
+    })
+}
+
+/// What the last `rta_end_frame` did: times, what happened to each kind of object, instance
+/// and triangle counts, memory (all zero before the first commit).
+///
+/// # Safety
+/// `ctx` is a live context; `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn rta_frame_stats(
+    ctx: *const RtaContext,
+    out: *mut RtaFrameStats,
+) -> RtaStatus {
+    with_context(ctx, |c| {
+        non_null(out, "out")?;
+        let s = c.scene().frame_stats();
+        let stats = RtaFrameStats {
+            frame: s.frame,
+            update_ms: s.update_ms,
+            top_level_ms: s.top_level_ms,
+            commit_ms: s.commit_ms,
+            objects: s.objects,
+            built: s.built,
+            rebuilt: s.rebuilt,
+            refitted: s.refitted,
+            swapped: s.swapped,
+            unchanged: s.unchanged,
+            instances: s.instances,
+            triangles: s.triangles,
+            memory_bytes: s.memory_bytes,
+        };
+        // SAFETY: checked non-null; writable per the contract.
+        unsafe { out.write_unaligned(stats) };
         Ok(())
     })
 }

@@ -127,6 +127,34 @@ pub struct RtaObjectStats {
     pub memory_bytes: u64,
 }
 
+/// What the last `rta_end_frame` did (`rta_frame_stats`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct RtaFrameStats {
+    /// The frame's number: 0 before the first commit, then 1, 2, ... per `rta_end_frame`.
+    pub frame: u64,
+    /// Milliseconds spent updating objects (refits, rebuilds), collecting the instances and
+    /// building the top level, and in the whole commit.
+    pub update_ms: f64,
+    pub top_level_ms: f64,
+    pub commit_ms: f64,
+    /// Live objects, and what the commit did with them: first built since the previous
+    /// commit (`rta_end_object`), rebuilt, refitted, given a finished asynchronous rebuild, or
+    /// left alone.
+    pub objects: u32,
+    pub built: u32,
+    pub rebuilt: u32,
+    pub refitted: u32,
+    pub swapped: u32,
+    pub unchanged: u32,
+    /// Instances in the frame (those of empty objects left out), and the triangles they show
+    /// (an object's triangles once per instance).
+    pub instances: u64,
+    pub triangles: u64,
+    /// Heap bytes of every object's structure and mesh and of the frame's top level.
+    pub memory_bytes: u64,
+}
+
 pub(crate) fn accel_from_c(v: RtaAccel) -> Result<AccelKind> {
     match v {
         RTA_ACCEL_AUTO => Ok(AccelKind::Auto),

@@ -4,6 +4,7 @@
 //! the edits and the committed frame exactly as they were.
 
 use std::sync::Arc;
+use std::time::Instant;
 
 use glam::{Affine3A, Vec3};
 use rayon::prelude::*;
@@ -51,6 +52,31 @@ pub struct ObjectStats {
     pub triangle_refs_built: u64,
 }
 
+/// What the last `end_frame` did (`Scene::frame_stats`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrameStats {
+    /// The frame's number (0 before the first commit).
+    pub frame: u64,
+    /// Milliseconds: updating objects (refits, rebuilds), collecting the instances and
+    /// building the top level, and the whole commit.
+    pub update_ms: f64,
+    pub top_level_ms: f64,
+    pub commit_ms: f64,
+    /// Live objects, and what the commit did with them: first built since the last commit
+    /// (`end_object`), rebuilt, refitted, given a finished background rebuild, or left alone.
+    pub objects: u32,
+    pub built: u32,
+    pub rebuilt: u32,
+    pub refitted: u32,
+    pub swapped: u32,
+    pub unchanged: u32,
+    /// Instances in the frame (those of empty objects left out) and the triangles they show.
+    pub instances: u64,
+    pub triangles: u64,
+    /// Heap bytes of every object's structure and mesh, and of the frame's top level.
+    pub memory_bytes: u64,
+}
+
 struct InstanceSlot {
     object: ObjectId,
     transform: Affine3A,
@@ -89,6 +115,10 @@ pub struct Scene {
     packet_stats: Option<Arc<PacketCounters>>,
     /// What the last commit had to report though it succeeded (a failed background rebuild).
     commit_warning: Option<String>,
+    /// What the last commit did.
+    stats: FrameStats,
+    /// Objects built (`end_object`) since the last commit, for `FrameStats::built`.
+    built_since_commit: u32,
     /// An edit since the last commit may change the next frame (a conservative flag, set by
     /// every call that could, failed ones included): without one, a commit republishes the
     /// last frame's snapshot (commit cost proportional to change, reference 4).
@@ -152,6 +182,8 @@ impl Scene {
             packet_stats: None,
             commit_warning: None,
             changed: true,
+            stats: FrameStats::default(),
+            built_since_commit: 0,
         })
     }
 
@@ -312,6 +344,7 @@ impl Scene {
         slot.grid = open.grid;
         slot.filter = open.filter;
         self.objects.push(Some(slot));
+        self.built_since_commit += 1;
         Ok(open.id)
     }
 
@@ -578,6 +611,12 @@ impl Scene {
 
     // ----- frames --------------------------------------------------------------------------
 
+    /// What the last `end_frame` did: times, what happened to the objects, instance and
+    /// triangle counts, memory.
+    pub fn frame_stats(&self) -> FrameStats {
+        self.stats
+    }
+
     /// Commits the edits as a new frame: applies pending vertex updates (refit or rebuild, in
     /// parallel across objects), builds the top level over the instances and publishes the
     /// frame. Frames in use by tracing threads stay valid.
@@ -588,12 +627,19 @@ impl Scene {
                 o.id
             )));
         }
+        let start = Instant::now();
         if !self.changed {
             let frame = self.frames.current().renumbered(self.committed + 1);
             fault::reach("end_frame:publish")?;
             self.frames.publish(frame);
             self.committed += 1;
             self.commit_warning = None;
+            let s = &mut self.stats;
+            (s.frame, s.built, s.rebuilt, s.refitted, s.swapped) = (self.committed, 0, 0, 0, 0);
+            s.unchanged = s.objects;
+            s.update_ms = 0.0;
+            s.top_level_ms = 0.0;
+            s.commit_ms = start.elapsed().as_secs_f64() * 1e3;
             return Ok(self.frames.current());
         }
         // New object versions, computed without touching the slots so a failure changes nothing.
@@ -629,6 +675,8 @@ impl Scene {
         for r in results {
             updated.push(r?);
         }
+        let update_ms = start.elapsed().as_secs_f64() * 1e3;
+        let top_start = Instant::now();
         // `updated` is in object order (collect keeps the order of `pending`).
         let geom_of = |id: ObjectId| -> Arc<ObjectGeom> {
             match updated.binary_search_by_key(&(id as usize), |(i, _)| *i) {
@@ -689,18 +737,44 @@ impl Scene {
         let stats = self.packet_stats.clone();
         fault::reach("end_frame:top_level")?;
         let frame = self.pool.install(|| Frame::new(number, instances, stats))?;
+        let top_level_ms = top_start.elapsed().as_secs_f64() * 1e3;
         // The last step that may fail: from here on, nothing does.
         fault::reach("end_frame:publish")?;
+        let mut s = FrameStats {
+            frame: number,
+            update_ms,
+            top_level_ms,
+            instances: frame.instance_count() as u64,
+            triangles: frame.triangle_count(),
+            memory_bytes: frame.memory_bytes() as u64,
+            built: self.built_since_commit,
+            ..FrameStats::default()
+        };
+        for (_, v) in &updated {
+            let swapped = v.job_taken && v.job_failure.is_none();
+            s.swapped += swapped as u32;
+            s.rebuilt += (v.rebuilt && !swapped) as u32;
+            s.refitted += !v.rebuilt as u32;
+        }
         self.frames.publish(frame);
         self.committed = number;
         self.commit_warning = warning;
         self.changed = false;
+        self.built_since_commit = 0;
         for (i, v) in updated {
             // (Every index is a live object's: `updated` was made from them above.)
             if let Some(slot) = self.objects[i].as_mut() {
                 slot.adopt(v, self.background.as_ref());
             }
         }
+        for o in self.objects.iter().flatten() {
+            s.objects += 1;
+            s.memory_bytes += (o.geom.accel.memory_bytes() + o.geom.mesh.memory_bytes()) as u64;
+        }
+        let touched = s.built + s.rebuilt + s.refitted + s.swapped;
+        s.unchanged = s.objects.saturating_sub(touched);
+        s.commit_ms = start.elapsed().as_secs_f64() * 1e3;
+        self.stats = s;
         Ok(self.frames.current())
     }
 }

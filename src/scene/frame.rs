@@ -154,6 +154,18 @@ impl Frame {
         self.snapshot.instances.len()
     }
 
+    /// Triangles the visible instances show (an object's count once per instance).
+    pub fn triangle_count(&self) -> u64 {
+        let i = &self.snapshot.instances;
+        i.iter().map(|fi| fi.geom.mesh.len() as u64).sum()
+    }
+
+    /// Heap bytes of the frame's own parts: its instance list and top level.
+    pub fn memory_bytes(&self) -> usize {
+        let s = &self.snapshot;
+        s.instances.capacity() * std::mem::size_of::<FrameInstance>() + s.top.memory_bytes()
+    }
+
     /// World bounds of everything visible.
     pub fn bounds(&self) -> Aabb {
         if self.snapshot.instances.is_empty() {

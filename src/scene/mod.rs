@@ -10,7 +10,7 @@ mod object;
 mod trace;
 
 pub use crate::accel::PacketStats;
-pub use editor::{ObjectStats, Scene};
+pub use editor::{FrameStats, ObjectStats, Scene};
 pub use filter::HitFilter;
 pub use frame::{Frame, FrameSource};
 pub use matrix_stack::MatrixStack;

@@ -163,6 +163,24 @@ class RtaObjectStats(ctypes.Structure):
     ]
 
 
+class RtaFrameStats(ctypes.Structure):
+    _fields_ = [
+        ("frame", ctypes.c_uint64),
+        ("update_ms", ctypes.c_double),
+        ("top_level_ms", ctypes.c_double),
+        ("commit_ms", ctypes.c_double),
+        ("objects", c_uint32),
+        ("built", c_uint32),
+        ("rebuilt", c_uint32),
+        ("refitted", c_uint32),
+        ("swapped", c_uint32),
+        ("unchanged", c_uint32),
+        ("instances", ctypes.c_uint64),
+        ("triangles", ctypes.c_uint64),
+        ("memory_bytes", ctypes.c_uint64),
+    ]
+
+
 # The two callback types. ctypes takes the GIL around each call from C (whatever the thread),
 # and a Python exception must never leave one: ctypes would only print it and return garbage.
 RtaFilterFn = ctypes.CFUNCTYPE(c_uint32, ctypes.c_void_p, POINTER(RtaRay), POINTER(RtaHit))
@@ -226,6 +244,7 @@ PROTOTYPES: Dict[str, Tuple[Any, List[Any]]] = {
     "rta_set_transform": (RtaStatus, [_ctx_p, RtaInstanceId, _f32_p]),
     "rta_set_instance_mask": (RtaStatus, [_ctx_p, RtaInstanceId, c_uint32]),
     "rta_set_instance_object": (RtaStatus, [_ctx_p, RtaInstanceId, RtaObjectId]),
+    "rta_frame_stats": (RtaStatus, [_ctx_p, POINTER(RtaFrameStats)]),
     "rta_replace_triangles": (RtaStatus, [_ctx_p, RtaObjectId, _f32_p, c_uint32, _u32_p, c_uint32]),
     "rta_remove_instance": (RtaStatus, [_ctx_p, RtaInstanceId]),
     "rta_version": (c_char_p, []),

@@ -116,6 +116,7 @@ C_API: Dict[str, str] = {
     "rta_set_transform": "Context.set_transform",
     "rta_set_instance_mask": "Context.set_instance_mask",
     "rta_set_instance_object": "Context.set_instance_object",
+    "rta_frame_stats": "Context.frame_stats",
     "rta_replace_triangles": "Context.replace_triangles",
     "rta_remove_instance": "Context.remove_instance",
     "rta_version": "rtanim.version",
@@ -242,6 +243,30 @@ class ObjectStats:
     """SAH cost right after the last (re)build."""
     memory_bytes: int
     """Heap bytes of the structure and the object's mesh."""
+
+
+@dataclass(frozen=True)
+class FrameStats:
+    """``RtaFrameStats``: what the last :meth:`Context.end_frame` did (all 0 before the first)."""
+
+    frame: int
+    update_ms: float
+    """Milliseconds updating objects (refits, rebuilds)."""
+    top_level_ms: float
+    """Milliseconds collecting the instances and building the top level."""
+    commit_ms: float
+    objects: int
+    built: int
+    """Objects first built since the previous commit."""
+    rebuilt: int
+    refitted: int
+    swapped: int
+    """Objects given a finished asynchronous rebuild."""
+    unchanged: int
+    instances: int
+    triangles: int
+    """Triangles the instances show (an object's once per instance)."""
+    memory_bytes: int
 
 
 class BuiltSoFar(NamedTuple):
@@ -695,6 +720,13 @@ class Context:
             sah_cost_at_build=float(out.sah_cost_at_build),
             memory_bytes=int(out.memory_bytes),
         )
+
+    def frame_stats(self) -> FrameStats:
+        """What the last :meth:`end_frame` did (``rta_frame_stats``): times, what happened to
+        each object, instance and triangle counts, memory."""
+        out = _lib.RtaFrameStats()
+        self._call("rta_frame_stats", ctypes.byref(out))
+        return FrameStats(**{name: getattr(out, name) for name, _ in out._fields_})
 
     def built_so_far(self, obj: ObjectLike) -> BuiltSoFar:
         """How much of a built object's structure exists so far (``rta_object_built_so_far``):

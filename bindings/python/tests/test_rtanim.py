@@ -330,6 +330,7 @@ _C_TYPES = {
     "RtaUpdate": ctypes.c_uint32,
     "RtaGridFlags": ctypes.c_uint32,
     "RtaObjectStats": _lib.RtaObjectStats,
+    "RtaFrameStats": _lib.RtaFrameStats,
     "RtaObjectId": ctypes.c_uint32,
     "RtaInstanceId": ctypes.c_uint32,
     "size_t": ctypes.c_size_t,
@@ -1622,3 +1623,20 @@ def test_replace_triangles_changes_a_dynamic_objects_topology(ctx, rng):
     with pytest.raises(rtanim.InvalidOperation) as e:
         ctx.replace_triangles(static, v2, t2)
     assert e.value.call == "rta_replace_triangles"
+
+
+def test_frame_stats_count_what_each_commit_did(ctx):
+    assert ctx.frame_stats().frame == 0
+    v, t = torus(nu=16, nv=8)
+    a = ctx.add_mesh(v, t)
+    b = ctx.add_mesh(v, t, motion=rtanim.Motion.DEFORMABLE)
+    ctx.instantiate(a)
+    ctx.instantiate(b)
+    ctx.end_frame()
+    s = ctx.frame_stats()
+    assert (s.frame, s.objects, s.built, s.instances, s.triangles) == (1, 2, 2, 2, 2 * len(t))
+    b.update_vertices(v * np.float32(1.1))
+    ctx.end_frame()
+    s = ctx.frame_stats()
+    assert (s.frame, s.refitted, s.unchanged, s.built) == (2, 1, 1, 0)
+    assert s.memory_bytes > 0 and s.commit_ms >= 0.0

@@ -38,6 +38,11 @@ impl InstanceTree {
         })
     }
 
+    /// Heap bytes of the nodes and the slot list.
+    pub(crate) fn memory_bytes(&self) -> usize {
+        self.nodes.capacity() * std::mem::size_of::<Node>() + self.slots.capacity() * 4
+    }
+
     /// The root's box (empty for no instance).
     pub(crate) fn bounds(&self) -> Aabb {
         self.nodes[0].bounds()
