@@ -19,9 +19,10 @@ use crate::types::{Hit, PacketHits, PacketRays};
 pub struct Tracer<'f> {
     frame: &'f Snapshot,
     mask: u32,
-    /// The power of two the traced rays' directions were scaled by (`Ray::range_scale`), 1
-    /// for rays traced as given: filters see the rays and distances the caller gave.
-    scale: f64,
+    /// For a ray traced with its direction scaled by a power of two (`Ray::range_scale`):
+    /// the scale and the ray as the caller gave it, so that filters see the caller's ray and
+    /// distances (the scaled ray's interval is rounded inward, `Ray::scaled`).
+    rescaled: Option<(f64, &'f Ray)>,
 }
 
 impl<'f> Tracer<'f> {
@@ -29,15 +30,19 @@ impl<'f> Tracer<'f> {
         Self {
             frame,
             mask,
-            scale: 1.0,
+            rescaled: None,
         }
     }
 
-    /// This tracer for rays whose directions it scales by `s` (`Ray::scaled`).
-    fn rescaled(&self, s: f64) -> Self {
-        Self {
-            scale: self.scale * s,
-            ..*self
+    /// This tracer for `caller`'s ray traced with its direction scaled by `s` (`Ray::scaled`).
+    fn rescaled<'a>(&self, s: f64, caller: &'a Ray) -> Tracer<'a>
+    where
+        'f: 'a,
+    {
+        Tracer {
+            frame: self.frame,
+            mask: self.mask,
+            rescaled: Some((s, caller)),
         }
     }
 
@@ -48,14 +53,13 @@ impl<'f> Tracer<'f> {
     }
 
     /// Offers the candidate `c` of instance `inst` to its filter: `ray` is the traced ray
-    /// (world space, as scaled by this tracer).
+    /// (world space; the caller's unless this tracer rescaled it).
     fn offer(&self, filter: &dyn HitFilter, inst: usize, ray: &Ray, c: &ObjHit) -> bool {
         let mut hit = self.frame.make_hit(inst, c);
         let mut r = *ray;
-        if self.scale != 1.0 {
-            hit.t = (hit.t as f64 * self.scale) as f32;
-            r.dir = (r.dir.as_dvec3() / self.scale).as_vec3();
-            r.tnear = (r.tnear as f64 * self.scale) as f32;
+        if let Some((s, caller)) = self.rescaled {
+            hit.t = (hit.t as f64 * s) as f32;
+            r = *caller;
         }
         r.tfar = hit.t;
         filter.accept(&r, &hit)
@@ -163,7 +167,7 @@ impl<'f> Tracer<'f> {
         if !pre.direction_in_range() {
             // (`range_scale` is then `Some`: the same test of the same component.)
             let s = ray.range_scale().unwrap_or(1.0);
-            return self.rescaled(s).occluded(&ray.scaled(s));
+            return self.rescaled(s, ray).occluded(&ray.scaled(s));
         }
         let blocks = |ii: usize| {
             let fi = &self.frame.instances[ii];
@@ -186,7 +190,7 @@ impl<'f> Tracer<'f> {
     fn intersect_rescaled(&self, ray: &Ray) -> Hit {
         // (`range_scale` is `Some`: the caller found the direction out of range.)
         let s = ray.range_scale().unwrap_or(1.0);
-        let mut h = self.rescaled(s).intersect(&ray.scaled(s));
+        let mut h = self.rescaled(s, ray).intersect(&ray.scaled(s));
         if h.is_hit() {
             h.t = (h.t as f64 * s) as f32;
             if !(h.t > ray.tnear && h.t < ray.tfar) {
