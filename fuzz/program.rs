@@ -188,6 +188,11 @@ pub enum Op {
         m: Mat,
     },
     RemoveInstance(IdRef),
+    /// `rta_set_instance_mask`.
+    SetInstanceMask {
+        instance: IdRef,
+        mask: u32,
+    },
     EndFrame,
     /// Rays through all four tracing calls (`bad: None`), or one call with a bad argument.
     /// `flags` go to the call(s); `packet_offsets` place the packet and its output at odd
@@ -311,6 +316,14 @@ impl<'a> Bytes<'a> {
             _ => self.u32(),
         }
     }
+    /// An instance mask: mostly one of `mask_choice`'s, which rays pick from too, sometimes
+    /// any bits.
+    fn mask(&mut self) -> u32 {
+        match self.u8() {
+            v @ 0..=127 => mask_choice(v),
+            _ => self.u32(),
+        }
+    }
     fn null_count(&mut self) -> u32 {
         match self.u8() % 4 {
             0 => 0,
@@ -389,6 +402,20 @@ impl<'a> Bytes<'a> {
             let (seed, n, exp, style) = (self.u32(), self.u8() as usize + 1, self.exp(), self.u8());
             fan(seed, n, exp, style)
         }
+    }
+}
+
+/// A mask for instances and rays, picked by the low 7 bits of `v`: 0 gives all ones (what
+/// the calls without a mask use, so that a zero byte changes nothing), then mostly masks of
+/// the low four bits (0 included), so that an instance's and a ray's mask share a bit about
+/// half the time, and each single bit and each all-but-one-bit mask, so that every bit counts.
+pub fn mask_choice(v: u8) -> u32 {
+    match v & 127 {
+        0 => u32::MAX,
+        16 => 0,
+        v @ 17..=48 => 1 << (v - 17),
+        v @ 49..=80 => !(1 << (v - 49)),
+        v => (v & 15) as u32,
     }
 }
 
@@ -592,7 +619,10 @@ pub fn decode(data: &[u8]) -> Program {
     let mut ops = Vec::new();
     let mut vertices = 0usize;
     while !b.done() && ops.len() < MAX_OPS {
-        let code = b.u8() % 32;
+        // The op byte's top three bits are not part of the code; codes that repeat another
+        // (24-26) give some of their values to the newer calls instead.
+        let byte = b.u8();
+        let code = byte % 32;
         match code {
             0 => {
                 let accel = b.small_enum(5);
@@ -682,6 +712,12 @@ pub fn decode(data: &[u8]) -> Program {
                 ops.push(Op::PushMatrix(n));
             }
             13 => ops.push(Op::PopMatrix),
+            // Half of code 25's bytes (153, 185, 217, 249), so that inputs that never used them
+            // decode as before.
+            25 if byte >= 128 => ops.push(Op::SetInstanceMask {
+                instance: b.id(),
+                mask: b.mask(),
+            }),
             14 | 25 => ops.push(Op::Instantiate {
                 object: b.id(),
                 out: b.ptr(),
@@ -844,6 +880,8 @@ struct InstModel {
     object: u32,
     live: bool,
     transform: Mat64,
+    /// As last set (all ones until then); applies from the next commit.
+    mask: u32,
 }
 
 /// An instance of the committed frame, with its geometry as of the commit.
@@ -854,6 +892,15 @@ struct Committed {
     transform: Mat64,
     vertices: Rc<Vec<[f32; 3]>>,
     indices: Rc<Vec<[u32; 3]>>,
+    /// The instance's mask as of the commit: rays of mask `m` see it when `m & mask != 0`,
+    /// so a mask of 0 hides it from the unmasked calls (mask all ones) too.
+    mask: u32,
+}
+
+impl Committed {
+    fn seen_by(&self, ray_mask: u32) -> bool {
+        self.mask & ray_mask != 0
+    }
 }
 
 /// A 3x4 matrix in double precision; `tainted` when its value is not known closely enough to
@@ -1280,6 +1327,8 @@ pub struct Stats {
     pub frames: usize,
     pub rays: usize,
     pub hits: usize,
+    /// Successful `rta_set_instance_mask` calls.
+    pub masks: usize,
 }
 
 struct Exec {
@@ -1552,6 +1601,7 @@ impl Exec {
                     }
                 }
             }
+            Op::SetInstanceMask { instance, mask } => self.set_instance_mask(*instance, *mask),
             Op::EndFrame => self.end_frame(),
             Op::Trace {
                 rays,
@@ -2091,6 +2141,7 @@ impl Exec {
                 object: id,
                 live: true,
                 transform: self.model.current.unwrap_or(Mat64::IDENTITY),
+                mask: u32::MAX,
             },
         );
     }
@@ -2118,6 +2169,26 @@ impl Exec {
         }
     }
 
+    fn set_instance_mask(&mut self, r: IdRef, mask: u32) {
+        let id = self.inst_id(r);
+        let mut e = Expect::default();
+        // Removed instances and those of deleted objects are gone, as for rta_remove_instance.
+        e.problem(
+            !self.model.instances.get(&id).is_some_and(|i| i.live),
+            RTA_ERROR_UNKNOWN_ID,
+        );
+        let what = format!("rta_set_instance_mask(ctx, {id}, {mask:#x})");
+        // SAFETY: live contexts.
+        let s = unsafe { rta_set_instance_mask(self.main, id, mask) };
+        if self.status(&what, s, &e) {
+            self.shadow_ok(&what, unsafe {
+                rta_set_instance_mask(self.shadow, id, mask)
+            });
+            self.model.instances.get_mut(&id).expect("live").mask = mask;
+            self.stats.masks += 1;
+        }
+    }
+
     fn end_frame(&mut self) {
         let mut e = Expect::default();
         e.problem(self.model.open.is_some(), RTA_ERROR_INVALID_OPERATION);
@@ -2138,6 +2209,7 @@ impl Exec {
                         transform: i.transform,
                         vertices: o.vertices.clone(),
                         indices: o.indices.clone(),
+                        mask: i.mask,
                     };
                     (id, c)
                 })
@@ -2146,8 +2218,9 @@ impl Exec {
         }
     }
 
-    /// A hit or miss must be well formed for its ray and the committed frame.
-    fn check_hit(&self, what: &str, i: usize, r: &RtaRay, h: &RtaHit) {
+    /// A hit or miss must be well formed for its ray, traced with `ray_mask`, and the
+    /// committed frame.
+    fn check_hit(&self, what: &str, i: usize, r: &RtaRay, h: &RtaHit, ray_mask: u32) {
         let bad = |m: String| self.fail(what, &format!("ray {i} {r:?}: {m}; result {h:?}"));
         if !is_hit(h) {
             if h.t != f32::INFINITY || h.prim_id != RTA_INVALID_ID || h.object_id != RTA_INVALID_ID
@@ -2171,6 +2244,12 @@ impl Exec {
                 }
                 if h.prim_id >= tris {
                     bad(format!("prim_id out of range for {tris} triangles"));
+                }
+                if !c.seen_by(ray_mask) {
+                    bad(format!(
+                        "the instance's mask {:#x} shares no bit with the ray mask {ray_mask:#x}",
+                        c.mask
+                    ));
                 }
             }
         }
@@ -2198,26 +2277,28 @@ impl Exec {
     /// where that is meaningful: transforms known exactly enough, moderate coordinates, and a
     /// bounded amount of work (a sample of the rays). A miss must not leave a clear hit (well
     /// inside a well-shaped triangle) unreported, and a hit must lie on its triangle at its
-    /// distance and be no farther than the closest clear hit.
-    fn check_reference(&self, what: &str, rays: &[RtaRay], hits: &[RtaHit]) {
+    /// distance and be no farther than the closest clear hit. Instances that `ray_mask` hides
+    /// are left out, as the library must leave them out.
+    fn check_reference(&self, what: &str, rays: &[RtaRay], hits: &[RtaHit], ray_mask: u32) {
         if self.ignored("reference") || rays.is_empty() {
             return;
         }
         const LIMIT: f64 = 1e6;
         const BUDGET: usize = 40_000; // ray-triangle tests per call
-        let tris: usize = self
-            .model
-            .committed
-            .values()
-            .map(|c| c.triangles as usize)
-            .sum();
+        let visible = || {
+            self.model
+                .committed
+                .iter()
+                .filter(|(_, c)| c.seen_by(ray_mask))
+        };
+        let tris: usize = visible().map(|(_, c)| c.triangles as usize).sum();
         if tris == 0 || tris > BUDGET {
             return;
         }
         // World-space triangles: (instance, prim, vertices, well shaped, instance noise).
         type WorldTri = (u32, u32, [[f64; 3]; 3], bool, Noise);
         let mut world: Vec<WorldTri> = Vec::with_capacity(tris);
-        for (&id, c) in &self.model.committed {
+        for (&id, c) in visible() {
             if !c.transform.surely_good()
                 || c.vertices.iter().flatten().any(|x| x.abs() as f64 > LIMIT)
                 || c.transform.m.iter().any(|x| x.abs() > LIMIT)
@@ -2347,10 +2428,10 @@ impl Exec {
         }
         self.stats.rays += n;
         for (i, (r, h)) in rays.iter().zip(&hits).enumerate() {
-            self.check_hit(&what, i, r, h);
+            self.check_hit(&what, i, r, h, u32::MAX);
         }
         self.stats.hits += hits.iter().filter(|h| is_hit(h)).count();
-        self.check_reference(&what, rays, &hits);
+        self.check_reference(&what, rays, &hits, u32::MAX);
 
         // The shadow context must see exactly the same frame.
         let (s2, shadow) = self.trace_on(self.shadow, rays, flags);
@@ -2403,7 +2484,7 @@ impl Exec {
             let (s, h) = self.trace_on(self.main, &prays, 0);
             self.status("rta_trace(common-origin rays)", s, &Expect::default());
             for (i, (r, hh)) in prays.iter().zip(&h).enumerate() {
-                self.check_hit("rta_trace(common-origin rays)", i, r, hh);
+                self.check_hit("rta_trace(common-origin rays)", i, r, hh, u32::MAX);
             }
             h
         } else {
