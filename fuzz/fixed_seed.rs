@@ -65,25 +65,28 @@ fn main() {
     }
     // A panic is reported once, with its input, below.
     panic::set_hook(Box::new(|info| eprintln!("{info}")));
+    let mut total = program::Stats::default();
     for (i, input) in pool.iter().enumerate() {
-        check(input, &format!("corpus-{i}"));
+        total += &check(input, &format!("corpus-{i}"));
     }
     let mut rng = Rng(seed);
     for run in 0..runs {
         let input = mutate(&pool, &mut rng);
-        check(&input, &format!("{seed}-{run}"));
+        total += &check(&input, &format!("{seed}-{run}"));
     }
     println!(
         "executions: {} ({} corpus inputs, {runs} mutated from seed {seed})",
         pool.len() as u64 + runs,
         pool.len()
     );
+    // What the inputs reached, so that a run shows the checks had something to check.
+    println!("{total:?}");
 }
 
 /// Runs one input; on a broken invariant writes it out, says how to replay it, and exits 1.
-fn check(input: &[u8], name: &str) {
-    if panic::catch_unwind(|| program::run_bytes(input)).is_ok() {
-        return;
+fn check(input: &[u8], name: &str) -> program::Stats {
+    if let Ok(stats) = panic::catch_unwind(|| program::run_bytes(input)) {
+        return stats;
     }
     let dir = PathBuf::from("target/fuzz/artifacts/c_api");
     let path = dir.join(format!("fixed-{name}"));

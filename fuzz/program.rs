@@ -42,6 +42,8 @@ use rtanim::ffi::*;
 
 // ----- limits (keep one execution in the millisecond range and memory tiny) ----------------
 
+/// Most rays of one tracing op that go through the `_masked` calls too (a sample of them).
+pub const MASKED_RAYS: usize = 32;
 /// Most operations decoded from one input.
 pub const MAX_OPS: usize = 64;
 /// Most vertices pushed by one program (all objects together).
@@ -179,9 +181,12 @@ pub enum Op {
     /// `n` calls of `rta_push_matrix` (enough to reach the depth limit).
     PushMatrix(u16),
     PopMatrix,
+    /// `rta_instantiate`, and if it succeeds, `rta_set_instance_mask` on the new instance
+    /// with `mask`.
     Instantiate {
         object: IdRef,
         out: Ptr,
+        mask: Option<u32>,
     },
     SetTransform {
         instance: IdRef,
@@ -194,12 +199,15 @@ pub enum Op {
         mask: u32,
     },
     EndFrame,
-    /// Rays through all four tracing calls (`bad: None`), or one call with a bad argument.
+    /// Rays through all four tracing calls and their `_masked` forms (`bad: None`), or one
+    /// call with a bad argument.
     /// `flags` go to the call(s); `packet_offsets` place the packet and its output at odd
     /// addresses.
     Trace {
         rays: Vec<RtaRay>,
         flags: u32,
+        /// The `_masked` calls' mask (they run after the unmasked ones, on the same rays).
+        ray_mask: u32,
         packet_flags: u32,
         packet_offsets: (u8, u8),
         bad: Option<(Call, BadTrace)>,
@@ -340,11 +348,17 @@ impl<'a> Bytes<'a> {
         }
     }
     fn ptr(&mut self) -> Ptr {
-        match self.u8() % 16 {
+        self.ptr_and_spare().0
+    }
+    /// `ptr`, and the four high bits of its byte, which it does not use.
+    fn ptr_and_spare(&mut self) -> (Ptr, u8) {
+        let v = self.u8();
+        let p = match v % 16 {
             0 => Ptr::Null,
             1 => Ptr::Odd(1 + self.u8() % 3),
             _ => Ptr::Valid,
-        }
+        };
+        (p, v >> 4)
     }
     fn mat(&mut self) -> Mat {
         let style = self.u8() % 8;
@@ -417,6 +431,15 @@ pub fn mask_choice(v: u8) -> u32 {
         v @ 49..=80 => !(1 << (v - 49)),
         v => (v & 15) as u32,
     }
+}
+
+/// The instance mask a spare nibble `h` of an instantiation's bytes gives it: none (0: the
+/// mask stays all ones, as inputs written before masks had it), else the mask `h`, one of the
+/// masks of the low four bits, which `mask_choice` gives most rays. Never 0, so that such
+/// masks hide an instance from some masked rays but from no unmasked one, and the unmasked
+/// calls' checks see every instance they saw before masks.
+fn spare_mask(h: u8) -> Option<u32> {
+    (h & 15 != 0).then_some((h & 15) as u32)
 }
 
 pub const IDENTITY: [f32; 12] = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0];
@@ -718,10 +741,15 @@ pub fn decode(data: &[u8]) -> Program {
                 instance: b.id(),
                 mask: b.mask(),
             }),
-            14 | 25 => ops.push(Op::Instantiate {
-                object: b.id(),
-                out: b.ptr(),
-            }),
+            14 | 25 => {
+                let object = b.id();
+                let (out, spare) = b.ptr_and_spare();
+                ops.push(Op::Instantiate {
+                    object,
+                    out,
+                    mask: spare_mask(spare),
+                })
+            }
             15 => ops.push(Op::SetTransform {
                 instance: b.id(),
                 m: b.mat(),
@@ -791,6 +819,8 @@ pub fn decode(data: &[u8]) -> Program {
                     Op::Instantiate {
                         object: IdRef::Last,
                         out: Ptr::Valid,
+                        // The style byte's high bits (soup reads the low two).
+                        mask: spare_mask(style >> 4),
                     },
                     Op::EndFrame,
                 ]);
@@ -800,6 +830,9 @@ pub fn decode(data: &[u8]) -> Program {
                 let rays = b.rays();
                 let f = b.u8();
                 let flags = if f < 248 { (f & 1) as u32 } else { b.u32() };
+                // The rest of the flags byte (unused before) picks the ray mask of the masked
+                // calls: a zero byte gives all ones.
+                let ray_mask = mask_choice(f >> 1);
                 let pf = b.u8();
                 let packet_flags = (pf & 1) as u32;
                 let packet_offsets = if pf & 0x30 == 0x30 {
@@ -841,6 +874,7 @@ pub fn decode(data: &[u8]) -> Program {
                 ops.push(Op::Trace {
                     rays,
                     flags,
+                    ray_mask,
                     packet_flags,
                     packet_offsets,
                     bad,
@@ -1329,6 +1363,22 @@ pub struct Stats {
     pub hits: usize,
     /// Successful `rta_set_instance_mask` calls.
     pub masks: usize,
+    /// Tracing ops whose ray mask hid instances the unmasked calls see.
+    pub hiding_traces: usize,
+}
+
+/// Sums runs' counts (a trait, so the targets that do not sum have no unused code).
+impl std::ops::AddAssign<&Stats> for Stats {
+    fn add_assign(&mut self, o: &Stats) {
+        self.calls += o.calls;
+        self.failed += o.failed;
+        self.objects += o.objects;
+        self.frames += o.frames;
+        self.rays += o.rays;
+        self.hits += o.hits;
+        self.masks += o.masks;
+        self.hiding_traces += o.hiding_traces;
+    }
 }
 
 struct Exec {
@@ -1582,7 +1632,11 @@ impl Exec {
                     self.model.current = self.model.stack.pop();
                 }
             }
-            Op::Instantiate { object, out } => self.instantiate(*object, *out),
+            Op::Instantiate { object, out, mask } => {
+                if let (Some(inst), Some(m)) = (self.instantiate(*object, *out), mask) {
+                    self.set_instance_mask(inst, *m);
+                }
+            }
             Op::SetTransform { instance, m } => self.set_transform(*instance, m),
             Op::RemoveInstance(r) => {
                 let id = self.inst_id(*r);
@@ -1601,11 +1655,14 @@ impl Exec {
                     }
                 }
             }
-            Op::SetInstanceMask { instance, mask } => self.set_instance_mask(*instance, *mask),
+            Op::SetInstanceMask { instance, mask } => {
+                self.set_instance_mask(self.inst_id(*instance), *mask)
+            }
             Op::EndFrame => self.end_frame(),
             Op::Trace {
                 rays,
                 flags,
+                ray_mask,
                 packet_flags,
                 packet_offsets,
                 bad,
@@ -1621,8 +1678,13 @@ impl Exec {
                     }
                 }
                 match bad {
-                    None => self.trace_all(&rays, *flags, *packet_flags, *packet_offsets),
-                    Some((call, b)) => self.trace_bad(&rays, *flags, *packet_flags, *call, *b),
+                    None => {
+                        self.trace_all(&rays, *flags, *packet_flags, *packet_offsets, *ray_mask)
+                    }
+                    Some((call, b)) => {
+                        let f = (*flags, *packet_flags, *ray_mask);
+                        self.trace_bad(&rays, f, *call, *b)
+                    }
                 }
             }
             Op::NullContext(which) => self.null_context(*which),
@@ -2110,7 +2172,8 @@ impl Exec {
         }
     }
 
-    fn instantiate(&mut self, object: IdRef, out: Ptr) {
+    /// `rta_instantiate`; the new instance's id if it succeeded.
+    fn instantiate(&mut self, object: IdRef, out: Ptr) -> Option<u32> {
         let id = self.obj_id(object);
         let mut e = Expect::default();
         self.object_problems(id, &mut e);
@@ -2121,7 +2184,7 @@ impl Exec {
             if inst != Some(JUNK_ID) && out != Ptr::Null {
                 self.fail(&what, &format!("failed but wrote {inst:?} to out_instance"));
             }
-            return;
+            return None;
         }
         let inst = inst.unwrap_or_else(|| self.fail(&what, "succeeded with out_instance NULL"));
         if inst == RTA_INVALID_ID || self.model.instances.contains_key(&inst) {
@@ -2144,6 +2207,7 @@ impl Exec {
                 mask: u32::MAX,
             },
         );
+        Some(inst)
     }
 
     fn set_transform(&mut self, instance: IdRef, m: &Mat) {
@@ -2169,8 +2233,7 @@ impl Exec {
         }
     }
 
-    fn set_instance_mask(&mut self, r: IdRef, mask: u32) {
-        let id = self.inst_id(r);
+    fn set_instance_mask(&mut self, id: u32, mask: u32) {
         let mut e = Expect::default();
         // Removed instances and those of deleted objects are gone, as for rta_remove_instance.
         e.problem(
@@ -2400,41 +2463,129 @@ impl Exec {
         }
     }
 
-    /// Closest hits through `rta_trace` on `ctx` (rays and hits in their own aligned buffers).
+    /// Closest hits through `rta_trace`, or `rta_trace_masked` with `mask`, on `ctx` (rays
+    /// and hits in their own aligned buffers).
     fn trace_on(
         &self,
         ctx: *mut RtaContext,
         rays: &[RtaRay],
         flags: u32,
+        mask: Option<u32>,
     ) -> (RtaStatus, Vec<RtaHit>) {
         let rb = Buf::of(rays, 0);
         let mut hb = Buf::new(rays.len() * size_of::<RtaHit>(), 0, JUNK);
+        let (rp, hp, n) = (rb.ptr(), hb.ptr_mut(), rays.len());
         // SAFETY: both buffers hold rays.len() elements.
-        let s = unsafe { rta_trace(ctx, rb.ptr(), hb.ptr_mut(), rays.len(), flags) };
+        let s = unsafe {
+            match mask {
+                None => rta_trace(ctx, rp, hp, n, flags),
+                Some(m) => rta_trace_masked(ctx, rp, hp, n, flags, m),
+            }
+        };
         (s, (0..rays.len()).map(|i| hb.get::<RtaHit>(i)).collect())
     }
 
-    fn trace_all(&mut self, rays: &[RtaRay], flags: u32, pflags: u32, offsets: (u8, u8)) {
+    /// The rays through the four unmasked calls, then through the four `_masked` calls with
+    /// `ray_mask`, each group checked as a whole.
+    fn trace_all(
+        &mut self,
+        rays: &[RtaRay],
+        flags: u32,
+        pflags: u32,
+        offsets: (u8, u8),
+        ray_mask: u32,
+    ) {
+        let unmasked = self.trace_every_way(rays, flags, pflags, offsets, None, None);
+        // A ray mask that hides none of the instances the unmasked calls see must change
+        // nothing: compared with the unmasked results, which passed the checks already. One
+        // that hides some is checked on its own, the hidden instances left out of the
+        // reference (and bad flags must fail the same way).
+        let hides = self
+            .model
+            .committed
+            .values()
+            .any(|c| c.seen_by(u32::MAX) && !c.seen_by(ray_mask));
+        if hides && unmasked.is_some() {
+            self.stats.hiding_traces += 1;
+        }
+        // At most MASKED_RAYS rays, evenly spread, to keep within the fuzz step's time: tracing is most
+        // of a run, and the masked calls take the same paths with one more test per instance.
+        let step = rays.len().div_ceil(MASKED_RAYS).max(1);
+        let sub: Vec<RtaRay> = rays.iter().step_by(step).copied().collect();
+        let same: Option<Vec<RtaHit>> = match (hides, unmasked) {
+            (false, Some(h)) => Some(h.into_iter().step_by(step).collect()),
+            _ => None,
+        };
+        self.trace_every_way(
+            &sub,
+            flags,
+            pflags,
+            offsets,
+            Some(ray_mask),
+            same.as_deref(),
+        );
+    }
+
+    /// The rays through `rta_trace`, `rta_occluded`, `rta_trace_packet` and
+    /// `rta_occluded_packet` (their `_masked` forms with `mask`), checked against each
+    /// other, the shadow context and the model; returns the closest hits if the calls
+    /// succeeded. `same`: the results the closest hits must equal (ties aside) instead of
+    /// being checked against the model.
+    fn trace_every_way(
+        &mut self,
+        rays: &[RtaRay],
+        flags: u32,
+        pflags: u32,
+        offsets: (u8, u8),
+        mask: Option<u32>,
+        same: Option<&[RtaHit]>,
+    ) -> Option<Vec<RtaHit>> {
         let n = rays.len();
+        let m = mask.unwrap_or(u32::MAX);
+        // "_masked" and the mask, for the messages.
+        let (sfx, arg) = match mask {
+            None => ("", String::new()),
+            Some(m) => ("_masked", format!(", mask {m:#x}")),
+        };
         let mut e = Expect::default();
         e.problem(flags & !RTA_TRACE_COHERENT != 0, RTA_ERROR_INVALID_ARGUMENT);
-        let what = format!("rta_trace(ctx, {n} rays, flags {flags:#x})");
-        let (s, hits) = self.trace_on(self.main, rays, flags);
+        let what = format!("rta_trace{sfx}(ctx, {n} rays, flags {flags:#x}{arg})");
+        let (s, hits) = self.trace_on(self.main, rays, flags, mask);
         if !self.status(&what, s, &e) {
             if hits.iter().any(|h| hit_bits(h) != [JUNK_ID; 9]) {
                 self.fail(&what, "failed but wrote hits");
             }
-            return;
+            return None;
         }
-        self.stats.rays += n;
-        for (i, (r, h)) in rays.iter().zip(&hits).enumerate() {
-            self.check_hit(&what, i, r, h, u32::MAX);
+        match same {
+            Some(want) => {
+                for (i, (a, b)) in hits.iter().zip(want).enumerate() {
+                    if !same_result(a, b) {
+                        self.fail(
+                            &what,
+                            &format!(
+                                "ray {i} {:?}: gives {a:?}, but the ray mask hides no instance \
+                                 the unmasked calls see, and rta_trace gives {b:?}",
+                                rays[i]
+                            ),
+                        );
+                    }
+                }
+            }
+            None => {
+                if mask.is_none() {
+                    self.stats.rays += n;
+                    self.stats.hits += hits.iter().filter(|h| is_hit(h)).count();
+                }
+                for (i, (r, h)) in rays.iter().zip(&hits).enumerate() {
+                    self.check_hit(&what, i, r, h, m);
+                }
+                self.check_reference(&what, rays, &hits, m);
+            }
         }
-        self.stats.hits += hits.iter().filter(|h| is_hit(h)).count();
-        self.check_reference(&what, rays, &hits, u32::MAX);
 
         // The shadow context must see exactly the same frame.
-        let (s2, shadow) = self.trace_on(self.shadow, rays, flags);
+        let (s2, shadow) = self.trace_on(self.shadow, rays, flags, mask);
         self.shadow_ok(&what, s2);
         for (i, (a, b)) in hits.iter().zip(&shadow).enumerate() {
             if !same_result(a, b) {
@@ -2450,11 +2601,17 @@ impl Exec {
         }
 
         // Occlusion must agree with closest hits.
-        let what = format!("rta_occluded(ctx, {n} rays, flags {flags:#x})");
+        let what = format!("rta_occluded{sfx}(ctx, {n} rays, flags {flags:#x}{arg})");
         let rb = Buf::of(rays, 0);
         let mut ob = Buf::new(n, 0, JUNK);
+        let (rp, op) = (rb.ptr(), ob.ptr_mut());
         // SAFETY: both buffers hold n elements.
-        let s = unsafe { rta_occluded(self.main, rb.ptr(), ob.ptr_mut(), n, flags) };
+        let s = unsafe {
+            match mask {
+                None => rta_occluded(self.main, rp, op, n, flags),
+                Some(m) => rta_occluded_masked(self.main, rp, op, n, flags, m),
+            }
+        };
         self.status(&what, s, &Expect::default());
         for (i, h) in hits.iter().enumerate() {
             let o: u8 = ob.get(i);
@@ -2462,7 +2619,7 @@ impl Exec {
                 self.fail(
                     &what,
                     &format!(
-                        "ray {i} {:?}: occluded = {o}, but rta_trace gives {h:?}",
+                        "ray {i} {:?}: occluded = {o}, but rta_trace{sfx} gives {h:?}",
                         rays[i]
                     ),
                 );
@@ -2471,7 +2628,7 @@ impl Exec {
 
         // Packets (at odd addresses too) must agree with single rays.
         if n == 0 {
-            return;
+            return Some(hits);
         }
         let mut prays = rays.to_vec();
         if pflags & RTA_PACKET_COMMON_ORIGIN != 0 {
@@ -2481,22 +2638,29 @@ impl Exec {
             }
         }
         let ref_hits = if pflags & RTA_PACKET_COMMON_ORIGIN != 0 {
-            let (s, h) = self.trace_on(self.main, &prays, 0);
-            self.status("rta_trace(common-origin rays)", s, &Expect::default());
+            let what = format!("rta_trace{sfx}(common-origin rays{arg})");
+            let (s, h) = self.trace_on(self.main, &prays, 0, mask);
+            self.status(&what, s, &Expect::default());
             for (i, (r, hh)) in prays.iter().zip(&h).enumerate() {
-                self.check_hit("rta_trace(common-origin rays)", i, r, hh, u32::MAX);
+                self.check_hit(&what, i, r, hh, m);
             }
             h
         } else {
-            hits
+            hits.clone()
         };
         let packet = packet_of(&prays, pflags);
         let pb = Buf::of(std::slice::from_ref(&*packet), offsets.0 as usize);
         let mut out = Buf::new(size_of::<RtaPacketHit>(), offsets.1 as usize, JUNK);
-        let what =
-            format!("rta_trace_packet(ctx, count {n}, flags {pflags:#x}, offsets {offsets:?})");
+        let what = format!(
+            "rta_trace_packet{sfx}(ctx, count {n}, flags {pflags:#x}, offsets {offsets:?}{arg})"
+        );
         // SAFETY: the packet is readable and the output writable (at any alignment).
-        let s = unsafe { rta_trace_packet(self.main, pb.ptr(), out.ptr_mut()) };
+        let s = unsafe {
+            match mask {
+                None => rta_trace_packet(self.main, pb.ptr(), out.ptr_mut()),
+                Some(m) => rta_trace_packet_masked(self.main, pb.ptr(), out.ptr_mut(), m),
+            }
+        };
         self.status(&what, s, &Expect::default());
         for i in 0..RTA_PACKET_MAX {
             let ph = packet_lane(&out, i);
@@ -2510,17 +2674,23 @@ impl Exec {
                 self.fail(
                     &what,
                     &format!(
-                        "ray {i} {:?}: packet gives {ph:?}, rta_trace {:?}",
+                        "ray {i} {:?}: packet gives {ph:?}, rta_trace{sfx} {:?}",
                         prays[i], ref_hits[i]
                     ),
                 );
             }
         }
         let mut occ = Buf::new(RTA_PACKET_MAX, offsets.1 as usize, JUNK);
-        let what =
-            format!("rta_occluded_packet(ctx, count {n}, flags {pflags:#x}, offsets {offsets:?})");
+        let what = format!(
+            "rta_occluded_packet{sfx}(ctx, count {n}, flags {pflags:#x}, offsets {offsets:?}{arg})"
+        );
         // SAFETY: the packet is readable and the output holds RTA_PACKET_MAX bytes.
-        let s = unsafe { rta_occluded_packet(self.main, pb.ptr(), occ.ptr_mut()) };
+        let s = unsafe {
+            match mask {
+                None => rta_occluded_packet(self.main, pb.ptr(), occ.ptr_mut()),
+                Some(m) => rta_occluded_packet_masked(self.main, pb.ptr(), occ.ptr_mut(), m),
+            }
+        };
         self.status(&what, s, &Expect::default());
         for i in 0..RTA_PACKET_MAX {
             let o: u8 = occ.get(i);
@@ -2537,10 +2707,17 @@ impl Exec {
                 );
             }
         }
+        Some(hits)
     }
 
     /// One tracing call with one bad argument: it must fail and write nothing.
-    fn trace_bad(&mut self, rays: &[RtaRay], flags: u32, pflags: u32, call: Call, bad: BadTrace) {
+    fn trace_bad(
+        &mut self,
+        rays: &[RtaRay],
+        (flags, pflags, ray_mask): (u32, u32, u32),
+        call: Call,
+        bad: BadTrace,
+    ) {
         let n = rays.len();
         let packet_call = matches!(call, Call::TracePacket | Call::OccludedPacket);
         let ia = RTA_ERROR_INVALID_ARGUMENT;
@@ -2616,18 +2793,41 @@ impl Exec {
         } else {
             out.ptr_mut()
         };
-        // SAFETY: the buffers hold `n` rays and results (a whole packet and packet result);
-        // larger counts, NULL and misaligned pointers must be rejected before any access.
-        let s = unsafe {
-            match call {
-                Call::Trace => rta_trace(self.main, ip.cast(), op.cast(), count, flags),
-                Call::Occluded => rta_occluded(self.main, ip.cast(), op, count, flags),
-                Call::TracePacket => rta_trace_packet(self.main, ip.cast(), op.cast()),
-                Call::OccludedPacket => rta_occluded_packet(self.main, ip.cast(), op),
+        // The call, then its `_masked` form, which must judge its arguments the same way
+        // whatever the mask.
+        for mask in [None, Some(ray_mask)] {
+            out.bytes_mut().copy_from_slice(&before);
+            let c = self.main;
+            // SAFETY: the buffers hold `n` rays and results (a whole packet and packet
+            // result); larger counts, NULL and misaligned pointers must be rejected before
+            // any access.
+            let s = unsafe {
+                match (call, mask) {
+                    (Call::Trace, None) => rta_trace(c, ip.cast(), op.cast(), count, flags),
+                    (Call::Trace, Some(m)) => {
+                        rta_trace_masked(c, ip.cast(), op.cast(), count, flags, m)
+                    }
+                    (Call::Occluded, None) => rta_occluded(c, ip.cast(), op, count, flags),
+                    (Call::Occluded, Some(m)) => {
+                        rta_occluded_masked(c, ip.cast(), op, count, flags, m)
+                    }
+                    (Call::TracePacket, None) => rta_trace_packet(c, ip.cast(), op.cast()),
+                    (Call::TracePacket, Some(m)) => {
+                        rta_trace_packet_masked(c, ip.cast(), op.cast(), m)
+                    }
+                    (Call::OccludedPacket, None) => rta_occluded_packet(c, ip.cast(), op),
+                    (Call::OccludedPacket, Some(m)) => {
+                        rta_occluded_packet_masked(c, ip.cast(), op, m)
+                    }
+                }
+            };
+            let what = match mask {
+                None => what.clone(),
+                Some(m) => format!("{what} (_masked, mask {m:#x})"),
+            };
+            if !self.status(&what, s, &e) && out.bytes() != before.as_slice() {
+                self.fail(&what, "failed but wrote results");
             }
-        };
-        if !self.status(&what, s, &e) && out.bytes() != before.as_slice() {
-            self.fail(&what, "failed but wrote results");
         }
     }
 
