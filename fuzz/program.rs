@@ -28,14 +28,15 @@
 //!
 //! Set `RTANIM_FUZZ_LOG=1` to print every call with its status to stderr, and
 //! `RTANIM_FUZZ_IGNORE=check,...` to skip named checks (`unit-normal`, `finite-stats`,
-//! `tiny-direction`, `minus-infinity-tnear`, `negative-t`) while
+//! `tiny-direction`, `minus-infinity-tnear`, `negative-t`, `filter-ray`) while
 //! fuzzing past a known, reported bug.
 
-use std::collections::BTreeMap;
-use std::ffi::CStr;
+use std::collections::{BTreeMap, HashMap};
+use std::ffi::{c_void, CStr};
 use std::mem::size_of;
 use std::ptr::{null, null_mut};
 use std::rc::Rc;
+use std::sync::{Arc, Mutex};
 
 use rtanim::ffi::RtaStatus::{self, *};
 use rtanim::ffi::*;
@@ -137,12 +138,38 @@ pub enum BadTrace {
     Flags(u32),
 }
 
+/// A hit filter the driver gives objects (`rta_object_set_filter`): which triangles it
+/// rejects, by index alone, so that its answers are deterministic as the API requires and the
+/// model knows them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Filter {
+    /// Accepts every candidate: results must be those without a filter.
+    AcceptAll,
+    /// Rejects every candidate: the object is invisible.
+    RejectAll,
+    /// Rejects the triangles whose index is `residue` modulo `modulus`.
+    RejectMod { modulus: u32, residue: u32 },
+}
+
+impl Filter {
+    pub fn accepts(&self, prim: u32) -> bool {
+        match *self {
+            Filter::AcceptAll => true,
+            Filter::RejectAll => false,
+            Filter::RejectMod { modulus, residue } => prim % modulus != residue,
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub enum Op {
+    /// `rta_begin_object`, and if it succeeds, `rta_object_set_filter` on the open object
+    /// with `filter` (nothing for `None`).
     BeginObject {
         accel: u32,
         motion: u32,
         out: Ptr,
+        filter: Option<Filter>,
     },
     PushTriangles {
         xyz: Vec<f32>,
@@ -197,6 +224,11 @@ pub enum Op {
     SetInstanceMask {
         instance: IdRef,
         mask: u32,
+    },
+    /// `rta_object_set_filter` with the driver's filter `filter`, or NULL (`None`).
+    SetFilter {
+        object: IdRef,
+        filter: Option<Filter>,
     },
     EndFrame,
     /// Rays through all four tracing calls and their `_masked` forms (`bad: None`), or one
@@ -332,6 +364,22 @@ impl<'a> Bytes<'a> {
             _ => self.u32(),
         }
     }
+    /// A filter, or None (remove it).
+    fn filter(&mut self) -> Option<Filter> {
+        let r = self.u8();
+        match r % 8 {
+            0 | 1 => None,
+            2 => Some(Filter::AcceptAll),
+            3 => Some(Filter::RejectAll),
+            _ => {
+                let modulus = 2 + (r >> 3) as u32 % 3;
+                Some(Filter::RejectMod {
+                    modulus,
+                    residue: (r >> 5) as u32 % modulus,
+                })
+            }
+        }
+    }
     fn null_count(&mut self) -> u32 {
         match self.u8() % 4 {
             0 => 0,
@@ -440,6 +488,29 @@ pub fn mask_choice(v: u8) -> u32 {
 /// calls' checks see every instance they saw before masks.
 fn spare_mask(h: u8) -> Option<u32> {
     (h & 15 != 0).then_some((h & 15) as u32)
+}
+
+/// The filter a spare nibble `h` of an object's bytes gives it: none for 0..=11 (so that most
+/// objects, and those of inputs with zero bits there, stay unfiltered), else one that
+/// rejects every third, every other or every fourth triangle, or none (AcceptAll; never
+/// RejectAll here, which would hide the object from the unmasked calls' checks).
+fn spare_filter(h: u8) -> Option<Filter> {
+    match h & 15 {
+        12 => Some(Filter::RejectMod {
+            modulus: 3,
+            residue: 0,
+        }),
+        13 => Some(Filter::RejectMod {
+            modulus: 2,
+            residue: 1,
+        }),
+        14 => Some(Filter::AcceptAll),
+        15 => Some(Filter::RejectMod {
+            modulus: 4,
+            residue: 3,
+        }),
+        _ => None,
+    }
 }
 
 pub const IDENTITY: [f32; 12] = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0];
@@ -650,10 +721,12 @@ pub fn decode(data: &[u8]) -> Program {
             0 => {
                 let accel = b.small_enum(5);
                 let motion = b.small_enum(4);
+                let (out, spare) = b.ptr_and_spare();
                 ops.push(Op::BeginObject {
                     accel,
                     motion,
-                    out: b.ptr(),
+                    out,
+                    filter: spare_filter(spare),
                 });
             }
             1 => {
@@ -741,6 +814,12 @@ pub fn decode(data: &[u8]) -> Program {
                 instance: b.id(),
                 mask: b.mask(),
             }),
+            // Likewise half of code 26's (154, 186, 218, 250), which means rta_end_frame as 17
+            // does otherwise.
+            26 if byte >= 128 => ops.push(Op::SetFilter {
+                object: b.id(),
+                filter: b.filter(),
+            }),
             14 | 25 => {
                 let object = b.id();
                 let (out, spare) = b.ptr_and_spare();
@@ -808,6 +887,13 @@ pub fn decode(data: &[u8]) -> Program {
                         },
                         motion,
                         out: Ptr::Valid,
+                        // A quarter of the whole objects get a filter (style bits 2 and 3),
+                        // picked by the seed's top bits.
+                        filter: if style & 12 == 12 {
+                            spare_filter(12 + (seed >> 30) as u8)
+                        } else {
+                            None
+                        },
                     },
                     Op::PushTriangles {
                         xyz,
@@ -907,6 +993,8 @@ struct ObjModel {
     vertices: Rc<Vec<[f32; 3]>>,
     indices: Rc<Vec<[u32; 3]>>,
     triangles: u32,
+    /// As last set; applies from the next commit.
+    filter: Option<Filter>,
 }
 
 #[derive(Clone, Debug)]
@@ -929,11 +1017,16 @@ struct Committed {
     /// The instance's mask as of the commit: rays of mask `m` see it when `m & mask != 0`,
     /// so a mask of 0 hides it from the unmasked calls (mask all ones) too.
     mask: u32,
+    /// Its object's filter as of the commit: the triangles it rejects are as if absent.
+    filter: Option<Filter>,
 }
 
 impl Committed {
     fn seen_by(&self, ray_mask: u32) -> bool {
         self.mask & ray_mask != 0
+    }
+    fn accepts(&self, prim: u32) -> bool {
+        self.filter.is_none_or(|f| f.accepts(prim))
     }
 }
 
@@ -1352,6 +1445,120 @@ fn cstr(p: *const std::ffi::c_char) -> Result<String, String> {
 
 // ----- execution -----------------------------------------------------------------------------
 
+/// What the driver's filters check their arguments against: the committed frame (instance id
+/// to object, triangles, filter and mask) and the tracing call in progress (its ray mask, and
+/// each of its rays' largest `tfar` by the bits of origin, direction and `tnear`). A filter
+/// must not unwind into the library, so it records the first inconsistency here, and the
+/// driver fails on it after the call (`Exec::filter_verdict`).
+#[derive(Default)]
+struct FilterCheck {
+    frame: BTreeMap<u32, (u32, u32, Option<Filter>, u32)>,
+    /// None outside tracing calls, where no filter may be called.
+    call: Option<(u32, HashMap<[u32; 7], f32>)>,
+    calls: usize,
+    error: Option<String>,
+    /// The check `filter-ray` is skipped (`RTANIM_FUZZ_IGNORE`).
+    any_ray: bool,
+}
+
+fn ray_key(r: &RtaRay) -> [u32; 7] {
+    [
+        r.org_x, r.org_y, r.org_z, r.dir_x, r.dir_y, r.dir_z, r.tnear,
+    ]
+    .map(f32::to_bits)
+}
+
+/// A filter's user data: its rule, the object it was set on, the shared check.
+struct FilterData {
+    filter: Filter,
+    object: u32,
+    check: Arc<Mutex<FilterCheck>>,
+}
+
+/// The driver's `RtaFilterFn`: answers by `FilterData::filter` and checks its arguments.
+unsafe extern "C" fn driver_filter(
+    user: *mut c_void,
+    ray: *const RtaRay,
+    hit: *const RtaHit,
+) -> u32 {
+    // SAFETY: `user` is a FilterData the Exec keeps until the contexts are freed; the library
+    // passes a valid ray and hit for the call's duration.
+    let (d, r, h) = unsafe { (&*(user as *const FilterData), &*ray, &*hit) };
+    let verdict = std::panic::catch_unwind(|| {
+        let mut c = d.check.lock().unwrap_or_else(|e| e.into_inner());
+        c.calls += 1;
+        if c.error.is_none() {
+            c.error = filter_problem(&c, d, r, h).map(|m| {
+                format!(
+                    "filter {:?} of object {}: {m}; ray {r:?}, hit {h:?}",
+                    d.filter, d.object
+                )
+            });
+        }
+    });
+    if verdict.is_err() {
+        // Nothing may unwind into the library; a panic here is the driver's own bug.
+        std::process::abort();
+    }
+    d.filter.accepts(h.prim_id) as u32
+}
+
+/// What is wrong with a filter's arguments, if anything: the candidate must be a triangle of
+/// an instance of the committed frame that the call's ray mask sees, of the object the filter
+/// was set on and which the frame has with this filter; the ray must be one of the call's
+/// (as given, in world space) with `tfar` the candidate's `t`, inside the ray's interval.
+fn filter_problem(c: &FilterCheck, d: &FilterData, r: &RtaRay, h: &RtaHit) -> Option<String> {
+    let Some((mask, rays)) = &c.call else {
+        return Some("called outside a tracing call".into());
+    };
+    let Some(&(object, triangles, filter, inst_mask)) = c.frame.get(&h.instance_id) else {
+        return Some("instance_id is not an instance of the committed frame".into());
+    };
+    if h.object_id != d.object || object != d.object {
+        return Some(format!(
+            "object_id {} (the instance's object is {object}), but the filter was set on {}",
+            h.object_id, d.object
+        ));
+    }
+    if filter != Some(d.filter) {
+        return Some(format!(
+            "the committed frame gives the object the filter {filter:?}"
+        ));
+    }
+    if inst_mask & mask == 0 {
+        return Some(format!(
+            "the instance's mask {inst_mask:#x} shares no bit with the ray mask {mask:#x}"
+        ));
+    }
+    if h.prim_id >= triangles {
+        return Some(format!("prim_id out of range for {triangles} triangles"));
+    }
+    if r.tfar.to_bits() != h.t.to_bits() {
+        return Some("the ray's tfar is not the candidate's t".into());
+    }
+    const EPS: f32 = 1e-4;
+    if !(h.t.is_finite() && h.t > r.tnear && h.u >= -EPS && h.v >= -EPS && h.u + h.v <= 1.0 + EPS) {
+        return Some("t not finite beyond tnear, or (u, v) outside the triangle".into());
+    }
+    match rays.get(&ray_key(r)) {
+        // (Check `filter-ray`.)
+        None if c.any_ray => None,
+        None => Some(format!(
+            "the ray is none of the call's (origin, direction, tnear bit for bit){}",
+            rays.keys()
+                .find(|k| k[..6] == ray_key(r)[..6])
+                .map_or(String::new(), |k| format!(
+                    "; the call's ray of this origin and direction has tnear {:?}",
+                    f32::from_bits(k[6])
+                ))
+        )),
+        Some(&tfar) if h.t.partial_cmp(&tfar) != Some(std::cmp::Ordering::Less) => {
+            Some(format!("t is not below the ray's tfar {tfar}"))
+        }
+        _ => None,
+    }
+}
+
 /// Counts of what a run did, so tests can see that inputs reach the interesting paths.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
 pub struct Stats {
@@ -1365,6 +1572,9 @@ pub struct Stats {
     pub masks: usize,
     /// Tracing ops whose ray mask hid instances the unmasked calls see.
     pub hiding_traces: usize,
+    /// Successful `rta_object_set_filter` calls, and calls of the filters.
+    pub filters: usize,
+    pub filter_calls: usize,
 }
 
 /// Sums runs' counts (a trait, so the targets that do not sum have no unused code).
@@ -1378,6 +1588,8 @@ impl std::ops::AddAssign<&Stats> for Stats {
         self.hits += o.hits;
         self.masks += o.masks;
         self.hiding_traces += o.hiding_traces;
+        self.filters += o.filters;
+        self.filter_calls += o.filter_calls;
     }
 }
 
@@ -1392,6 +1604,12 @@ struct Exec {
     ignore: Vec<String>,
     step: usize,
     stats: Stats,
+    /// The filters' check, and every filter's user data: a frame may call a filter for as
+    /// long as it is traced, so they go only after the contexts (see Drop).
+    filter_check: Arc<Mutex<FilterCheck>>,
+    // Boxed: the library holds their addresses, which a Vec's growth would move.
+    #[allow(clippy::vec_box)]
+    filter_data: Vec<Box<FilterData>>,
 }
 
 impl Drop for Exec {
@@ -1460,14 +1678,19 @@ pub fn run_ignoring(p: &Program, ignore: &[&str]) -> Stats {
             .collect(),
         step: 0,
         stats: Stats::default(),
+        filter_check: Arc::default(),
+        filter_data: Vec::new(),
     };
     if ex.log {
         eprintln!("rta_context_new({}) x2 (main, shadow)", p.build_threads);
     }
+    ex.filter_check.lock().expect("new").any_ray = ex.ignored("filter-ray");
     for (i, op) in p.ops.iter().enumerate() {
         ex.step = i;
         ex.op(op);
+        ex.filter_verdict("the op's calls");
     }
+    ex.stats.filter_calls = ex.filter_check.lock().map_or(0, |c| c.calls);
     ex.stats
 }
 
@@ -1485,10 +1708,36 @@ impl Exec {
         panic!("op {}: {what}: {msg}", self.step);
     }
 
+    /// Fails on what a filter found wrong with its arguments during the last call.
+    fn filter_verdict(&self, what: &str) {
+        let error = self.filter_check.lock().ok().and_then(|c| c.error.clone());
+        if let Some(m) = error {
+            self.fail(what, &m);
+        }
+    }
+
+    /// Tells the filters the rays and mask of the tracing calls that follow (None: no
+    /// tracing call until the next `arm`).
+    fn arm(&self, call: Option<(&[RtaRay], u32)>) {
+        let mut c = self.filter_check.lock().unwrap_or_else(|e| e.into_inner());
+        c.call = call.map(|(rays, mask)| {
+            let mut map: HashMap<[u32; 7], f32> = HashMap::new();
+            // Only frames with a filter call one.
+            if c.frame.values().any(|f| f.2.is_some()) {
+                for r in rays {
+                    let t = map.entry(ray_key(r)).or_insert(r.tfar);
+                    *t = t.max(r.tfar);
+                }
+            }
+            (mask, map)
+        });
+    }
+
     /// Checks a main-context status against the expectation and the error-message rules,
     /// updates the message record, and tells whether the call succeeded.
     fn status(&mut self, what: &str, s: RtaStatus, e: &Expect) -> bool {
         self.stats.calls += 1;
+        self.filter_verdict(what);
         if self.log {
             eprintln!("op {}: {what} -> {s:?}", self.step);
         }
@@ -1528,6 +1777,7 @@ impl Exec {
 
     /// The shadow context's status must equal the main context's success.
     fn shadow_ok(&self, what: &str, s: RtaStatus) {
+        self.filter_verdict(what);
         if s != RTA_OK {
             // SAFETY: shadow is live.
             let msg = cstr(unsafe { rta_last_error(self.shadow) }).unwrap_or_default();
@@ -1560,7 +1810,17 @@ impl Exec {
 
     fn op(&mut self, op: &Op) {
         match op {
-            Op::BeginObject { accel, motion, out } => self.begin_object(*accel, *motion, *out),
+            Op::BeginObject {
+                accel,
+                motion,
+                out,
+                filter,
+            } => {
+                if let (Some(id), Some(f)) = (self.begin_object(*accel, *motion, *out), filter) {
+                    self.set_filter(id, Some(*f));
+                }
+            }
+            Op::SetFilter { object, filter } => self.set_filter(self.obj_id(*object), *filter),
             Op::PushTriangles {
                 xyz,
                 xyz_arr,
@@ -1677,6 +1937,7 @@ impl Exec {
                         r.tnear = 0.0;
                     }
                 }
+                self.arm(None);
                 match bad {
                     None => {
                         self.trace_all(&rays, *flags, *packet_flags, *packet_offsets, *ray_mask)
@@ -1686,6 +1947,7 @@ impl Exec {
                         self.trace_bad(&rays, f, *call, *b)
                     }
                 }
+                self.arm(None);
             }
             Op::NullContext(which) => self.null_context(*which),
             Op::BadContext(threads) => {
@@ -1711,7 +1973,8 @@ impl Exec {
         }
     }
 
-    fn begin_object(&mut self, accel: u32, motion: u32, out: Ptr) {
+    /// `rta_begin_object`; the new object's id if it succeeded.
+    fn begin_object(&mut self, accel: u32, motion: u32, out: Ptr) -> Option<u32> {
         let mut e = Expect::default();
         e.problem(out == Ptr::Null, RTA_ERROR_INVALID_ARGUMENT)
             .problem(accel > RTA_ACCEL_GRID, RTA_ERROR_INVALID_ARGUMENT)
@@ -1725,7 +1988,7 @@ impl Exec {
             if id != Some(JUNK_ID) && out != Ptr::Null {
                 self.fail(&what, &format!("failed but wrote {id:?} to out_object"));
             }
-            return;
+            return None;
         }
         let id = id.unwrap_or_else(|| self.fail(&what, "succeeded with out_object NULL"));
         if id == RTA_INVALID_ID || self.model.objects.contains_key(&id) {
@@ -1753,8 +2016,53 @@ impl Exec {
                 vertices: Rc::default(),
                 indices: Rc::default(),
                 triangles: 0,
+                filter: None,
             },
         );
+        Some(id)
+    }
+
+    /// `rta_object_set_filter` with a new user data for `filter` (kept until the contexts
+    /// are freed), on the main context and, if it succeeds, the shadow one.
+    fn set_filter(&mut self, id: u32, filter: Option<Filter>) {
+        let mut e = Expect::default();
+        // The open object takes a filter too (the one it is built with).
+        e.problem(
+            self.model
+                .objects
+                .get(&id)
+                .is_none_or(|o| o.state == ObjState::Deleted),
+            RTA_ERROR_UNKNOWN_ID,
+        );
+        let what = format!("rta_object_set_filter(ctx, {id}, {filter:?})");
+        let s = self.set_filter_on(self.main, id, filter);
+        if self.status(&what, s, &e) {
+            let s = self.set_filter_on(self.shadow, id, filter);
+            self.shadow_ok(&what, s);
+            self.model.objects.get_mut(&id).expect("live").filter = filter;
+            self.stats.filters += 1;
+        }
+    }
+
+    fn set_filter_on(
+        &mut self,
+        ctx: *mut RtaContext,
+        id: u32,
+        filter: Option<Filter>,
+    ) -> RtaStatus {
+        let Some(filter) = filter else {
+            // SAFETY: a live context; NULL removes the filter.
+            return unsafe { rta_object_set_filter(ctx, id, None, null_mut()) };
+        };
+        let data = Box::new(FilterData {
+            filter,
+            object: id,
+            check: self.filter_check.clone(),
+        });
+        let user = &*data as *const FilterData as *mut c_void;
+        self.filter_data.push(data);
+        // SAFETY: a live context; `user` stays valid until the contexts are freed.
+        unsafe { rta_object_set_filter(ctx, id, Some(driver_filter), user) }
     }
 
     fn push_triangles(&mut self, xyz: &[f32], xyz_arr: Arr, idx: &[u32], idx_arr: Arr) {
@@ -2273,11 +2581,19 @@ impl Exec {
                         vertices: o.vertices.clone(),
                         indices: o.indices.clone(),
                         mask: i.mask,
+                        filter: o.filter,
                     };
                     (id, c)
                 })
                 .collect();
             self.stats.frames += 1;
+            // What the filters check their candidates against from now on.
+            let mut fc = self.filter_check.lock().unwrap_or_else(|e| e.into_inner());
+            fc.frame = m
+                .committed
+                .iter()
+                .map(|(&id, c)| (id, (c.object, c.triangles, c.filter, c.mask)))
+                .collect();
         }
     }
 
@@ -2314,6 +2630,12 @@ impl Exec {
                         c.mask
                     ));
                 }
+                if !c.accepts(h.prim_id) {
+                    bad(format!(
+                        "the object's filter {:?} rejects the triangle",
+                        c.filter
+                    ));
+                }
             }
         }
         const EPS: f32 = 1e-4;
@@ -2341,7 +2663,7 @@ impl Exec {
     /// bounded amount of work (a sample of the rays). A miss must not leave a clear hit (well
     /// inside a well-shaped triangle) unreported, and a hit must lie on its triangle at its
     /// distance and be no farther than the closest clear hit. Instances that `ray_mask` hides
-    /// are left out, as the library must leave them out.
+    /// and triangles their filters reject are left out, as the library must leave them out.
     fn check_reference(&self, what: &str, rays: &[RtaRay], hits: &[RtaHit], ray_mask: u32) {
         if self.ignored("reference") || rays.is_empty() {
             return;
@@ -2370,6 +2692,10 @@ impl Exec {
             }
             let noise = c.transform.noise();
             for (prim, t) in c.indices.iter().enumerate() {
+                // Triangles the object's filter rejects are as if absent.
+                if !c.accepts(prim as u32) {
+                    continue;
+                }
                 let w = t.map(|v| c.transform.apply(c.vertices[v as usize]));
                 world.push((id, prim as u32, w, well_shaped(&w), noise));
             }
@@ -2550,6 +2876,7 @@ impl Exec {
         let mut e = Expect::default();
         e.problem(flags & !RTA_TRACE_COHERENT != 0, RTA_ERROR_INVALID_ARGUMENT);
         let what = format!("rta_trace{sfx}(ctx, {n} rays, flags {flags:#x}{arg})");
+        self.arm(Some((rays, m)));
         let (s, hits) = self.trace_on(self.main, rays, flags, mask);
         if !self.status(&what, s, &e) {
             if hits.iter().any(|h| hit_bits(h) != [JUNK_ID; 9]) {
@@ -2637,6 +2964,7 @@ impl Exec {
                 (r.org_x, r.org_y, r.org_z) = (rays[0].org_x, rays[0].org_y, rays[0].org_z);
             }
         }
+        self.arm(Some((&prays, m)));
         let ref_hits = if pflags & RTA_PACKET_COMMON_ORIGIN != 0 {
             let what = format!("rta_trace{sfx}(common-origin rays{arg})");
             let (s, h) = self.trace_on(self.main, &prays, 0, mask);
@@ -2796,6 +3124,8 @@ impl Exec {
         // The call, then its `_masked` form, which must judge its arguments the same way
         // whatever the mask.
         for mask in [None, Some(ray_mask)] {
+            let rays_read = if packet_call { &prays[..] } else { rays };
+            self.arm(Some((rays_read, mask.unwrap_or(u32::MAX))));
             out.bytes_mut().copy_from_slice(&before);
             let c = self.main;
             // SAFETY: the buffers hold `n` rays and results (a whole packet and packet
