@@ -32,7 +32,7 @@
 //! fuzzing past a known, reported bug.
 
 use std::collections::{BTreeMap, HashMap};
-use std::ffi::{c_void, CStr};
+use std::ffi::{c_char, c_void, CStr};
 use std::mem::size_of;
 use std::ptr::{null, null_mut};
 use std::rc::Rc;
@@ -1559,6 +1559,30 @@ fn filter_problem(c: &FilterCheck, d: &FilterData, r: &RtaRay, h: &RtaHit) -> Op
     }
 }
 
+/// What the main context's error callback saw: how many calls, and the last status and
+/// message.
+#[derive(Default)]
+struct ErrorLog {
+    count: usize,
+    last: Option<(RtaStatus, String)>,
+}
+
+/// The driver's `RtaErrorFn`, on the main context: records into the `Mutex<ErrorLog>` at
+/// `user`.
+unsafe extern "C" fn record_error(user: *mut c_void, status: RtaStatus, message: *const c_char) {
+    // SAFETY: `user` is the Exec's boxed log, alive until the contexts are freed; `message`
+    // is NULL (which the check reports) or NUL-terminated during the call.
+    let (log, msg) = unsafe {
+        (
+            &*(user as *const Mutex<ErrorLog>),
+            cstr(message).unwrap_or_else(|_| "<NULL message>".into()),
+        )
+    };
+    let mut l = log.lock().unwrap_or_else(|e| e.into_inner());
+    l.count += 1;
+    l.last = Some((status, msg));
+}
+
 /// Counts of what a run did, so tests can see that inputs reach the interesting paths.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
 pub struct Stats {
@@ -1597,8 +1621,9 @@ struct Exec {
     main: *mut RtaContext,
     shadow: *mut RtaContext,
     model: Model,
-    /// The main context's last failure message ("" before the first).
+    /// The main context's last failure message ("" before the first), and status.
     last_error: String,
+    last_status: Option<RtaStatus>,
     log: bool,
     /// Names of checks to skip.
     ignore: Vec<String>,
@@ -1610,6 +1635,8 @@ struct Exec {
     // Boxed: the library holds their addresses, which a Vec's growth would move.
     #[allow(clippy::vec_box)]
     filter_data: Vec<Box<FilterData>>,
+    /// The main context's error callback's record (boxed: the library holds its address).
+    errors: Box<Mutex<ErrorLog>>,
 }
 
 impl Drop for Exec {
@@ -1670,6 +1697,7 @@ pub fn run_ignoring(p: &Program, ignore: &[&str]) -> Stats {
             ..Default::default()
         },
         last_error: String::new(),
+        last_status: None,
         log: log_enabled(),
         ignore: ignore
             .iter()
@@ -1680,7 +1708,14 @@ pub fn run_ignoring(p: &Program, ignore: &[&str]) -> Stats {
         stats: Stats::default(),
         filter_check: Arc::default(),
         filter_data: Vec::new(),
+        errors: Box::default(),
     };
+    // Every failed call on the main context must call it once, with its status and message
+    // (checked per call in `status`, and per op against the failures the driver counted).
+    let user = &*ex.errors as *const Mutex<ErrorLog> as *mut c_void;
+    // SAFETY: a live context; the log outlives it.
+    let s = unsafe { rta_set_error_callback(main, Some(record_error), user) };
+    assert_eq!(s, RTA_OK, "rta_set_error_callback");
     if ex.log {
         eprintln!("rta_context_new({}) x2 (main, shadow)", p.build_threads);
     }
@@ -1689,6 +1724,20 @@ pub fn run_ignoring(p: &Program, ignore: &[&str]) -> Stats {
         ex.step = i;
         ex.op(op);
         ex.filter_verdict("the op's calls");
+        let (count, last) = {
+            let l = ex.errors.lock().unwrap_or_else(|e| e.into_inner());
+            (l.count, l.last.as_ref().map(|x| x.0))
+        };
+        if count != ex.stats.failed || (count > 0 && last != ex.last_status) {
+            ex.fail(
+                "the op's calls",
+                &format!(
+                    "the error callback was called {count} times (last status {last:?}), but \
+                     {} calls failed on the main context (last {:?})",
+                    ex.stats.failed, ex.last_status
+                ),
+            );
+        }
     }
     ex.stats.filter_calls = ex.filter_check.lock().map_or(0, |c| c.calls);
     ex.stats
@@ -1758,9 +1807,29 @@ impl Exec {
                     ),
                 );
             }
+            let calls = self.errors.lock().map_or(0, |l| l.count);
+            if calls != self.stats.failed {
+                self.fail(what, "succeeded but called the error callback");
+            }
             true
         } else {
             self.stats.failed += 1;
+            self.last_status = Some(s);
+            let got = self
+                .errors
+                .lock()
+                .map(|l| (l.count, l.last.clone()))
+                .unwrap_or_default();
+            if got != (self.stats.failed, Some((s, msg.clone()))) {
+                self.fail(
+                    what,
+                    &format!(
+                        "failed with {s:?} and message {msg:?}; the error callback has {} calls \
+                         for {} failures, the last with {:?}",
+                        got.0, self.stats.failed, got.1
+                    ),
+                );
+            }
             if msg.trim().is_empty() {
                 self.fail(
                     what,
@@ -3189,7 +3258,13 @@ impl Exec {
         let stats = stats.ptr_mut::<RtaObjectStats>();
         // SAFETY: NULL contexts must be detected; every other argument is valid.
         let (name, s) = unsafe {
-            match which % 25 {
+            // 224..=255 pick the calls added with masks and filters; the rest stay as before.
+            let k = if which >= 224 {
+                25 + (which - 224) % 7
+            } else {
+                which % 25
+            };
+            match k {
                 0 => ("rta_end_frame", rta_end_frame(n)),
                 1 => (
                     "rta_trace",
@@ -3232,7 +3307,34 @@ impl Exec {
                     rta_object_set_rebuild_threshold(n, 0, 2.0),
                 ),
                 23 => ("rta_object_stats", rta_object_stats(n, 0, stats)),
-                _ => ("rta_remove_instance", rta_remove_instance(n, 0)),
+                24 => ("rta_remove_instance", rta_remove_instance(n, 0)),
+                25 => (
+                    "rta_trace_masked",
+                    rta_trace_masked(n, r.as_ptr(), hit.as_mut_ptr(), 1, 0, 1),
+                ),
+                26 => (
+                    "rta_occluded_masked",
+                    rta_occluded_masked(n, r.as_ptr(), occ.as_mut_ptr(), 1, 0, 1),
+                ),
+                27 => (
+                    "rta_trace_packet_masked",
+                    rta_trace_packet_masked(n, &*packet, &mut *ph, 1),
+                ),
+                28 => (
+                    "rta_occluded_packet_masked",
+                    rta_occluded_packet_masked(n, &*packet, occ.as_mut_ptr(), 1),
+                ),
+                29 => ("rta_set_instance_mask", rta_set_instance_mask(n, 0, 1)),
+                // No context, so no frame: neither callback may ever be called (their user
+                // data is NULL, which they would dereference).
+                30 => (
+                    "rta_object_set_filter",
+                    rta_object_set_filter(n, 0, Some(driver_filter), null_mut()),
+                ),
+                _ => (
+                    "rta_set_error_callback",
+                    rta_set_error_callback(n, Some(record_error), null_mut()),
+                ),
             }
         };
         self.stats.calls += 1;
