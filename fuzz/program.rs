@@ -24,7 +24,18 @@
 //!   have `t = INFINITY` and `RTA_INVALID_ID` ids; untraceable rays miss;
 //! - `rta_trace`, `rta_occluded`, `rta_trace_packet` and `rta_occluded_packet` agree on the
 //!   same rays (same `t` bit for bit; different ids only for an exact tie), packets at odd
-//!   addresses give the same results, and packet lanes past `count` are never written.
+//!   addresses give the same results, and packet lanes past `count` are never written;
+//! - the `_masked` calls (a sample of each tracing op's rays, with a ray mask from the input)
+//!   agree with each other and the shadow context as those do, give the unmasked results when
+//!   the mask hides no instance, and never report an instance the mask hides (mask 0 hides one
+//!   from the unmasked calls too) nor a triangle its object's filter (as of the commit)
+//!   rejects; the brute-force reference leaves both out;
+//! - the driver's filters are called only during tracing calls, with a candidate of an
+//!   instance of the committed frame that has this filter and is seen by the call's mask, and
+//!   with one of the call's rays whose `tfar` is the candidate's `t` (check `filter-ray`: the
+//!   ray is the caller's, bit for bit);
+//! - the main context's error callback is called once per failed call, with its status and
+//!   the message `rta_last_error` then returns, and never for a successful one.
 //!
 //! Set `RTANIM_FUZZ_LOG=1` to print every call with its status to stderr, and
 //! `RTANIM_FUZZ_IGNORE=check,...` to skip named checks (`unit-normal`, `finite-stats`,
