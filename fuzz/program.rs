@@ -3267,11 +3267,14 @@ impl Exec {
         let mut id = JUNK_ID;
         let mut stats = Buf::new(size_of::<RtaObjectStats>(), 0, JUNK);
         let stats = stats.ptr_mut::<RtaObjectStats>();
+        let mut frame_stats = Buf::new(size_of::<RtaFrameStats>(), 0, JUNK);
+        let frame_stats = frame_stats.ptr_mut::<RtaFrameStats>();
         // SAFETY: NULL contexts must be detected; every other argument is valid.
         let (name, s) = unsafe {
-            // 224..=255 pick the calls added with masks and filters; the rest stay as before.
+            // 224..=255 pick the calls added with masks, filters, poses, topology changes and
+            // frame statistics; the rest stay as before.
             let k = if which >= 224 {
-                25 + (which - 224) % 7
+                25 + (which - 224) % 10
             } else {
                 which % 25
             };
@@ -3342,10 +3345,16 @@ impl Exec {
                     "rta_object_set_filter",
                     rta_object_set_filter(n, 0, Some(driver_filter), null_mut()),
                 ),
-                _ => (
+                31 => (
                     "rta_set_error_callback",
                     rta_set_error_callback(n, Some(record_error), null_mut()),
                 ),
+                32 => ("rta_set_instance_object", rta_set_instance_object(n, 0, 0)),
+                33 => (
+                    "rta_replace_triangles",
+                    rta_replace_triangles(n, 0, null(), 0, null(), 0),
+                ),
+                _ => ("rta_frame_stats", rta_frame_stats(n, frame_stats)),
             }
         };
         self.stats.calls += 1;
