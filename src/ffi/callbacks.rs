@@ -4,8 +4,9 @@
 use std::ffi::{c_char, c_void};
 use std::sync::Arc;
 
-use super::context::RtaContext;
-use super::guard::{with_context, RtaStatus};
+use super::context::{ErrorCallback, RtaContext};
+use super::guard::with_context;
+use super::status::RtaStatus;
 use super::types::{RtaHit, RtaObjectId, RtaRay};
 use crate::scene::HitFilter;
 use crate::{Hit, Ray};
@@ -82,24 +83,7 @@ pub unsafe extern "C" fn rta_set_error_callback(
     user_data: *mut c_void,
 ) -> RtaStatus {
     with_context(ctx, |c| {
-        c.set_error_callback(callback.map(|call| ErrorCallback { call, user_data }));
+        c.set_error_callback(callback.map(|call| ErrorCallback::new(call, user_data)));
         Ok(())
     })
-}
-
-/// The context's error callback and its user data.
-#[derive(Clone, Copy)]
-pub(crate) struct ErrorCallback {
-    call: unsafe extern "C" fn(*mut c_void, RtaStatus, *const c_char),
-    user_data: *mut c_void,
-}
-
-// SAFETY: `rta_set_error_callback`'s contract: callable from any thread with this user data.
-unsafe impl Send for ErrorCallback {}
-
-impl ErrorCallback {
-    pub(crate) fn call(&self, status: RtaStatus, message: *const c_char) {
-        // SAFETY: the host's callback, called as its contract says.
-        unsafe { (self.call)(self.user_data, status, message) }
-    }
 }

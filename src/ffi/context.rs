@@ -3,13 +3,12 @@
 
 use std::cell::RefCell;
 use std::collections::HashMap;
-use std::ffi::{c_char, CString};
+use std::ffi::{c_char, c_void, CString};
 use std::sync::{Arc, Mutex, MutexGuard, Weak};
 use std::thread::ThreadId;
 
-use super::callbacks::ErrorCallback;
-use super::guard::RtaStatus;
 use super::messages::to_cstring;
+use super::status::RtaStatus;
 use crate::error::Error;
 use crate::scene::{FrameSource, Scene};
 
@@ -128,5 +127,29 @@ impl RtaContext {
         // failure through this context, its exit or the context's free.
         map.get(&std::thread::current().id())
             .map_or(c"".as_ptr(), |s| s.as_ptr())
+    }
+}
+
+/// The context's error callback and its user data.
+#[derive(Clone, Copy)]
+pub(crate) struct ErrorCallback {
+    call: unsafe extern "C" fn(*mut c_void, RtaStatus, *const c_char),
+    user_data: *mut c_void,
+}
+
+// SAFETY: `rta_set_error_callback`'s contract: callable from any thread with this user data.
+unsafe impl Send for ErrorCallback {}
+
+impl ErrorCallback {
+    pub(crate) fn new(
+        call: unsafe extern "C" fn(*mut c_void, RtaStatus, *const c_char),
+        user_data: *mut c_void,
+    ) -> Self {
+        Self { call, user_data }
+    }
+
+    pub(crate) fn call(&self, status: RtaStatus, message: *const c_char) {
+        // SAFETY: the host's callback, called as its contract says.
+        unsafe { (self.call)(self.user_data, status, message) }
     }
 }

@@ -5,9 +5,8 @@ use std::cell::RefCell;
 use std::ptr::{addr_of, addr_of_mut};
 
 use super::context::RtaContext;
-use super::guard::{
-    c_slice, c_slice_mut, check_array, check_disjoint, non_null, with_context, RtaStatus,
-};
+use super::guard::{c_slice, c_slice_mut, check_array, check_disjoint, non_null, with_context};
+use super::status::RtaStatus;
 use super::types::{
     RtaFrameStats, RtaHit, RtaPacket, RtaPacketHit, RtaRay, RTA_PACKET_COMMON_ORIGIN,
     RTA_PACKET_MAX, RTA_TRACE_COHERENT,

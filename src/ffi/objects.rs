@@ -1,7 +1,8 @@
 //! Object definition and update: `rta_begin_object` ... `rta_end_object`, vertex updates.
 
 use super::context::RtaContext;
-use super::guard::{c_slice, non_null, with_context, RtaStatus};
+use super::guard::{c_slice, non_null, with_context};
+use super::status::RtaStatus;
 use super::types::{
     accel_from_c, build_from_c, motion_from_c, update_from_c, RtaAccel, RtaBuild, RtaGridFlags,
     RtaMotion, RtaObjectId, RtaObjectStats, RtaUpdate, RTA_GRID_DEFAULT, RTA_GRID_MACROCELLS,

@@ -3,7 +3,8 @@
 use glam::Vec3;
 
 use super::context::RtaContext;
-use super::guard::{non_null, with_context, RtaStatus};
+use super::guard::{non_null, with_context};
+use super::status::RtaStatus;
 use super::types::{RtaInstanceId, RtaObjectId};
 use crate::error::Result;
 use crate::math::affine_from_rows;

@@ -6,9 +6,7 @@ use glam::Vec3;
 
 use super::coherent::coherent_packets;
 use super::filter::HitFilter;
-#[cfg(doc)]
-use super::frame::Frame;
-use super::frame::{FrameInstance, Snapshot};
+use super::frame::{Frame, FrameInstance, Snapshot, ALL};
 use crate::accel::{ObjHit, PacketQuery, PooledPacket, NO_PRIM, PACKET_MAX};
 use crate::error::{Error, Result};
 use crate::math::{Ray, RayPre};
@@ -544,4 +542,66 @@ fn check_lengths(rays: usize, out: usize) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+// The frame's tracing calls, here beside the `Tracer` they forward to.
+impl Frame {
+    /// The frame's tracing calls for rays of mask `mask`: an instance is skipped by a ray
+    /// when `mask & instance_mask == 0` (every instance's mask is all ones unless set).
+    #[inline]
+    pub fn with_mask(&self, mask: u32) -> Tracer<'_> {
+        Tracer::new(&self.snapshot, mask)
+    }
+
+    /// Closest hit of one ray.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray) -> Hit {
+        self.with_mask(ALL).intersect(ray)
+    }
+
+    /// Whether anything lies on the ray within `(tnear, tfar)`.
+    #[inline]
+    pub fn occluded(&self, ray: &Ray) -> bool {
+        self.with_mask(ALL).occluded(ray)
+    }
+
+    /// Closest hits of many rays, one by one.
+    pub fn intersect_many(&self, rays: &[Ray], hits: &mut [Hit]) -> Result<()> {
+        self.with_mask(ALL).intersect_many(rays, hits)
+    }
+
+    /// Occlusion of many rays, one by one.
+    pub fn occluded_many(&self, rays: &[Ray], out: &mut [bool]) -> Result<()> {
+        self.with_mask(ALL).occluded_many(rays, out)
+    }
+
+    /// Closest hits of many coherent rays, grouped into packets ([`Tracer::intersect_coherent`]).
+    pub fn intersect_coherent(&self, rays: &[Ray], hits: &mut [Hit]) -> Result<()> {
+        self.with_mask(ALL).intersect_coherent(rays, hits)
+    }
+
+    /// Occlusion of many coherent rays, grouped into packets.
+    pub fn occluded_coherent(&self, rays: &[Ray], out: &mut [bool]) -> Result<()> {
+        self.with_mask(ALL).occluded_coherent(rays, out)
+    }
+
+    /// Closest hits of up to `PACKET_MAX` rays traced together as a packet.
+    pub fn intersect_packet(&self, rays: &[Ray], hits: &mut [Hit]) -> Result<()> {
+        self.with_mask(ALL).intersect_packet(rays, hits)
+    }
+
+    /// Occlusion of up to `PACKET_MAX` rays traced together as a packet.
+    pub fn occluded_packet(&self, rays: &[Ray], out: &mut [bool]) -> Result<()> {
+        self.with_mask(ALL).occluded_packet(rays, out)
+    }
+
+    /// [`Frame::intersect_packet`] on a packet in structure-of-arrays form.
+    pub fn intersect_packet_soa(&self, rays: &PacketRays, hits: &mut PacketHits) -> Result<()> {
+        self.with_mask(ALL).intersect_packet_soa(rays, hits)
+    }
+
+    /// [`Frame::occluded_packet`] on a packet in structure-of-arrays form.
+    pub fn occluded_packet_soa(&self, rays: &PacketRays, out: &mut [bool]) -> Result<()> {
+        self.with_mask(ALL).occluded_packet_soa(rays, out)
+    }
 }

@@ -11,7 +11,7 @@ use rtanim::geometry::shapes;
 use rtanim::io::MeshData;
 use rtanim::{AccelKind, Motion, ObjectId, Scene};
 
-use crate::cli::{parse_positive, parse_size, Size};
+use crate::args::{parse_positive, parse_size, Size};
 use crate::render::{render, Camera, Image};
 
 /// `rtanim demo`'s options.
@@ -211,15 +211,9 @@ fn write_gif(path: &str, images: &[Image]) -> Result<(), Box<dyn std::error::Err
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cli::{Cli, Cmd};
-    use clap::Parser;
 
     fn demo(args: &[&str]) -> Result<Args, clap::Error> {
-        let argv = ["rtanim", "demo"].into_iter().chain(args.iter().copied());
-        match Cli::try_parse_from(argv)?.cmd {
-            Cmd::Demo(a) => Ok(a),
-            _ => unreachable!("parsed as demo"),
-        }
+        crate::args::parse_only("rtanim demo", args)
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! `rtanim <subcommand> --help` lists every option. Bad usage exits with 2, a run that fails
 //! with 1.
 
+mod args;
 mod bench;
 mod cli;
 mod demo;

@@ -5,7 +5,7 @@ use glam::Vec3;
 use indicatif::ProgressBar;
 use rtanim::{Frame, Hit, Ray};
 
-use crate::cli::Size;
+use crate::args::Size;
 
 pub struct Camera {
     pub eye: Vec3,

@@ -8,12 +8,13 @@ use glam::{Affine3A, Vec3};
 use rtanim::io::MeshData;
 use rtanim::Motion;
 
+use crate::args::{parse_positive, parse_size, ScenarioSizing, Size};
 use crate::bench::assets::{bounds, scenes_dir, Assets};
 use crate::bench::options::SCENARIOS;
 use crate::bench::pipeline::{PipeError, Pipeline};
+use crate::bench::progress::progress;
 use crate::bench::scenario::{ground, Edit};
-use crate::bench::{progress, RtanimPipe};
-use crate::cli::{parse_positive, parse_size, ScenarioSizing, Size};
+use crate::bench::RtanimPipe;
 use crate::render::{render, Camera, TILE};
 
 const AFTER: &str = "\
@@ -222,16 +223,10 @@ pub fn run(o: Args) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cli::{Cli, Cmd};
     use clap::error::ErrorKind;
-    use clap::Parser;
 
     fn render(args: &[&str]) -> Result<Args, clap::Error> {
-        let argv = ["rtanim", "render"].into_iter().chain(args.iter().copied());
-        match Cli::try_parse_from(argv)?.cmd {
-            Cmd::Render(a) => Ok(a),
-            _ => unreachable!("parsed as render"),
-        }
+        crate::args::parse_only("rtanim render", args)
     }
 
     #[test]

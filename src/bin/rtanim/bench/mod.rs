@@ -11,6 +11,7 @@ mod incoherent;
 pub mod options;
 pub mod pipeline;
 mod plots;
+pub mod progress;
 mod rays;
 mod room;
 mod rtanim_pipe;
@@ -24,11 +25,10 @@ mod table3;
 mod table4;
 mod topology;
 
-use std::io::IsTerminal;
+use indicatif::ProgressBar;
+pub use progress::{cpu_model, note, progress};
 
-use indicatif::{ProgressBar, ProgressStyle};
-
-use crate::cli::ScenarioSizing;
+use crate::args::ScenarioSizing;
 use assets::{scenes_dir, Assets};
 use options::Options;
 use pipeline::{PipeError, Pipeline, TileSet};
@@ -94,43 +94,6 @@ fn sweep_scales(o: &Options) -> Vec<usize> {
         vec![50_000, 130_000, 260_000]
     } else {
         vec![100_000, 300_000, 1_000_000, 3_000_000, 10_000_000]
-    }
-}
-
-fn cpu_model() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, v)| v.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into())
-}
-
-/// A bar on stderr counting `total` `unit`s, or a hidden one when stderr is not a terminal
-/// (logs and pipes get no control sequences).
-pub fn progress(total: u64, unit: &str) -> ProgressBar {
-    if !std::io::stderr().is_terminal() {
-        return ProgressBar::hidden();
-    }
-    let pb = ProgressBar::new(total);
-    let template = format!("{{elapsed_precise}} [{{bar:30}}] {{pos}}/{{len}} {unit}  {{msg}}");
-    pb.set_style(
-        ProgressStyle::with_template(&template)
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    pb
-}
-
-/// Prints to stderr above the bar, or plainly when there is none.
-pub fn note(pb: &ProgressBar, msg: String) {
-    if pb.is_hidden() {
-        eprintln!("rtanim bench: {msg}");
-    } else {
-        pb.println(msg);
     }
 }
 

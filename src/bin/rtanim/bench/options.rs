@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use rtanim::{BuildKind, UpdateKind};
 
-use crate::cli::{parse_list, parse_positive, parse_size, ScenarioSizing, Size};
+use crate::args::{parse_list, parse_positive, parse_size, ScenarioSizing, Size};
 
 const MODES: &str = "\
 Modes (one at a time; without one, the animated scenarios run):
@@ -302,21 +302,17 @@ impl Args {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cli::{Cli, Cmd};
     use clap::error::ErrorKind;
-    use clap::Parser;
 
     fn bench(args: &[&str]) -> Result<Options, String> {
-        let argv = ["rtanim", "bench"].into_iter().chain(args.iter().copied());
-        match Cli::try_parse_from(argv).map_err(|e| e.to_string())?.cmd {
-            Cmd::Bench(a) => a.into_options(),
-            _ => unreachable!("parsed as bench"),
-        }
+        let a: Args = crate::args::parse_only("rtanim bench", args).map_err(|e| e.to_string())?;
+        a.into_options()
     }
 
     fn kind(args: &[&str]) -> ErrorKind {
-        let argv = ["rtanim", "bench"].into_iter().chain(args.iter().copied());
-        Cli::try_parse_from(argv).expect_err("a bad value").kind()
+        crate::args::parse_only::<Args>("rtanim bench", args)
+            .expect_err("a bad value")
+            .kind()
     }
 
     #[test]

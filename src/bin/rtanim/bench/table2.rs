@@ -10,7 +10,7 @@ use rtanim::{AccelKind, Hit, Motion, Ray, Scene};
 
 use super::assets::{bounds, Assets};
 use super::options::Options;
-use super::progress;
+use super::progress::progress;
 use super::rays;
 use super::room;
 use super::scenario::View;

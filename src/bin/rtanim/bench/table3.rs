@@ -13,11 +13,11 @@ use rtanim::{AccelKind, Frame, Hit, Motion, Ray, Scene};
 
 use super::assets::{bounds, Assets};
 use super::options::{build_name, Options};
+use super::progress::{note, progress};
 use super::rays::{self, HitRec, Tiles};
 use super::rtanim_pipe::BUILD_THREADS;
 use super::scenario::View;
 use super::stats::median;
-use super::{note, progress};
 
 /// Engine and packet tile side (`None`: single rays) of each column, in column order.
 const VARIANTS: [(AccelKind, Option<usize>, &str); 6] = [

@@ -15,12 +15,12 @@ use super::assets::{bounds, Assets};
 use super::engines::{Config, ENGINES};
 use super::options::Options;
 use super::pipeline::Pipeline;
+use super::progress::{cpu_model, note, progress};
 use super::rays::{self, HitRec};
 use super::rtanim_pipe::RtanimPipe;
 use super::scenario::{Edit, View};
 use super::stats::median;
 use super::table3::{shadow_of, trace, Packets};
-use super::{note, progress};
 
 const BUILDS: [(BuildKind, &str); 4] = [
     (BuildKind::SweepSah, "sweep SAH"),
@@ -379,7 +379,7 @@ fn print(rows: &[Row], threads: usize, reps: usize, w: usize, h: usize, passes: 
          - SAH costs use the library's model (a leaf costs one test per block of eight \
          triangles), so they rank the trees of one mesh, not the meshes.\n\
          - Morton (LBVH) is not in the reference.",
-        super::cpu_model(),
+        cpu_model(),
         range(
             rows.iter()
                 .map(|r| per_tri(r.cells[0].build_ms, r.triangles)),
