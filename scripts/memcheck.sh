@@ -34,8 +34,9 @@ fi
 scenes=$(scripts/scenes.sh)
 log "$(valgrind --version); scenes in $scenes"
 
-log "cargo build --release --lib"
-cargo build --release --lib >&2
+# Without default features, as make install builds it (the C API needs nothing more).
+log "cargo build --release --lib --no-default-features"
+cargo build --release --lib --no-default-features >&2
 lib="$root/target/release/librtanim.a"
 libs=(-lpthread -ldl -lm)
 
@@ -85,7 +86,8 @@ names=(minimal render_builtin render_bunny animate)
 pid=""
 if [[ -n "$cpp" ]]; then
     names+=(cpp_wrapper)
-    run cpp_wrapper "$cpp" &
+    # A quarter of the rays (test_rtanim.cpp's ray_count): the same calls in less time.
+    RTANIM_TEST_QUICK=1 run cpp_wrapper "$cpp" &
     pid=$!
 fi
 run minimal ./minimal

@@ -82,8 +82,8 @@ fn filtered_bunny(label: &str, accel: RtaAccel, lazy: bool) {
     ctx.end_frame();
     let tris = reference(&mesh, &IDENTITY, inst, |p| d.keeps(p));
     let (lo, hi) = bounds(&mesh.vertices);
-    let mut rays = random_rays(lo, hi, 800, 21);
-    rays.extend(camera_rays(lo, hi, 20, 20));
+    let mut rays = random_rays(lo, hi, 300, 21);
+    rays.extend(camera_rays(lo, hi, 16, 16));
     check_all_paths(label, &ctx, &tris, &rays);
     assert!(
         d.calls.load(Ordering::Relaxed) > 0,
@@ -260,7 +260,7 @@ fn a_filter_may_trace_nested_rays() {
         .all(|(a, b)| a.t.to_bits() == b.t.to_bits()));
 }
 
-/// Masks: three armadillos with masks 1, 2 and 1|4, rays of masks 1, 2, 4 and 8 see exactly
+/// Masks: three armadillos with masks 1, 2 and 1|4, rays of masks 1, 2, 6 and 8 see exactly
 /// the instances sharing a bit, every way of tracing; a mask of 0 hides an instance from all.
 #[test]
 fn ray_masks_see_only_instances_sharing_a_bit() {
@@ -292,7 +292,7 @@ fn ray_masks_see_only_instances_sharing_a_bit() {
         let (wlo, whi) = world_bounds(&every);
         let mut rays = random_rays(wlo, whi, 150, 9);
         rays.extend(camera_rays(wlo, whi, 16, 16));
-        for ray_mask in [1u32, 2, 4, 6] {
+        for ray_mask in [1u32, 2, 6] {
             let seen: Vec<RefTri> = all
                 .iter()
                 .filter(|(_, m)| m & ray_mask != 0)

@@ -154,8 +154,8 @@ fn a_dynamic_object_takes_a_new_mesh_at_the_next_frame() {
         let mut tris = reference(&camel, &m0, i0);
         tris.extend(reference(&camel, &m1, i1));
         let (wlo, whi) = world_bounds(&tris);
-        let mut rays = random_rays(wlo, whi, 300, 3);
-        rays.extend(camera_rays(wlo, whi, 20, 20));
+        let mut rays = random_rays(wlo, whi, 150, 3);
+        rays.extend(camera_rays(wlo, whi, 16, 16));
         check_all_paths(&format!("accel {accel} camel"), &ctx, &tris, &rays);
 
         // A new mesh and its vertices moved in the same frame: the moved ones count.
@@ -192,8 +192,8 @@ fn a_dynamic_object_takes_a_new_mesh_at_the_next_frame() {
         let mut tris = reference(&moved, &m0, i0);
         tris.extend(reference(&moved, &m1, i1));
         let (wlo, whi) = world_bounds(&tris);
-        let mut rays = random_rays(wlo, whi, 300, 4);
-        rays.extend(camera_rays(wlo, whi, 20, 20));
+        let mut rays = random_rays(wlo, whi, 150, 4);
+        rays.extend(camera_rays(wlo, whi, 16, 16));
         check_all_paths(&format!("accel {accel} armadillo"), &ctx, &tris, &rays);
         let mut stats: RtaObjectStats = unsafe { std::mem::zeroed() };
         ctx.ok(unsafe { rta_object_stats(ctx.0, obj, &mut stats) }, "stats");

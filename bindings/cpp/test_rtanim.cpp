@@ -415,7 +415,15 @@ void check_packets(const std::string& label, const Context& ctx, const std::vect
 }
 
 // Rays from a sphere around the box toward random points in it, with unnormalised directions.
+// Under valgrind (scripts/memcheck.sh sets RTANIM_TEST_QUICK) a quarter of the rays: every
+// call and path is still taken, and the brute force costs a quarter.
+size_t ray_count(size_t n) {
+    static const bool quick = std::getenv("RTANIM_TEST_QUICK") != nullptr;
+    return quick ? std::max<size_t>(n / 4, 64) : n;
+}
+
 std::vector<RtaRay> make_rays(V3 lo, V3 hi, size_t n, uint32_t seed) {
+    n = ray_count(n);
     std::mt19937 rng(seed);
     std::uniform_real_distribution<double> u01(0.0, 1.0);
     const V3 c{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
@@ -1275,7 +1283,7 @@ void test_filter_lifetime_and_exceptions() {
         const std::vector<RtaHit> hs = c.trace(rays);
         return std::memcmp(hs.data(), plain.data(), plain.size() * sizeof(RtaHit)) == 0;
     };
-    EXPECT(count_hits(plain) > 50, count_hits(plain) << " hits");
+    EXPECT(count_hits(plain) * 6 > static_cast<long>(rays.size()), count_hits(plain) << " hits of " << rays.size());
 
     // The callables are temporaries: the Context keeps them, the replaced one included, which
     // the committed frame still calls; and a move keeps them where the library points.
