@@ -19,6 +19,29 @@ unsafe fn vertices<'a>(xyz: *const f32, vertex_count: u32) -> Result<&'a [[f32; 
     unsafe { c_slice(xyz as *const [f32; 3], vertex_count as usize, "xyz") }
 }
 
+/// A mesh from C arrays: `3 * vertex_count` floats and `3 * triangle_count` indices.
+///
+/// # Safety
+/// Each pointer is NULL or points to its count of elements.
+unsafe fn mesh<'a>(
+    xyz: *const f32,
+    vertex_count: u32,
+    indices: *const u32,
+    triangle_count: u32,
+) -> Result<(&'a [[f32; 3]], &'a [[u32; 3]])> {
+    // SAFETY: passed on; vertices are checked first, as always.
+    let v = unsafe { vertices(xyz, vertex_count)? };
+    // SAFETY: `[u32; 3]` has the layout and alignment of three indices.
+    let t = unsafe {
+        c_slice(
+            indices as *const [u32; 3],
+            triangle_count as usize,
+            "indices",
+        )?
+    };
+    Ok((v, t))
+}
+
 /// Opens a new object using the given structure and motion; its id is written to `out_object`.
 ///
 /// # Safety
@@ -55,14 +78,7 @@ pub unsafe extern "C" fn rta_push_triangles(
 ) -> RtaStatus {
     with_context(ctx, |c| {
         // SAFETY: the arrays' sizes are the caller's contract.
-        let v = unsafe { vertices(xyz, vertex_count)? };
-        let t = unsafe {
-            c_slice(
-                indices as *const [u32; 3],
-                triangle_count as usize,
-                "indices",
-            )?
-        };
+        let (v, t) = unsafe { mesh(xyz, vertex_count, indices, triangle_count)? };
         c.scene().push_triangles(v, t)
     })
 }
@@ -87,14 +103,7 @@ pub unsafe extern "C" fn rta_replace_triangles(
 ) -> RtaStatus {
     with_context(ctx, |c| {
         // SAFETY: the arrays' sizes are the caller's contract.
-        let v = unsafe { vertices(xyz, vertex_count)? };
-        let t = unsafe {
-            c_slice(
-                indices as *const [u32; 3],
-                triangle_count as usize,
-                "indices",
-            )?
-        };
+        let (v, t) = unsafe { mesh(xyz, vertex_count, indices, triangle_count)? };
         c.scene().replace_triangles(object, v, t)
     })
 }
