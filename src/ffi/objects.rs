@@ -19,6 +19,9 @@ unsafe fn vertices<'a>(xyz: *const f32, vertex_count: u32) -> Result<&'a [[f32; 
     unsafe { c_slice(xyz as *const [f32; 3], vertex_count as usize, "xyz") }
 }
 
+/// Vertices and triangles as read from C.
+type MeshArrays<'a> = (&'a [[f32; 3]], &'a [[u32; 3]]);
+
 /// A mesh from C arrays: `3 * vertex_count` floats and `3 * triangle_count` indices.
 ///
 /// # Safety
@@ -28,7 +31,7 @@ unsafe fn mesh<'a>(
     vertex_count: u32,
     indices: *const u32,
     triangle_count: u32,
-) -> Result<(&'a [[f32; 3]], &'a [[u32; 3]])> {
+) -> Result<MeshArrays<'a>> {
     // SAFETY: passed on; vertices are checked first, as always.
     let v = unsafe { vertices(xyz, vertex_count)? };
     // SAFETY: `[u32; 3]` has the layout and alignment of three indices.
