@@ -1314,7 +1314,7 @@ void test_filter_lifetime_and_exceptions() {
     });
     ctx.end_frame();
     RtaPacket packet;
-    rtanim::make_packet(rays.data(), RTA_PACKET_MAX, packet);
+    rtanim::make_packet(rays.data(), std::min<size_t>(rays.size(), RTA_PACKET_MAX), packet);
     RtaPacketHit phit;
     std::array<uint8_t, RTA_PACKET_MAX> pocc{};
     const std::pair<const char*, std::function<void()>> calls_of[] = {
