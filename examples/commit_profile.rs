@@ -1,7 +1,8 @@
 //! What an `end_frame` costs by what changed: nothing, one instance moved, every instance
 //! moved, on a scene of N instances of a small mesh (reference 4: a cheap top level per
 //! frame). Medians of many commits, in microseconds.
-//! `cargo run --release --example commit_profile -- [INSTANCES] [COMMITS]`
+//! `cargo run --release --example commit_profile -- [INSTANCES] [COMMITS] [one|all]`: with
+//! `one` or `all`, only those commits (to profile them).
 
 use std::time::Instant;
 
@@ -18,6 +19,7 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let n: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(100_000);
     let commits: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(200);
+    let only = args.get(3).map(String::as_str);
     let mesh = shapes::torus(12, 8, 1.0, 0.3);
     let mut scene = Scene::new(0).expect("scene");
     let obj = scene
@@ -53,11 +55,22 @@ fn main() {
         median(t)
     };
     let empty = time(&mut scene, &mut |_, _| {});
-    let one = time(&mut scene, &mut |s, k| {
-        s.set_transform(ids[k % n], place(k % n, k as f32 * 0.1))
-            .expect("move")
-    });
-    let reps = commits.min(20);
+    let mut one = || {
+        time(&mut scene, &mut |s, k| {
+            s.set_transform(ids[k % n], place(k % n, k as f32 * 0.1))
+                .expect("move")
+        })
+    };
+    if only == Some("one") {
+        println!("{n} instances: one moved {:.1} us", one());
+        return;
+    }
+    let one = if only == Some("all") { f64::NAN } else { one() };
+    let reps = if only == Some("all") {
+        commits
+    } else {
+        commits.min(20)
+    };
     let mut all_t = Vec::new();
     for k in 0..reps {
         for (i, &id) in ids.iter().enumerate() {

@@ -11,11 +11,12 @@ use rayon::prelude::*;
 
 use super::filter::HitFilter;
 use super::frame::{Frame, FrameInstance, FrameSource, ALL};
+use super::instance_list::InstanceList;
 use super::matrix_stack::{check_matrix, MatrixStack};
 use super::object::{NewVersion, ObjectGeom, ObjectSlot};
 use crate::accel::engine::{engine, Engine};
 use crate::accel::{BuildCtx, PacketCounters, PacketStats};
-use crate::error::{try_vec, Error, Result};
+use crate::error::{try_push, try_vec, Error, Result};
 use crate::fault;
 use crate::geometry::TriangleMesh;
 use crate::types::{
@@ -82,6 +83,11 @@ struct InstanceSlot {
     transform: Affine3A,
     /// Rays whose mask shares no bit with it skip the instance (`set_instance_mask`).
     mask: u32,
+    /// Its position in the last committed frame's instance list (`INVALID_ID` when not there:
+    /// new since, or an instance of an empty object).
+    frame_pos: u32,
+    /// Edited since the last commit (listed in `Scene::dirty_instances`).
+    dirty: bool,
 }
 
 struct OpenObject {
@@ -123,6 +129,12 @@ pub struct Scene {
     /// every call that could, failed ones included): without one, a commit republishes the
     /// last frame's snapshot (commit cost proportional to change, reference 4).
     changed: bool,
+    /// Instances edited since the last commit (transform, mask, object): a commit updates
+    /// only these, and the instances of objects with a new version, in the last frame.
+    dirty_instances: Vec<InstanceId>,
+    /// The next commit must build its frame from scratch: instances were added or removed,
+    /// or something every instance of an object carries changed (its filter).
+    restructure: bool,
 }
 
 fn check_finite(xyz: &[[f32; 3]], what: &str) -> Result<()> {
@@ -184,6 +196,8 @@ impl Scene {
             changed: true,
             stats: FrameStats::default(),
             built_since_commit: 0,
+            dirty_instances: Vec::new(),
+            restructure: true,
         })
     }
 
@@ -202,6 +216,7 @@ impl Scene {
     /// nothing shared.
     pub fn set_packet_stats(&mut self, on: bool) {
         self.changed = true;
+        self.restructure = true;
         self.packet_stats = on.then(|| self.packet_stats.take().unwrap_or_default());
     }
 
@@ -338,7 +353,7 @@ impl Scene {
         let ms = start.elapsed().as_secs_f64() * 1e3;
         let open = self.open.take().expect("checked above");
         debug_assert_eq!(open.id as usize, self.objects.len());
-        let geom = ObjectGeom { mesh, accel };
+        let geom = ObjectGeom::new(mesh, accel);
         let mut slot = ObjectSlot::new(engine, open.motion, open.build, geom, ms);
         slot.lazy = open.lazy;
         slot.grid = open.grid;
@@ -416,6 +431,7 @@ impl Scene {
     /// object's triangles goes to it, and only those it accepts count.
     pub fn set_filter(&mut self, id: ObjectId, filter: Option<Arc<dyn HitFilter>>) -> Result<()> {
         self.changed = true;
+        self.restructure = true;
         if let Some(o) = self.open.as_mut().filter(|o| o.id == id) {
             o.filter = filter;
             return Ok(());
@@ -532,6 +548,7 @@ impl Scene {
     /// Deletes an object and every instance of it, from the next frame on.
     pub fn delete_object(&mut self, id: ObjectId) -> Result<()> {
         self.changed = true;
+        self.restructure = true;
         self.object(id)?;
         self.objects[id as usize] = None;
         for i in self.instances.iter_mut() {
@@ -562,6 +579,7 @@ impl Scene {
     /// Places an object with the current matrix.
     pub fn instantiate(&mut self, object: ObjectId) -> Result<InstanceId> {
         self.changed = true;
+        self.restructure = true;
         self.object(object)?;
         let id = self.instances.len();
         if id >= INVALID_ID as usize {
@@ -572,6 +590,8 @@ impl Scene {
             object,
             transform: self.matrices.current(),
             mask: ALL,
+            frame_pos: INVALID_ID,
+            dirty: false,
         }));
         Ok(id as InstanceId)
     }
@@ -581,6 +601,7 @@ impl Scene {
         self.instance_mut(id)?;
         check_matrix(&m, "transform")?;
         self.instance_mut(id)?.transform = m;
+        self.touch(id);
         Ok(())
     }
 
@@ -589,6 +610,7 @@ impl Scene {
     pub fn set_instance_mask(&mut self, id: InstanceId, mask: u32) -> Result<()> {
         self.changed = true;
         self.instance_mut(id)?.mask = mask;
+        self.touch(id);
         Ok(())
     }
 
@@ -599,17 +621,81 @@ impl Scene {
         self.instance_mut(id)?;
         self.object(object)?;
         self.instance_mut(id)?.object = object;
+        self.touch(id);
         Ok(())
+    }
+
+    /// Lists a live instance as edited for the next commit. (Out of memory for the list, the
+    /// commit rebuilds the frame instead: the edit itself never fails for it.)
+    fn touch(&mut self, id: InstanceId) {
+        let Some(Some(slot)) = self.instances.get_mut(id as usize) else {
+            return;
+        };
+        if !slot.dirty {
+            if self.dirty_instances.try_reserve(1).is_ok() {
+                slot.dirty = true;
+                self.dirty_instances.push(id);
+            } else {
+                self.restructure = true;
+            }
+        }
     }
 
     pub fn remove_instance(&mut self, id: InstanceId) -> Result<()> {
         self.changed = true;
+        self.restructure = true;
         self.instance_mut(id)?;
         self.instances[id as usize] = None;
         Ok(())
     }
 
     // ----- frames --------------------------------------------------------------------------
+
+    /// The positions in the last frame of the instances whose entries change at this commit
+    /// (ascending): those edited, and those of the objects in `updated`. `None` when the set
+    /// of instances shown changes (one of them starts or stops showing something:
+    /// `shows(object)`), which needs a frame built from scratch.
+    fn changed_positions(
+        &self,
+        updated: &[(usize, NewVersion)],
+        shows: &impl Fn(ObjectId) -> bool,
+    ) -> Result<Option<Vec<u32>>> {
+        let by_object = if updated.is_empty() {
+            0
+        } else {
+            self.instances.len()
+        };
+        let mut moved: Vec<u32> = try_vec(self.dirty_instances.len().max(by_object.min(1024)))?;
+        let mut add = |slot: &InstanceSlot| -> Result<bool> {
+            match (slot.frame_pos, shows(slot.object)) {
+                (INVALID_ID, false) => Ok(true),
+                (INVALID_ID, true) | (_, false) => Ok(false),
+                (pos, true) => try_push(&mut moved, pos).map(|_| true),
+            }
+        };
+        for &id in &self.dirty_instances {
+            if let Some(slot) = &self.instances[id as usize] {
+                if !add(slot)? {
+                    return Ok(None);
+                }
+            }
+        }
+        if !updated.is_empty() {
+            let is_updated = |o: ObjectId| {
+                updated
+                    .binary_search_by_key(&(o as usize), |(i, _)| *i)
+                    .is_ok()
+            };
+            for slot in self.instances.iter().flatten() {
+                if !slot.dirty && is_updated(slot.object) && !add(slot)? {
+                    return Ok(None);
+                }
+            }
+        }
+        moved.sort_unstable();
+        moved.dedup();
+        Ok(Some(moved))
+    }
 
     /// What the last `end_frame` did: times, what happened to the objects, instance and
     /// triangle counts, memory.
@@ -678,38 +764,87 @@ impl Scene {
         let update_ms = start.elapsed().as_secs_f64() * 1e3;
         let top_start = Instant::now();
         // `updated` is in object order (collect keeps the order of `pending`).
+        let new_geom = |id: ObjectId| -> Option<&Arc<ObjectGeom>> {
+            let k = updated
+                .binary_search_by_key(&(id as usize), |(i, _)| *i)
+                .ok()?;
+            Some(&updated[k].1.geom)
+        };
         let geom_of = |id: ObjectId| -> Arc<ObjectGeom> {
-            match updated.binary_search_by_key(&(id as usize), |(i, _)| *i) {
-                Ok(k) => updated[k].1.geom.clone(),
-                Err(_) => self.objects[id as usize]
-                    .as_ref()
-                    .expect("instances refer to live objects")
-                    .geom
-                    .clone(),
-            }
+            new_geom(id)
+                .unwrap_or_else(|| {
+                    &self.objects[id as usize]
+                        .as_ref()
+                        .expect("instances refer to live objects")
+                        .geom
+                })
+                .clone()
+        };
+        let shows = |id: ObjectId| match new_geom(id) {
+            Some(g) => !g.bounds.is_empty(),
+            None => !self.objects[id as usize]
+                .as_ref()
+                .expect("instances refer to live objects")
+                .geom
+                .bounds
+                .is_empty(),
+        };
+        let entry = |id: InstanceId| -> FrameInstance {
+            let s = self.instances[id as usize]
+                .as_ref()
+                .expect("a live instance");
+            let filter = self.objects[s.object as usize]
+                .as_ref()
+                .and_then(|o| o.filter.clone());
+            FrameInstance::new(geom_of(s.object), s.object, id, s.transform, s.mask, filter)
         };
         fault::reach("end_frame:instances")?;
-        let live = self.instances.iter().flatten().count();
-        let mut instances: Vec<FrameInstance> = try_vec(live)?;
-        instances.extend(
-            self.instances
-                .iter()
-                .enumerate()
-                .filter_map(|(id, s)| s.as_ref().map(|s| (id, s)))
-                .map(|(id, s)| {
-                    let filter = self.objects[s.object as usize]
-                        .as_ref()
-                        .and_then(|o| o.filter.clone());
-                    FrameInstance::new(
-                        geom_of(s.object),
-                        s.object,
-                        id as InstanceId,
-                        s.transform,
-                        s.mask,
-                        filter,
-                    )
-                }),
-        );
+        let number = self.committed + 1;
+        let stats = self.packet_stats.clone();
+        // With the same instances in the frame as last time, only the changed entries are
+        // made again, and the top level is refitted (`Frame::updated`).
+        let changes = if self.restructure {
+            None
+        } else {
+            self.changed_positions(&updated, &shows)?
+        };
+        let (frame, full) = match changes {
+            Some(moved) => {
+                let last = self.frames.current();
+                let instances = self.pool.install(|| {
+                    last.snapshot
+                        .instances
+                        .with_changes(&moved, |_, old| entry(old.instance_id))
+                })?;
+                fault::reach("end_frame:top_level")?;
+                let frame = self
+                    .pool
+                    .install(|| last.updated(number, instances, &moved))?;
+                (frame, None)
+            }
+            None => {
+                let count = self
+                    .instances
+                    .iter()
+                    .flatten()
+                    .filter(|s| shows(s.object))
+                    .count();
+                let mut shown: Vec<InstanceId> = try_vec(count)?;
+                shown.extend(
+                    self.instances
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, s)| s.as_ref().is_some_and(|s| shows(s.object)))
+                        .map(|(id, _)| id as InstanceId),
+                );
+                let instances = self
+                    .pool
+                    .install(|| InstanceList::build(shown.len(), |k| entry(shown[k])))?;
+                fault::reach("end_frame:top_level")?;
+                let frame = self.pool.install(|| Frame::new(number, instances, stats))?;
+                (frame, Some(shown))
+            }
+        };
         // The asynchronous rebuilds' thread is started before the frame is published: past
         // publication nothing may fail.
         if self.background.is_none() && updated.iter().any(|(_, v)| v.start_job) {
@@ -733,10 +868,6 @@ impl Scene {
                     "the asynchronous rebuild of object {i} failed ({m}); it keeps refitting its previous tree, and another rebuild has started"
                 )
             });
-        let number = self.committed + 1;
-        let stats = self.packet_stats.clone();
-        fault::reach("end_frame:top_level")?;
-        let frame = self.pool.install(|| Frame::new(number, instances, stats))?;
         let top_level_ms = top_start.elapsed().as_secs_f64() * 1e3;
         // The last step that may fail: from here on, nothing does.
         fault::reach("end_frame:publish")?;
@@ -761,6 +892,23 @@ impl Scene {
         self.commit_warning = warning;
         self.changed = false;
         self.built_since_commit = 0;
+        for &id in &self.dirty_instances {
+            if let Some(slot) = self.instances[id as usize].as_mut() {
+                slot.dirty = false;
+            }
+        }
+        self.dirty_instances.clear();
+        if let Some(shown) = full {
+            for slot in self.instances.iter_mut().flatten() {
+                slot.frame_pos = INVALID_ID;
+            }
+            for (pos, &id) in shown.iter().enumerate() {
+                if let Some(slot) = self.instances[id as usize].as_mut() {
+                    slot.frame_pos = pos as u32;
+                }
+            }
+            self.restructure = false;
+        }
         for (i, v) in updated {
             // (Every index is a live object's: `updated` was made from them above.)
             if let Some(slot) = self.objects[i].as_mut() {

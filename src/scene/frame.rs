@@ -8,6 +8,7 @@ use arc_swap::ArcSwap;
 use glam::{Affine3A, Mat3A};
 
 use super::filter::HitFilter;
+use super::instance_list::InstanceList;
 use super::object::ObjectGeom;
 use crate::accel::{InstanceTree, ObjHit, PacketCounters};
 use crate::error::{try_vec, Result};
@@ -17,12 +18,21 @@ use crate::types::{Hit, InstanceId, ObjectId};
 /// The mask of rays traced without one, and of instances not given one: every bit.
 pub(crate) const ALL: u32 = u32::MAX;
 
+/// Growth of the top level's SAH cost since its last build past which a commit rebuilds it
+/// rather than refitting. Tighter than an object's default (`DEFAULT_REBUILD_THRESHOLD`):
+/// the top level is cheap to rebuild next to the rays a worse one slows down.
+const TOP_REBUILD_THRESHOLD: f32 = 1.2;
+
+/// A commit that moves more than one instance in this many refits the whole top level in one
+/// parallel pass instead of path by path.
+const PATH_REFIT_FRACTION: usize = 8;
+
 /// One instance as the frame sees it.
+#[derive(Clone)]
 pub(crate) struct FrameInstance {
     pub geom: Arc<ObjectGeom>,
     pub object_id: ObjectId,
     pub instance_id: InstanceId,
-    pub to_world: Affine3A,
     pub to_object: Affine3A,
     /// Maps object-space normals to the normal of the world-space triangle: the inverse
     /// transpose, negated for mirroring transforms so that the orientation stays
@@ -35,6 +45,8 @@ pub(crate) struct FrameInstance {
     pub mask: u32,
     /// The object's hit filter as of this frame's commit.
     pub filter: Option<Arc<dyn HitFilter>>,
+    /// The instance's box in world space, padded (see `world_bounds`).
+    pub world: Aabb,
 }
 
 impl FrameInstance {
@@ -48,11 +60,12 @@ impl FrameInstance {
     ) -> Self {
         let to_object = to_world.inverse();
         let mirror = to_world.matrix3.determinant().signum();
+        let world = world_bounds(geom.bounds, &to_world);
         Self {
+            world,
             geom,
             object_id,
             instance_id,
-            to_world,
             to_object,
             normal_to_world: to_object.matrix3.transpose() * mirror,
             identity: to_world == Affine3A::IDENTITY,
@@ -74,15 +87,15 @@ impl FrameInstance {
             o.is_traceable().then(|| RayPre::new(o.org, o.dir))
         }
     }
+}
 
-    /// World box of the instance, padded by a few ulps of its coordinates: the transformed
-    /// corners are rounded, and a box tighter than the object-space test would cull rays that
-    /// graze the instance at its corners.
-    fn world_bounds(&self) -> Aabb {
-        let b = self.geom.accel.bounds().transformed(&self.to_world);
-        let pad = b.min.abs().max(b.max.abs()) * (8.0 * f32::EPSILON);
-        Aabb::new(b.min - pad, b.max + pad)
-    }
+/// The world box of an object box placed by `to_world`, padded by a few ulps of its
+/// coordinates: the transformed corners are rounded, and a box tighter than the object-space
+/// test would cull rays that graze the instance at its corners.
+fn world_bounds(object: Aabb, to_world: &Affine3A) -> Aabb {
+    let b = object.transformed(to_world);
+    let pad = b.min.abs().max(b.max.abs()) * (8.0 * f32::EPSILON);
+    Aabb::new(b.min - pad, b.max + pad)
 }
 
 pub struct Frame {
@@ -93,9 +106,11 @@ pub struct Frame {
 
 /// The instances of a frame and the top level over them: what tracing reads.
 pub(crate) struct Snapshot {
-    pub(super) instances: Vec<FrameInstance>,
-    /// BVH over `instances` (its primitive indices are instance slots).
+    pub(super) instances: InstanceList,
+    /// BVH over `instances` (its primitive indices are positions in the list).
     pub(super) top: InstanceTree,
+    /// Triangles the instances show (an object's count once per instance).
+    triangles: u64,
     /// Where packet traversals' statistics go, when the scene asked for them.
     pub(super) packet_stats: Option<Arc<PacketCounters>>,
 }
@@ -106,30 +121,70 @@ impl Frame {
         Self {
             number: 0,
             snapshot: Arc::new(Snapshot {
-                instances: Vec::new(),
+                instances: InstanceList::empty(),
                 top: InstanceTree::empty(),
+                triangles: 0,
                 packet_stats: None,
             }),
         }
     }
 
-    /// Builds the top level over `instances` (those of empty objects are left out); fails only
-    /// with `OutOfMemory`. Runs on the current rayon pool.
+    /// Builds the top level over `instances`, which must all show something (the editor
+    /// leaves out those of empty objects); fails only with `OutOfMemory`. Runs on the current
+    /// rayon pool.
     pub(crate) fn new(
         number: u64,
-        mut instances: Vec<FrameInstance>,
+        instances: InstanceList,
         packet_stats: Option<Arc<PacketCounters>>,
     ) -> Result<Self> {
-        instances.retain(|i| !i.geom.accel.bounds().is_empty());
         let mut bounds: Vec<Aabb> = try_vec(instances.len())?;
-        bounds.extend(instances.iter().map(FrameInstance::world_bounds));
+        bounds.extend(instances.iter().map(|fi| fi.world));
+        debug_assert!(bounds.iter().all(|b| !b.is_empty()));
         let top = InstanceTree::build(&bounds)?;
+        let triangles = instances.iter().map(|fi| fi.geom.mesh.len() as u64).sum();
         Ok(Self {
             number,
             snapshot: Arc::new(Snapshot {
                 instances,
                 top,
+                triangles,
                 packet_stats,
+            }),
+        })
+    }
+
+    /// Frame `number`: this one with the instances at positions `moved` (ascending) replaced,
+    /// as `instances` holds them (the same count, none empty). The top level is refitted, and
+    /// rebuilt only when the refit grew its SAH cost past `TOP_REBUILD_THRESHOLD` times its
+    /// last build's; with few moved instances, the work follows their number. Fails only with
+    /// `OutOfMemory`. Runs on the current rayon pool.
+    pub(crate) fn updated(
+        &self,
+        number: u64,
+        instances: InstanceList,
+        moved: &[u32],
+    ) -> Result<Self> {
+        let old = &self.snapshot;
+        debug_assert_eq!(instances.len(), old.instances.len());
+        let bounds = |slot: u32| instances.get(slot as usize).world;
+        let by_path = moved.len() * PATH_REFIT_FRACTION <= instances.len();
+        let mut top = old.top.refitted(by_path.then_some(moved), &bounds)?;
+        if top.sah_cost() > TOP_REBUILD_THRESHOLD * top.built_cost() {
+            let mut all: Vec<Aabb> = try_vec(instances.len())?;
+            all.extend(instances.iter().map(|fi| fi.world));
+            top = InstanceTree::build(&all)?;
+        }
+        let triangles = moved.iter().fold(old.triangles, |n, &p| {
+            let len = |l: &InstanceList| l.get(p as usize).geom.mesh.len() as u64;
+            n - len(&old.instances) + len(&instances)
+        });
+        Ok(Self {
+            number,
+            snapshot: Arc::new(Snapshot {
+                instances,
+                top,
+                triangles,
+                packet_stats: old.packet_stats.clone(),
             }),
         })
     }
@@ -155,14 +210,13 @@ impl Frame {
 
     /// Triangles the visible instances show (an object's count once per instance).
     pub fn triangle_count(&self) -> u64 {
-        let i = &self.snapshot.instances;
-        i.iter().map(|fi| fi.geom.mesh.len() as u64).sum()
+        self.snapshot.triangles
     }
 
     /// Heap bytes of the frame's own parts: its instance list and top level.
     pub fn memory_bytes(&self) -> usize {
         let s = &self.snapshot;
-        s.instances.capacity() * std::mem::size_of::<FrameInstance>() + s.top.memory_bytes()
+        s.instances.memory_bytes() + s.top.memory_bytes()
     }
 
     /// World bounds of everything visible.
@@ -177,7 +231,7 @@ impl Frame {
 
 impl Snapshot {
     pub(super) fn make_hit(&self, inst: usize, h: &ObjHit) -> Hit {
-        let fi = &self.instances[inst];
+        let fi = self.instances.get(inst);
         let tri = fi.geom.mesh.triangle(h.prim);
         // Single precision where it is accurate (a well-shaped triangle of ordinary size),
         // double precision otherwise: the cross product of huge (1e20) or tiny (1e-25) edges

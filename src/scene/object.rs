@@ -10,7 +10,7 @@ use crate::accel::{Accel, BuildCtx};
 use crate::error::{try_copy, Error, Result};
 use crate::fault;
 use crate::geometry::TriangleMesh;
-use crate::math::Vec3;
+use crate::math::{Aabb, Vec3};
 use crate::types::{BuildKind, GridOptions, Motion, UpdateKind};
 
 /// One version of an object's geometry with its acceleration structure. Immutable: frames
@@ -18,6 +18,20 @@ use crate::types::{BuildKind, GridOptions, Motion, UpdateKind};
 pub struct ObjectGeom {
     pub mesh: TriangleMesh,
     pub accel: Box<dyn Accel>,
+    /// `accel.bounds()`, which some engines derive: every instance of the version reads it at
+    /// every commit that places it.
+    pub bounds: Aabb,
+}
+
+impl ObjectGeom {
+    pub fn new(mesh: TriangleMesh, accel: Box<dyn Accel>) -> Self {
+        let bounds = accel.bounds();
+        Self {
+            mesh,
+            accel,
+            bounds,
+        }
+    }
 }
 
 /// Default growth of the SAH cost, relative to the last build, past which `RefitOrRebuild`
@@ -148,15 +162,12 @@ impl ObjectSlot {
                 let spare = self.spare.lock().ok().and_then(|mut s| s.take());
                 if let Some(Ok(mut old)) = spare.map(Arc::try_unwrap) {
                     if old.accel.rebuild_in_place(&mesh, &ctx)? {
-                        return Ok(ObjectGeom {
-                            accel: old.accel,
-                            mesh,
-                        });
+                        return Ok(ObjectGeom::new(mesh, old.accel));
                     }
                 }
             }
             let accel = self.engine.build(&mesh, &ctx)?;
-            Ok(ObjectGeom { mesh, accel })
+            Ok(ObjectGeom::new(mesh, accel))
         };
         let refit = |mesh: TriangleMesh, from: &dyn Accel, fresh: bool| -> Result<ObjectGeom> {
             // The spare, if no frame holds it any more (`try_unwrap`: we are its only owner).
@@ -164,18 +175,13 @@ impl ObjectSlot {
             if let Some(Ok(mut old)) = spare.map(Arc::try_unwrap) {
                 // The spare fits its own vertices: a partial refit compares against those.
                 if from.refit_into(old.accel.as_mut(), &mesh, Some(&old.mesh), &ctx) {
-                    return Ok(ObjectGeom {
-                        accel: old.accel,
-                        mesh,
-                    });
+                    return Ok(ObjectGeom::new(mesh, old.accel));
                 }
             }
             // `from` fits the current vertices, unless it is a fresh background build.
             let fitted = (!fresh).then_some(&self.geom.mesh);
-            Ok(ObjectGeom {
-                accel: from.updated(&mesh, fitted, &ctx)?,
-                mesh,
-            })
+            let accel = from.updated(&mesh, fitted, &ctx)?;
+            Ok(ObjectGeom::new(mesh, accel))
         };
         let mut out = NewVersion {
             geom: self.geom.clone(),

@@ -103,7 +103,7 @@ impl<'f> Tracer<'f> {
         if !pre.direction_in_range() {
             return self.intersect_rescaled(ray);
         }
-        if let [fi] = &self.frame.instances[..] {
+        if let Some(fi) = self.frame.instances.single() {
             if !self.sees(fi) {
                 return Hit::MISS;
             }
@@ -130,7 +130,7 @@ impl<'f> Tracer<'f> {
         let mut best: Option<(usize, ObjHit)> = None;
         let mut tfar = ray.tfar;
         let visit = |ii: usize, tfar: &mut f32| {
-            let fi = &self.frame.instances[ii];
+            let fi = self.frame.instances.get(ii);
             if !self.sees(fi) {
                 return;
             }
@@ -168,7 +168,7 @@ impl<'f> Tracer<'f> {
             return self.rescaled(s, ray).occluded(&ray.scaled(s));
         }
         let blocks = |ii: usize| {
-            let fi = &self.frame.instances[ii];
+            let fi = self.frame.instances.get(ii);
             self.sees(fi)
                 && fi
                     .object_ray(ray, &pre)
@@ -371,7 +371,7 @@ impl<'f> Tracer<'f> {
         }
         // `world`: the packet in world space, when `q` is not.
         let trace = |ii: usize, q: &mut PacketQuery, world: Option<&PacketQuery>, rfirst| {
-            let fi = &self.frame.instances[ii];
+            let fi = self.frame.instances.get(ii);
             if let Some(f) = &fi.filter {
                 self.filtered_packet(ii, &**f, q, world, rfirst, any_hit);
             } else if any_hit {
@@ -384,10 +384,10 @@ impl<'f> Tracer<'f> {
                 c.add(&stats);
             }
         };
-        if self.frame.instances.len() == 1 && self.frame.instances[0].identity {
+        if let Some(only) = self.frame.instances.single().filter(|fi| fi.identity) {
             // A lone instance needs no top level (see `intersect`), and without a transform
             // the packet goes to the object as it is.
-            if !self.sees(&self.frame.instances[0]) {
+            if !self.sees(only) {
                 return;
             }
             q.prim[..q.len].fill(NO_PRIM);
@@ -401,7 +401,7 @@ impl<'f> Tracer<'f> {
         }
         let mut oq = PooledPacket::take();
         let mut through = |q: &mut PacketQuery, ii: u32, rfirst: usize| {
-            let fi = &self.frame.instances[ii as usize];
+            let fi = self.frame.instances.get(ii as usize);
             if !self.sees(fi) {
                 return;
             }
@@ -465,7 +465,7 @@ impl<'f> Tracer<'f> {
         rfirst: usize,
         any_hit: bool,
     ) {
-        let fi = &self.frame.instances[ii];
+        let fi = self.frame.instances.get(ii);
         let (accel, mesh) = (&fi.geom.accel, &fi.geom.mesh);
         for i in rfirst..q.len {
             if !q.active(i) {
