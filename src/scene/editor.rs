@@ -10,7 +10,7 @@ use glam::{Affine3A, Vec3};
 use rayon::prelude::*;
 
 use super::filter::HitFilter;
-use super::frame::{Frame, FrameInstance, FrameSource, ALL};
+use super::frame::{Frame, FrameInstance, FrameSource, Snapshot, ALL};
 use super::instance_list::InstanceList;
 use super::matrix_stack::{check_matrix, MatrixStack};
 use super::object::{NewVersion, ObjectGeom, ObjectSlot};
@@ -135,6 +135,9 @@ pub struct Scene {
     /// The next commit must build its frame from scratch: instances were added or removed,
     /// or something every instance of an object carries changed (its filter).
     restructure: bool,
+    /// The snapshot of the frame before the current one: once no tracer holds it, the next
+    /// commit refits its top level in place (`Frame::updated`) instead of copying one.
+    spare: Option<Arc<Snapshot>>,
 }
 
 fn check_finite(xyz: &[[f32; 3]], what: &str) -> Result<()> {
@@ -198,6 +201,7 @@ impl Scene {
             built_since_commit: 0,
             dirty_instances: Vec::new(),
             restructure: true,
+            spare: None,
         })
     }
 
@@ -817,9 +821,12 @@ impl Scene {
                         .with_changes(&moved, |_, old| entry(old.instance_id))
                 })?;
                 fault::reach("end_frame:top_level")?;
+                // (`try_unwrap`: only if no frame in use holds it.)
+                let spare = self.spare.take().and_then(|s| Arc::try_unwrap(s).ok());
+                let spare = spare.map(|s| s.top);
                 let frame = self
                     .pool
-                    .install(|| last.updated(number, instances, &moved))?;
+                    .install(|| last.updated(number, instances, &moved, spare))?;
                 (frame, None)
             }
             None => {
@@ -887,7 +894,10 @@ impl Scene {
             s.rebuilt += (v.rebuilt && !swapped) as u32;
             s.refitted += !v.rebuilt as u32;
         }
+        let previous = self.frames.current();
         self.frames.publish(frame);
+        self.spare = Some(previous.snapshot.clone());
+        drop(previous);
         self.committed = number;
         self.commit_warning = warning;
         self.changed = false;

@@ -157,18 +157,20 @@ impl Frame {
     /// as `instances` holds them (the same count, none empty). The top level is refitted, and
     /// rebuilt only when the refit grew its SAH cost past `TOP_REBUILD_THRESHOLD` times its
     /// last build's; with few moved instances, the work follows their number. Fails only with
-    /// `OutOfMemory`. Runs on the current rayon pool.
+    /// `OutOfMemory`. Runs on the current rayon pool. `spare`: the top level of the frame
+    /// before this one if nothing holds it any more, whose memory the refit reuses.
     pub(crate) fn updated(
         &self,
         number: u64,
         instances: InstanceList,
         moved: &[u32],
+        spare: Option<InstanceTree>,
     ) -> Result<Self> {
         let old = &self.snapshot;
         debug_assert_eq!(instances.len(), old.instances.len());
         let bounds = |slot: u32| instances.get(slot as usize).world;
         let by_path = moved.len() * PATH_REFIT_FRACTION <= instances.len();
-        let mut top = old.top.refitted(by_path.then_some(moved), &bounds)?;
+        let mut top = old.top.refitted(spare, by_path.then_some(moved), &bounds)?;
         if top.sah_cost() > TOP_REBUILD_THRESHOLD * top.built_cost() {
             let mut all: Vec<Aabb> = try_vec(instances.len())?;
             all.extend(instances.iter().map(|fi| fi.world));

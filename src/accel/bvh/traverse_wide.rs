@@ -215,23 +215,63 @@ mod x86 {
             any_with::<Avx2, _, false>(w, r, tnear, tfar, &mut one_ray::Avx2)
         }
     }
+
+    /// `walk_closest` with the AVX2 box test; the leaf handler (the top level's instance
+    /// visit, object traversal included) is compiled for AVX2 with it.
+    ///
+    /// # Safety
+    /// As `closest_leaves`, on a CPU with AVX2.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn closest_leaves_avx2(
+        nodes: &[WideNode],
+        root: u32,
+        r: &RayPre,
+        tnear: f32,
+        tfar: &mut f32,
+        leaf: impl FnMut(u32, &mut f32),
+    ) {
+        // SAFETY: the caller's contract.
+        unsafe {
+            if r.parallel != 0 {
+                walk_closest::<Avx2, true>(nodes, root, r, tnear, tfar, leaf)
+            } else {
+                walk_closest::<Avx2, false>(nodes, root, r, tnear, tfar, leaf)
+            }
+        }
+    }
+
+    /// `walk_any` with the AVX2 box test.
+    ///
+    /// # Safety
+    /// As `closest_leaves`, on a CPU with AVX2.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn any_leaves_avx2(
+        nodes: &[WideNode],
+        root: u32,
+        r: &RayPre,
+        tnear: f32,
+        tfar: f32,
+        leaf: impl FnMut(u32) -> bool,
+    ) -> bool {
+        // SAFETY: the caller's contract.
+        unsafe {
+            if r.parallel != 0 {
+                walk_any::<Avx2, true>(nodes, root, r, tnear, tfar, leaf)
+            } else {
+                walk_any::<Avx2, false>(nodes, root, r, tnear, tfar, leaf)
+            }
+        }
+    }
 }
 
 impl WideBvh {
-    /// Node `i`, unchecked: traversal follows references the collapse wrote, always in range
-    /// (the fields are crate-private, so no one else writes them). Checked in debug builds.
-    #[inline(always)]
-    fn node(&self, i: usize) -> &WideNode {
-        debug_assert!(i < self.nodes.len());
-        // SAFETY: as above.
-        unsafe { self.nodes.get_unchecked(i) }
-    }
-
-    /// Block `i`, unchecked as `node`.
+    /// Block `i`, unchecked: traversal follows references the collapse wrote, always in
+    /// range (the fields are crate-private, so no one else writes them). Checked in debug
+    /// builds.
     #[inline(always)]
     fn block(&self, i: usize) -> &TriBlock {
         debug_assert!(i < self.blocks.len());
-        // SAFETY: as for `node`.
+        // SAFETY: as above.
         unsafe { self.blocks.get_unchecked(i) }
     }
 }
@@ -352,37 +392,38 @@ fn descend<const FAR: bool>(
     order[k - 1].0
 }
 
+/// Closest-hit walk of the wide nodes from `root`: `leaf(reference, tfar)` handles a leaf and
+/// lowers `tfar` when it finds a closer hit, which then culls the boxes beyond it.
+///
+/// # Safety
+/// `nodes` and `root` come from one `collapse_nodes`: every reference is in range.
 #[inline(always)]
-fn closest_with<B: BoxTest, K: Kernel, const PAR: bool>(
-    w: &WideBvh,
+unsafe fn walk_closest<B: BoxTest, const PAR: bool>(
+    nodes: &[WideNode],
+    root: u32,
     r: &RayPre,
     tnear: f32,
-    hit: &mut ObjHit,
-    k: &mut K,
-) -> bool {
-    if w.root == EMPTY {
-        return false;
-    }
+    tfar: &mut f32,
+    mut leaf: impl FnMut(u32, &mut f32),
+) {
     let br = box_ray(r);
     // Not zero-filled: a few kilobytes per ray would cost more than the traversal of a small
     // mesh. Only entries below `sp` are ever read.
     let mut stack = [MaybeUninit::<(u32, f32)>::uninit(); WIDE_STACK];
     let mut sp = 0;
-    let mut found = false;
     let mut t = [0f32; WIDTH];
-    let mut node = w.root;
+    let mut node = root;
     // The box tests' limits: `tnear` is fixed, and the far one changes only at leaves.
     let near = tnear.max(-f32::MAX);
-    let mut far = widen_t(hit.t).min(f32::MAX);
+    let mut far = widen_t(*tfar).min(f32::MAX);
     loop {
         if is_leaf(node) {
-            let (block, count) = leaf_range(node);
-            if k.closest(w.block(block), count, r, tnear, hit) {
-                found = true;
-                far = widen_t(hit.t).min(f32::MAX);
-            }
+            leaf(node, tfar);
+            far = widen_t(*tfar).min(f32::MAX);
         } else {
-            let n = w.node(node as usize);
+            debug_assert!((node as usize) < nodes.len());
+            // SAFETY: the caller's contract.
+            let n = unsafe { nodes.get_unchecked(node as usize) };
             let mask = B::hits::<PAR>(n, &br, near, far, &mut t);
             if mask != 0 {
                 node = descend::<false>(n, mask, &t, &mut stack, &mut sp);
@@ -392,7 +433,7 @@ fn closest_with<B: BoxTest, K: Kernel, const PAR: bool>(
         // The next entry still nearer than the closest hit so far.
         loop {
             if sp == 0 {
-                return found;
+                return;
             }
             sp -= 1;
             // SAFETY: entries below `sp` were written by `descend`.
@@ -405,31 +446,34 @@ fn closest_with<B: BoxTest, K: Kernel, const PAR: bool>(
     }
 }
 
+/// Any-hit walk of the wide nodes from `root`: true as soon as `leaf(reference)` is.
+///
+/// # Safety
+/// As `walk_closest`.
 #[inline(always)]
-fn any_with<B: BoxTest, K: Kernel, const PAR: bool>(
-    w: &WideBvh,
+unsafe fn walk_any<B: BoxTest, const PAR: bool>(
+    nodes: &[WideNode],
+    root: u32,
     r: &RayPre,
     tnear: f32,
     tfar: f32,
-    k: &mut K,
+    mut leaf: impl FnMut(u32) -> bool,
 ) -> bool {
-    if w.root == EMPTY {
-        return false;
-    }
     let br = box_ray(r);
     let (near, far) = (tnear.max(-f32::MAX), widen_t(tfar).min(f32::MAX));
     let mut stack = [MaybeUninit::<(u32, f32)>::uninit(); WIDE_STACK];
     let mut sp = 0;
     let mut t = [0f32; WIDTH];
-    let mut node = w.root;
+    let mut node = root;
     loop {
         if is_leaf(node) {
-            let (block, count) = leaf_range(node);
-            if k.any(w.block(block), count, r, tnear, tfar) {
+            if leaf(node) {
                 return true;
             }
         } else {
-            let n = w.node(node as usize);
+            debug_assert!((node as usize) < nodes.len());
+            // SAFETY: the caller's contract.
+            let n = unsafe { nodes.get_unchecked(node as usize) };
             // Shadow rays start on a surface and run to a light: the boxes around the
             // origin are always entered but rarely hold the occluder (the origin's own
             // triangle lies before `tnear`), so the farthest child goes first. Callgrind,
@@ -447,5 +491,108 @@ fn any_with<B: BoxTest, K: Kernel, const PAR: bool>(
         sp -= 1;
         // SAFETY: entries below `sp` were written by `descend`.
         node = unsafe { stack[sp].assume_init() }.0;
+    }
+}
+
+#[inline(always)]
+fn closest_with<B: BoxTest, K: Kernel, const PAR: bool>(
+    w: &WideBvh,
+    r: &RayPre,
+    tnear: f32,
+    hit: &mut ObjHit,
+    k: &mut K,
+) -> bool {
+    if w.root == EMPTY {
+        return false;
+    }
+    let mut found = false;
+    let mut tfar = hit.t;
+    let leaf = |node: u32, tfar: &mut f32| {
+        let (block, count) = leaf_range(node);
+        if k.closest(w.block(block), count, r, tnear, hit) {
+            found = true;
+            *tfar = hit.t;
+        }
+    };
+    // SAFETY: a `WideBvh`'s nodes and root come from its collapse.
+    unsafe { walk_closest::<B, PAR>(&w.nodes, w.root, r, tnear, &mut tfar, leaf) };
+    found
+}
+
+#[inline(always)]
+fn any_with<B: BoxTest, K: Kernel, const PAR: bool>(
+    w: &WideBvh,
+    r: &RayPre,
+    tnear: f32,
+    tfar: f32,
+    k: &mut K,
+) -> bool {
+    if w.root == EMPTY {
+        return false;
+    }
+    let leaf = |node: u32| {
+        let (block, count) = leaf_range(node);
+        k.any(w.block(block), count, r, tnear, tfar)
+    };
+    // SAFETY: as in `closest_with`.
+    unsafe { walk_any::<B, PAR>(&w.nodes, w.root, r, tnear, tfar, leaf) }
+}
+
+/// Closest-hit walk of a wide tree whose leaves are not triangle blocks (the top level's):
+/// `leaf(first, count, tfar)` handles leaf `(first, count)` (`wide::leaf_range`) and lowers
+/// `tfar` when it finds a closer hit. The box test in the widest instruction set of `isa`.
+///
+/// # Safety
+/// `nodes` and `root` come from one `collapse_nodes` (`root` not `EMPTY`).
+#[inline]
+pub(crate) unsafe fn closest_leaves(
+    isa: Isa,
+    nodes: &[WideNode],
+    root: u32,
+    r: &RayPre,
+    tnear: f32,
+    tfar: &mut f32,
+    mut leaf: impl FnMut(usize, usize, &mut f32),
+) {
+    let leaf = |node: u32, tfar: &mut f32| {
+        let (first, count) = leaf_range(node);
+        leaf(first, count, tfar)
+    };
+    // SAFETY (all arms): the caller's contract; `Isa::Avx2` only where the CPU has AVX2.
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { x86::closest_leaves_avx2(nodes, root, r, tnear, tfar, leaf) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Sse2 => unsafe { walk_closest::<x86::Sse2, true>(nodes, root, r, tnear, tfar, leaf) },
+        _ => unsafe { walk_closest::<Scalar, true>(nodes, root, r, tnear, tfar, leaf) },
+    }
+}
+
+/// Any-hit walk of a wide tree whose leaves are not triangle blocks: true as soon as
+/// `leaf(first, count)` is.
+///
+/// # Safety
+/// As `closest_leaves`.
+#[inline]
+pub(crate) unsafe fn any_leaves(
+    isa: Isa,
+    nodes: &[WideNode],
+    root: u32,
+    r: &RayPre,
+    tnear: f32,
+    tfar: f32,
+    mut leaf: impl FnMut(usize, usize) -> bool,
+) -> bool {
+    let leaf = |node: u32| {
+        let (first, count) = leaf_range(node);
+        leaf(first, count)
+    };
+    // SAFETY (all arms): as in `closest_leaves`.
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { x86::any_leaves_avx2(nodes, root, r, tnear, tfar, leaf) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Sse2 => unsafe { walk_any::<x86::Sse2, true>(nodes, root, r, tnear, tfar, leaf) },
+        _ => unsafe { walk_any::<Scalar, true>(nodes, root, r, tnear, tfar, leaf) },
     }
 }

@@ -58,7 +58,7 @@ impl WideNode {
     }
 
     /// The box in `lane`.
-    fn lane_box(&self, lane: usize) -> Aabb {
+    pub(crate) fn lane_box(&self, lane: usize) -> Aabb {
         let (min, max) = (&self.min, &self.max);
         Aabb::new(
             Vec3::new(min[0][lane], min[1][lane], min[2][lane]),
@@ -66,7 +66,7 @@ impl WideNode {
         )
     }
 
-    fn set_box(&mut self, lane: usize, b: Aabb) {
+    pub(crate) fn set_box(&mut self, lane: usize, b: Aabb) {
         for k in 0..3 {
             self.min[k][lane] = b.min[k];
             self.max[k][lane] = b.max[k];
@@ -100,11 +100,83 @@ pub struct WideBvh {
     lane_of: Vec<u32>,
 }
 
+/// Collapses binary tree `bin` into `nodes` (reference section 6: wide BVHs as in Embree and
+/// Dammertz et al. 2008): each wide node takes a binary node's children and repeatedly opens
+/// the inner child of largest surface area until it has eight children or only leaves.
+/// `leaf(n)` gives the child reference of binary leaf `n`; `lane_of[k]` receives
+/// `node * WIDTH + lane` for each binary node `k` that became a lane. Returns the root's
+/// reference. Fails only with `OutOfMemory`.
+pub(crate) fn collapse_nodes(
+    bin: &[Node],
+    nodes: &mut Vec<WideNode>,
+    lane_of: &mut [u32],
+    leaf: &mut dyn FnMut(&Node) -> Result<u32>,
+) -> Result<u32> {
+    if bin[0].is_leaf() {
+        leaf(&bin[0])
+    } else {
+        open(bin, 0, nodes, lane_of, leaf)
+    }
+}
+
+/// Emits the wide node for binary inner node `i`, returning its index (see `collapse_nodes`).
+fn open(
+    bin: &[Node],
+    i: usize,
+    nodes: &mut Vec<WideNode>,
+    lane_of: &mut [u32],
+    leaf: &mut dyn FnMut(&Node) -> Result<u32>,
+) -> Result<u32> {
+    let at = nodes.len();
+    try_push(nodes, WideNode::EMPTY_NODE)?;
+    let mut kids = [0usize; WIDTH];
+    // Surface area of each inner child, -1 for leaves (never opened); computed once per
+    // child rather than at every opening.
+    let mut areas = [-1f32; WIDTH];
+    let area = |k: usize| {
+        if bin[k].is_leaf() {
+            -1.0
+        } else {
+            bin[k].bounds().area()
+        }
+    };
+    kids[0] = bin[i].offset as usize;
+    kids[1] = kids[0] + 1;
+    (areas[0], areas[1]) = (area(kids[0]), area(kids[1]));
+    let mut n = 2;
+    while n < WIDTH {
+        // Open the inner child of largest surface area (the first of equal ones).
+        let mut slot = 0;
+        for s in 1..n {
+            if areas[s] > areas[slot] {
+                slot = s;
+            }
+        }
+        if areas[slot] < 0.0 {
+            break;
+        }
+        let k = kids[slot];
+        kids[slot] = bin[k].offset as usize;
+        kids[n] = bin[k].offset as usize + 1;
+        (areas[slot], areas[n]) = (area(kids[slot]), area(kids[n]));
+        n += 1;
+    }
+    for (lane, &k) in kids[..n].iter().enumerate() {
+        let node = &bin[k];
+        let r = if node.is_leaf() {
+            leaf(node)?
+        } else {
+            open(bin, k, nodes, lane_of, leaf)?
+        };
+        nodes[at].set(lane, node.bounds(), r);
+        lane_of[k] = (at * WIDTH + lane) as u32;
+    }
+    Ok(at as u32)
+}
+
 impl WideBvh {
-    /// Collapses a binary tree (reference section 6: wide BVHs as in Embree and Dammertz et al.
-    /// 2008): each wide node takes a binary node's children and repeatedly opens the inner child
-    /// of largest surface area until it has eight children or only leaves.
-    /// Fails only with `OutOfMemory`.
+    /// The object tree: `collapse_nodes`, with a block of triangles per leaf. Fails only with
+    /// `OutOfMemory`.
     pub fn collapse(bin: &[Node], prims: &[u32], mesh: &TriangleMesh) -> Result<WideBvh> {
         let mut w = WideBvh {
             nodes: try_vec(bin.len() / 4 + 1)?,
@@ -119,12 +191,15 @@ impl WideBvh {
         // The structure is made sequentially, recording each block's first primitive and
         // count; the blocks (random reads of the mesh) are then made in parallel, each written
         // once.
-        let mut ranges = try_vec(bin.len() / 2 + 1)?;
-        w.root = if bin[0].is_leaf() {
-            w.leaf(&bin[0], &mut ranges)?
-        } else {
-            w.open(bin, 0, &mut ranges)?
-        };
+        let mut ranges: Vec<(u32, u32)> = try_vec(bin.len() / 2 + 1)?;
+        w.root = collapse_nodes(bin, &mut w.nodes, &mut w.lane_of, &mut |n| {
+            assert!(
+                n.count() as usize <= WIDTH,
+                "builders make leaves of at most {WIDTH} triangles"
+            );
+            try_push(&mut ranges, (n.offset, n.count()))?;
+            Ok(leaf_ref(ranges.len() as u32 - 1, n.count()))
+        })?;
         use rayon::prelude::*;
         ranges
             .par_iter()
@@ -142,65 +217,6 @@ impl WideBvh {
             blocks: try_copy(&self.blocks)?,
             lane_of: try_copy(&self.lane_of)?,
         })
-    }
-
-    /// Records the block of leaf `n` as `(first primitive, count)`; see `collapse`.
-    fn leaf(&mut self, n: &Node, ranges: &mut Vec<(u32, u32)>) -> Result<u32> {
-        assert!(
-            n.count() as usize <= WIDTH,
-            "builders make leaves of at most {WIDTH} triangles"
-        );
-        try_push(ranges, (n.offset, n.count()))?;
-        Ok(leaf_ref(ranges.len() as u32 - 1, n.count()))
-    }
-
-    /// Emits the wide node for binary inner node `i`, returning its index.
-    fn open(&mut self, bin: &[Node], i: usize, ranges: &mut Vec<(u32, u32)>) -> Result<u32> {
-        let at = self.nodes.len();
-        try_push(&mut self.nodes, WideNode::EMPTY_NODE)?;
-        let mut kids = [0usize; WIDTH];
-        // Surface area of each inner child, -1 for leaves (never opened); computed once per
-        // child rather than at every opening.
-        let mut areas = [-1f32; WIDTH];
-        let area = |k: usize| {
-            if bin[k].is_leaf() {
-                -1.0
-            } else {
-                bin[k].bounds().area()
-            }
-        };
-        kids[0] = bin[i].offset as usize;
-        kids[1] = kids[0] + 1;
-        (areas[0], areas[1]) = (area(kids[0]), area(kids[1]));
-        let mut n = 2;
-        while n < WIDTH {
-            // Open the inner child of largest surface area (the first of equal ones).
-            let mut slot = 0;
-            for s in 1..n {
-                if areas[s] > areas[slot] {
-                    slot = s;
-                }
-            }
-            if areas[slot] < 0.0 {
-                break;
-            }
-            let k = kids[slot];
-            kids[slot] = bin[k].offset as usize;
-            kids[n] = bin[k].offset as usize + 1;
-            (areas[slot], areas[n]) = (area(kids[slot]), area(kids[n]));
-            n += 1;
-        }
-        for (lane, &k) in kids[..n].iter().enumerate() {
-            let node = &bin[k];
-            let r = if node.is_leaf() {
-                self.leaf(node, ranges)?
-            } else {
-                self.open(bin, k, ranges)?
-            };
-            self.nodes[at].set(lane, node.bounds(), r);
-            self.lane_of[k] = (at * WIDTH + lane) as u32;
-        }
-        Ok(at as u32)
     }
 
     /// Refits to `mesh` (reference section 6.4.1) bottom-up over the wide tree alone: each
