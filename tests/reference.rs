@@ -237,6 +237,48 @@ fn bunny_instanced_rotated_scaled_and_mirrored_grid() {
     instanced_case("bunny x2 instanced grid", RTA_ACCEL_GRID);
 }
 
+/// 12 turned and scaled camels in an overlapping 3x2x2 block: a top level of two levels,
+/// walked by packets through its wide nodes, against the brute force over all of them.
+#[test]
+fn a_block_of_instances_agrees_with_brute_force() {
+    let mesh = load_mesh("camel.off");
+    let ctx = Ctx::new(2);
+    let obj = ctx.add_mesh(RTA_ACCEL_BVH, RTA_MOTION_STATIC, &mesh);
+    let (lo, hi) = bounds(&mesh.vertices);
+    let size = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f32, f32::max);
+    let mut tris: Vec<RefTri> = Vec::new();
+    for i in 0..12 {
+        let c = [i % 3, i / 3 % 2, i / 6].map(|x| (x as f32 - 1.0) * 0.8 * size);
+        let s = 0.7 + 0.1 * (i % 5) as f32;
+        let m = placement([0.3, 1.0, 0.2 * i as f32], 17.0 * i as f32, [s, s, -s], c);
+        let inst = ctx.instantiate(obj, &m);
+        tris.extend(
+            world_triangles(&mesh, &m)
+                .into_iter()
+                .enumerate()
+                .map(|(p, t)| (t, p as u32, inst)),
+        );
+    }
+    ctx.end_frame();
+    let wv: Vec<[f32; 3]> = tris
+        .iter()
+        .flat_map(|t| t.0.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]))
+        .collect();
+    let (wlo, whi) = bounds(&wv);
+    // The far rays' origins, 1e4 block sizes out, reach the small camel triangles through a
+    // single-precision transform with more error than `compare` can bound: left out.
+    // Camera rays in 8x8 tiles, coherent enough for packets to walk the top level together.
+    let cam = camera_rays(wlo, whi, 24, 24);
+    let mut rays: Vec<RtaRay> = (0..9)
+        .flat_map(|t| (0..64).map(move |i| (8 * (t / 3) + i / 8) * 24 + 8 * (t % 3) + i % 8))
+        .map(|i| cam[i])
+        .collect();
+    rays.extend(rays_for(wlo, whi, 80, 0, 9));
+    rays.retain(|r| !beyond_tolerance_cap(&tris, r));
+    assert!(rays.len() > 600, "only {} rays left", rays.len());
+    check_all_paths("12 camels", &ctx, &tris, &rays);
+}
+
 fn instanced_case(label: &str, accel: RtaAccel) {
     let mesh = load_mesh("bunny.off");
     let ctx = Ctx::new(2);

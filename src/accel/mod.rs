@@ -18,7 +18,7 @@ pub(crate) mod widen;
 pub(crate) use bvh::InstanceTree;
 pub use hit::ObjHit;
 pub(crate) use hit::NO_PRIM;
-pub use packet::{PacketQuery, PooledPacket, PACKET_MAX};
+pub use packet::{PacketQuery, PooledPacket, RaySet, PACKET_MAX};
 pub(crate) use packet_stats::PacketCounters;
 pub use packet_stats::PacketStats;
 pub use sah::{SahCosts, SAH};

@@ -11,6 +11,21 @@ use crate::types::PacketRays;
 /// Largest packet, as `RTA_PACKET_MAX` in the C API.
 pub const PACKET_MAX: usize = 256;
 
+/// Some rays of a packet: ray `i` is in when bit `i % 8` of `groups[i / 8]` is set; `first`
+/// is the lowest such ray.
+#[derive(Clone, Copy, Debug)]
+pub struct RaySet {
+    pub groups: [u8; PACKET_MAX / 8],
+    pub first: usize,
+}
+
+impl RaySet {
+    #[inline]
+    pub fn contains(&self, i: usize) -> bool {
+        self.groups[i / 8] >> (i % 8) & 1 != 0
+    }
+}
+
 /// A packet being traced through one space (world or one object's), structure of arrays so
 /// that eight rays load as one vector. Per ray: the precomputed ray (`RayPre`'s fields, see
 /// [`PacketQuery::ray`]), `tnear`, and the closest hit so far (`t` doubles as `tfar`;

@@ -7,7 +7,7 @@ use glam::Vec3;
 use super::coherent::coherent_packets;
 use super::filter::HitFilter;
 use super::frame::{Frame, FrameInstance, Snapshot, ALL};
-use crate::accel::{ObjHit, PacketQuery, PooledPacket, NO_PRIM, PACKET_MAX};
+use crate::accel::{ObjHit, PacketQuery, PooledPacket, RaySet, NO_PRIM, PACKET_MAX};
 use crate::error::{Error, Result};
 use crate::math::{Ray, RayPre};
 use crate::types::{Hit, PacketHits, PacketRays};
@@ -400,14 +400,14 @@ impl<'f> Tracer<'f> {
             return;
         }
         let mut oq = PooledPacket::take();
-        let mut through = |q: &mut PacketQuery, ii: u32, rfirst: usize| {
+        let mut through = |q: &mut PacketQuery, ii: u32, rays: Option<&RaySet>, rfirst: usize| {
             let fi = self.frame.instances.get(ii as usize);
             if !self.sees(fi) {
                 return;
             }
             oq.len = q.len;
             for i in rfirst..q.len {
-                if q.active(i) {
+                if q.active(i) && rays.is_none_or(|s| s.contains(i)) {
                     let (o, d) = q.org_dir(i);
                     let (o, d) = if fi.identity {
                         (o, d)
@@ -447,7 +447,7 @@ impl<'f> Tracer<'f> {
             }
         };
         if self.frame.instances.len() == 1 {
-            through(q, 0, 0);
+            through(q, 0, None, 0);
             return;
         }
         self.frame.top.packet(q, any_hit, through);

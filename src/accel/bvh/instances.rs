@@ -8,11 +8,13 @@ use std::sync::Arc;
 
 use super::built::Built;
 use super::node::Node;
+#[cfg(target_arch = "x86_64")]
+use super::packet;
 use super::refit::fit;
 use super::wide::{collapse_nodes, leaf_ref, WideNode, EMPTY, WIDTH};
 use super::{build_binned, traverse, traverse_wide};
 use crate::accel::isa::Isa;
-use crate::accel::packet::PacketQuery;
+use crate::accel::packet::{PacketQuery, RaySet};
 use crate::accel::sah::SAH_INSTANCES;
 use crate::error::{try_copy, try_push, try_vec, Result};
 use crate::math::Aabb;
@@ -342,19 +344,39 @@ impl InstanceTree {
         }
     }
 
-    /// Walks the packet's rays through the tree; at each leaf, `visit(q, slot, ray_first)`
-    /// handles the rays from `ray_first` on (the first active one entering the leaf). With
-    /// `any_hit`, the walk ends once no ray is left active.
+    /// Walks the packet's rays through the tree; at each leaf, `visit(q, slot, rays, first)`
+    /// handles the rays from `first` on that may enter the leaf: those in `rays` (`None`: all
+    /// active ones). With `any_hit`, the walk ends once no ray is left active.
     #[inline]
     pub(crate) fn packet(
         &self,
         q: &mut PacketQuery,
         any_hit: bool,
-        mut visit: impl FnMut(&mut PacketQuery, u32, usize),
+        mut visit: impl FnMut(&mut PacketQuery, u32, Option<&RaySet>, usize),
     ) {
+        #[cfg(target_arch = "x86_64")]
+        if self.isa == Isa::Avx2 && self.wide_root != EMPTY {
+            let each = |q: &mut PacketQuery, slot: u32, rays: &RaySet| {
+                visit(q, slot, Some(rays), rays.first)
+            };
+            // SAFETY: AVX2 was detected; `wide` comes from `collapse_nodes` over `slots`.
+            let walked = unsafe {
+                packet::instances(
+                    &self.wide,
+                    self.wide_root,
+                    &self.topology.slots,
+                    q,
+                    any_hit,
+                    each,
+                )
+            };
+            if walked {
+                return;
+            }
+        }
         traverse::packet(&self.nodes, q, 0, any_hit, |q, first, count, rfirst| {
             for &slot in self.leaf_slots(first, count) {
-                visit(q, slot, rfirst);
+                visit(q, slot, None, rfirst);
             }
         });
     }

@@ -79,13 +79,19 @@ pub(super) unsafe fn range_ia(r: &Rays, g0: usize, g1: usize) -> Ia {
 }
 
 /// Fills `r` from the active rays of `first..q.len` whose axis permutation is `perm` (an
-/// index in `PERM`); the others are masked out. Groups of eight are `q`'s own lanes (`8 g..8 g + 8`), so the
+/// index in `PERM`; `None`: any, for a top level, which tests no triangle); the others are
+/// masked out. Groups of eight are `q`'s own lanes (`8 g..8 g + 8`), so the
 /// traversal reads and writes `q` in place, and inactive rays stay in their lanes,
 /// masked (`lanes`). No compaction and no sort: callers' packets are tiles or rays
 /// already sorted (`RTA_TRACE_COHERENT`), and on 16x16 tiles a Morton sort saved 1.5%
 /// of the traversal's instructions at seven times that cost.
 #[inline(always)]
-pub(super) unsafe fn prepare(q: &PacketQuery, first: usize, r: &mut Rays, perm: u8) -> Prepared {
+pub(super) unsafe fn prepare(
+    q: &PacketQuery,
+    first: usize,
+    r: &mut Rays,
+    perm: Option<u8>,
+) -> Prepared {
     let (g0, groups) = (first / 8, q.len.div_ceil(8));
     r.g0 = g0;
     r.groups = groups;
@@ -96,7 +102,7 @@ pub(super) unsafe fn prepare(q: &PacketQuery, first: usize, r: &mut Rays, perm: 
     // Eight lanes at a time: active, in `first..len`, and of permutation `perm`.
     let (mut n, mut others) = (0, 0);
     let mut i0 = None;
-    let want = _mm_set1_epi8(perm as i8);
+    let want = _mm_set1_epi8(perm.unwrap_or(0) as i8);
     for g in g0..groups {
         let t = lane8(&q.t, g);
         let tn = lane8(&q.tnear, g);
@@ -108,7 +114,10 @@ pub(super) unsafe fn prepare(q: &PacketQuery, first: usize, r: &mut Rays, perm: 
             act &= !(!0u32 << (q.len - 8 * g));
         }
         let bytes = |x: &[u8; PACKET_MAX]| _mm_loadl_epi64(x.as_ptr().add(8 * g) as *const __m128i);
-        let same = _mm_movemask_epi8(_mm_cmpeq_epi8(bytes(&q.perm), want)) as u32 & 0xFF;
+        let same = match perm {
+            Some(_) => _mm_movemask_epi8(_mm_cmpeq_epi8(bytes(&q.perm), want)) as u32 & 0xFF,
+            None => 0xFF,
+        };
         let lanes = act & same;
         others += (act & !same).count_ones() as usize;
         n += lanes.count_ones() as usize;
@@ -154,7 +163,7 @@ pub(super) unsafe fn prepare(q: &PacketQuery, first: usize, r: &mut Rays, perm: 
             packet: false,
         };
     };
-    let k = PERM[perm as usize].map(|a| a as usize);
+    let k = PERM[perm.unwrap_or(q.perm[i0]) as usize].map(|a| a as usize);
     r.k = k;
     let o0 = [0, 1, 2].map(|a| q.org[a][i0]);
     let o0v = o0.map(|x| _mm256_set1_epi32(x.to_bits() as i32));

@@ -6,9 +6,8 @@ use super::boxes::{box8, find_first, find_last, frustum_misses};
 use super::rays::{active, range_ia, Rays};
 use crate::accel::bvh::built::WIDE_STACK;
 use crate::accel::bvh::traverse_wide::{box_ray_of, Avx2, BoxTest};
-use crate::accel::bvh::wide::{is_leaf, leaf_range, WideBvh, EMPTY, WIDTH};
+use crate::accel::bvh::wide::{is_leaf, leaf_range, WideBvh, WideNode, EMPTY, WIDTH};
 use crate::accel::kernels::eight_rays::{block_rays8, translate, Translated};
-use crate::accel::kernels::simd::L8;
 use crate::accel::packet::PacketQuery;
 use crate::accel::packet_stats::PacketStats;
 use crate::accel::widen::widen_t;
@@ -38,8 +37,8 @@ pub(super) fn insert(order: &mut [(Entry, f32); WIDTH], k: &mut usize, e: Entry,
 }
 
 #[inline(always)]
-pub(super) fn lane_box(w: &WideBvh, parent: u32, lane: u32) -> ([f32; 3], [f32; 3]) {
-    let n = &w.nodes[parent as usize];
+pub(super) fn lane_box(nodes: &[WideNode], parent: u32, lane: u32) -> ([f32; 3], [f32; 3]) {
+    let n = &nodes[parent as usize];
     let l = lane as usize;
     (
         [n.min[0][l], n.min[1][l], n.min[2][l]],
@@ -47,20 +46,100 @@ pub(super) fn lane_box(w: &WideBvh, parent: u32, lane: u32) -> ([f32; 3], [f32; 
     )
 }
 
-/// The traversal; `ANY` for occlusion. Returns false when the packet is not suitable
-/// (see [`load`]); the caller then traces ray by ray.
+/// What the walk does at a leaf: `visit` handles the rays of `e.first..=e.last` that reach
+/// leaf `e.node` and returns true when the packet is done (occlusion: no ray left active).
+pub(super) trait Leaves {
+    unsafe fn visit(&mut self, q: &mut PacketQuery, r: &Rays, e: &Entry) -> bool;
+}
+
+/// The mask of group `g`'s rays that may reach the leaf of `e`: active, in `e.first..=e.last`,
+/// and entering the leaf's lane box (a root leaf has none).
 #[inline(always)]
-pub(super) unsafe fn traverse<const ANY: bool, const PAR: bool, const CO: bool>(
-    w: &WideBvh,
+pub(super) unsafe fn leaf_rays<const PAR: bool>(
+    nodes: &[WideNode],
+    q: &PacketQuery,
+    r: &Rays,
+    e: &Entry,
+    g: usize,
+) -> u32 {
+    let (f, last) = (e.first as usize, e.last as usize);
+    let mut m = active(q, r, g);
+    if g == f / 8 {
+        m &= !0u32 << (f % 8);
+    }
+    if g == last / 8 {
+        m &= !(!1u32 << (last % 8));
+    }
+    if m != 0 && e.parent != EMPTY {
+        let (bmin, bmax) = lane_box(nodes, e.parent, e.lane);
+        m &= box8::<PAR>(q, r, g, bmin, bmax).0;
+    }
+    m
+}
+
+/// The groups of `e.first..=e.last` as bits (cheaper to walk than the range).
+#[inline(always)]
+pub(super) fn groups_of(e: &Entry) -> u32 {
+    (!0u32 << (e.first / 8)) & (!0u32 >> (31 - e.last / 8))
+}
+
+/// A leaf of an object's tree: a block of triangles, tested eight rays at a time. `CO`: the
+/// rays share an origin, so the block's vertices are translated once per leaf.
+pub(super) struct Triangles<'a, const ANY: bool, const PAR: bool, const CO: bool> {
+    pub(super) w: &'a WideBvh,
+    pub(super) tv: Translated,
+}
+
+impl<const ANY: bool, const PAR: bool, const CO: bool> Leaves for Triangles<'_, ANY, PAR, CO> {
+    #[inline(always)]
+    unsafe fn visit(&mut self, q: &mut PacketQuery, r: &Rays, e: &Entry) -> bool {
+        let (bi, count) = leaf_range(e.node);
+        let block = &self.w.blocks[bi];
+        let mut hit_any = false;
+        let mut translated = false;
+        let mut c = groups_of(e);
+        while c != 0 {
+            let g = c.trailing_zeros() as usize;
+            c &= c - 1;
+            let m = leaf_rays::<PAR>(&self.w.nodes, q, r, e, g);
+            if m == 0 {
+                continue;
+            }
+            if CO && !translated {
+                translate(r.k, r.corg, block, &mut self.tv);
+                translated = true;
+            }
+            let h = block_rays8::<ANY, CO>(q, r.k, g, m, block, count, &self.tv);
+            if ANY && h != 0 {
+                hit_any = true;
+                let mut hm = h;
+                while hm != 0 {
+                    let i = 8 * g + hm.trailing_zeros() as usize;
+                    hm &= hm - 1;
+                    q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
+                }
+            }
+        }
+        ANY && hit_any && (r.g0..r.groups).all(|g| active(q, r, g) == 0)
+    }
+}
+
+/// The walk of `nodes` from `root` for the rays `first..` of `q` (prepared in `r`), handing
+/// each leaf reached to `leaves`; ends early when a leaf says the packet is done.
+#[inline(always)]
+pub(super) unsafe fn walk<const PAR: bool, L: Leaves>(
+    nodes: &[WideNode],
+    root: u32,
     q: &mut PacketQuery,
     r: &Rays,
     first: usize,
     stats: &mut PacketStats,
+    leaves: &mut L,
 ) {
     // Not zero-filled (11 KB per packet); only entries below `sp` are read.
     let mut stack = [std::mem::MaybeUninit::<Entry>::uninit(); WIDE_STACK];
     stack[0].write(Entry {
-        node: w.root,
+        node: root,
         first: first as u16,
         last: (q.len - 1) as u16,
         parent: EMPTY,
@@ -68,7 +147,6 @@ pub(super) unsafe fn traverse<const ANY: bool, const PAR: bool, const CO: bool>(
     });
     let mut sp = 1;
     let mut tbuf = [0f32; WIDTH];
-    let mut tv: Translated = [[L8([0.0; 8]); 3]; 3];
     while sp > 0 {
         sp -= 1;
         // SAFETY: entries below `sp` were written.
@@ -76,54 +154,13 @@ pub(super) unsafe fn traverse<const ANY: bool, const PAR: bool, const CO: bool>(
         let f = e.first as usize;
         let last = e.last as usize;
         if is_leaf(e.node) {
-            let (bi, count) = leaf_range(e.node);
-            let block = &w.blocks[bi];
-            let mut hit_any = false;
-            let mut translated = false;
-            // Groups in range as bits (cheaper to walk than the range here).
-            let mut c = (!0u32 << (f / 8)) & (!0u32 >> (31 - last / 8));
-            while c != 0 {
-                let g = c.trailing_zeros() as usize;
-                c &= c - 1;
-                let mut m = active(q, r, g);
-                if g == f / 8 {
-                    m &= !0u32 << (f % 8);
-                }
-                if g == last / 8 {
-                    m &= !(!1u32 << (last % 8));
-                }
-                if m == 0 {
-                    continue;
-                }
-                if e.parent != EMPTY {
-                    let (bmin, bmax) = lane_box(w, e.parent, e.lane);
-                    m &= box8::<PAR>(q, r, g, bmin, bmax).0;
-                    if m == 0 {
-                        continue;
-                    }
-                }
-                if CO && !translated {
-                    translate(r.k, r.corg, block, &mut tv);
-                    translated = true;
-                }
-                let h = block_rays8::<ANY, CO>(q, r.k, g, m, block, count, &tv);
-                if ANY && h != 0 {
-                    hit_any = true;
-                    let mut hm = h;
-                    while hm != 0 {
-                        let i = 8 * g + hm.trailing_zeros() as usize;
-                        hm &= hm - 1;
-                        q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
-                    }
-                }
-            }
-            if ANY && hit_any && (r.g0..r.groups).all(|g| active(q, r, g) == 0) {
+            if leaves.visit(q, r, &e) {
                 return;
             }
             continue;
         }
         // Inner node: decide each child for the packet (Algorithm 2 per child).
-        let n = &w.nodes[e.node as usize];
+        let n = &nodes[e.node as usize];
         let mut early = if q.active(f) {
             let (o, i) = (&q.org, &q.inv_dir);
             let br = box_ray_of(
@@ -162,7 +199,7 @@ pub(super) unsafe fn traverse<const ANY: bool, const PAR: bool, const CO: bool>(
         while m != 0 {
             let i = m.trailing_zeros() as usize;
             m &= m - 1;
-            let (bmin, bmax) = lane_box(w, e.node, i as u32);
+            let (bmin, bmax) = lane_box(nodes, e.node, i as u32);
             let child = Entry {
                 node: n.child[i],
                 first: f as u16,
@@ -177,7 +214,7 @@ pub(super) unsafe fn traverse<const ANY: bool, const PAR: bool, const CO: bool>(
             let i = m.trailing_zeros() as usize;
             m &= m - 1;
             stats.last_resort += 1;
-            let (bmin, bmax) = lane_box(w, e.node, i as u32);
+            let (bmin, bmax) = lane_box(nodes, e.node, i as u32);
             if let Some((fi, d)) = find_first::<PAR>(q, r, f, last, bmin, bmax) {
                 let child = Entry {
                     node: n.child[i],
