@@ -1,11 +1,11 @@
 use std::cell::RefCell;
 use std::ops::{Deref, DerefMut};
 
-use crate::accel::hit::ObjHit;
+use crate::accel::hit::{ObjHit, NO_PRIM};
 #[cfg(target_arch = "x86_64")]
 use crate::accel::isa::Isa;
 use crate::accel::packet_stats::PacketStats;
-use crate::math::{Ray, RayPre, Vec3, MAX_DIRECTION, MIN_DIRECTION, PERM};
+use crate::math::{Affine3A, Ray, RayPre, Vec3, MAX_DIRECTION, MIN_DIRECTION, PERM};
 use crate::types::PacketRays;
 
 /// Largest packet, as `RTA_PACKET_MAX` in the C API.
@@ -23,6 +23,18 @@ impl RaySet {
     #[inline]
     pub fn contains(&self, i: usize) -> bool {
         self.groups[i / 8] >> (i % 8) & 1 != 0
+    }
+
+    /// Calls `f` with each ray in the set, in order.
+    #[inline]
+    pub fn for_each(&self, mut f: impl FnMut(usize)) {
+        for (g, &m) in self.groups.iter().enumerate().skip(self.first / 8) {
+            let mut m = m;
+            while m != 0 {
+                f(8 * g + m.trailing_zeros() as usize);
+                m &= m - 1;
+            }
+        }
     }
 }
 
@@ -235,13 +247,70 @@ impl PacketQuery {
     /// Computes `RayPre::new`'s values for the active rays of `first..len` from their origins
     /// and directions, bit for bit: eight rays at a time with AVX2, else ray by ray.
     pub fn precompute(&mut self, first: usize) {
+        self.precompute_groups(first, None);
+    }
+
+    /// [`PacketQuery::precompute`] for the groups of eight that hold a ray of `set` only.
+    pub fn precompute_set(&mut self, set: &RaySet) {
+        self.precompute_groups(set.first, Some(&set.groups));
+    }
+
+    fn precompute_groups(&mut self, first: usize, groups: Option<&[u8; PACKET_MAX / 8]>) {
         #[cfg(target_arch = "x86_64")]
         if Isa::detect() == Isa::Avx2 {
             // SAFETY: AVX2 was detected.
-            unsafe { x86::precompute(self, first) };
+            unsafe { x86::precompute(self, first, groups) };
             return;
         }
         self.precompute_scalar(first);
+    }
+
+    /// Loads the rays of `world` that are active, from `first` on and in `rays` (all of them
+    /// when `None`), moved by `m` (`None`: as they are), into this packet's lanes, with the
+    /// world rays' intervals and no hit; every other lane of `first..world.len` is inactive,
+    /// and so is a ray whose moved origin or direction is not finite or whose direction is
+    /// zero (as `Ray::is_traceable` refuses it). Returns the lanes loaded. The moved rays are
+    /// bit for bit those of `Ray::transformed`.
+    pub fn load_moved(
+        &mut self,
+        world: &PacketQuery,
+        first: usize,
+        rays: Option<&RaySet>,
+        m: Option<&Affine3A>,
+    ) -> RaySet {
+        self.len = world.len;
+        let mut loaded = RaySet {
+            groups: [0; PACKET_MAX / 8],
+            first: PACKET_MAX,
+        };
+        #[cfg(target_arch = "x86_64")]
+        if Isa::detect() == Isa::Avx2 {
+            // SAFETY: AVX2 was detected.
+            unsafe { x86::load_moved(self, world, first, rays, m, &mut loaded) };
+            return loaded;
+        }
+        for i in first..world.len {
+            let (mut o, mut d) = world.org_dir(i);
+            let mut take = world.active(i) && rays.is_none_or(|s| s.contains(i));
+            if take {
+                if let Some(m) = m {
+                    (o, d) = (m.transform_point3(o), m.transform_vector3(d));
+                }
+                take = o.is_finite() && d.is_finite() && d != Vec3::ZERO;
+            }
+            for a in 0..3 {
+                self.org[a][i] = o[a];
+                self.dir[a][i] = d[a];
+            }
+            self.tnear[i] = world.tnear[i];
+            self.t[i] = if take { world.t[i] } else { f32::NEG_INFINITY };
+            self.prim[i] = NO_PRIM;
+            if take {
+                loaded.groups[i / 8] |= 1 << (i % 8);
+                loaded.first = loaded.first.min(i);
+            }
+        }
+        loaded
     }
 
     fn precompute_scalar(&mut self, first: usize) {
@@ -264,8 +333,9 @@ impl PacketQuery {
 mod x86 {
     use std::arch::x86_64::*;
 
-    use super::PacketQuery;
-    use crate::math::{Ray, TINY};
+    use super::{PacketQuery, RaySet, PACKET_MAX};
+    use crate::accel::kernels::simd::bits;
+    use crate::math::{Affine3A, Ray, TINY};
     use crate::types::PacketRays;
 
     /// The groups of eight of `rays` into `q` as [`PacketQuery::set`] would write them;
@@ -398,14 +468,107 @@ mod x86 {
     /// `RayPre::new` for groups of eight rays: the same comparisons choose the dominant axis
     /// and the same IEEE divisions give the reciprocals and shears. Inactive lanes get values
     /// too (from whatever their origin and direction hold); no one reads them.
+    /// [`PacketQuery::load_moved`], eight lanes at a time: the same products and sums in the
+    /// same order as glam's `transform_point3` and `transform_vector3` (no FMA).
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn precompute(q: &mut PacketQuery, first: usize) {
+    pub(super) unsafe fn load_moved(
+        q: &mut PacketQuery,
+        world: &PacketQuery,
+        first: usize,
+        rays: Option<&RaySet>,
+        m: Option<&Affine3A>,
+        loaded: &mut RaySet,
+    ) {
+        let cols = m.map(|m| {
+            let c = [
+                m.matrix3.x_axis,
+                m.matrix3.y_axis,
+                m.matrix3.z_axis,
+                m.translation,
+            ];
+            c.map(|v| [v.x, v.y, v.z].map(|x| _mm256_set1_ps(x)))
+        });
+        let zero = _mm256_setzero_ps();
+        for g in first / 8..world.len.div_ceil(8) {
+            let at = 8 * g;
+            let t = _mm256_load_ps(world.t.as_ptr().add(at));
+            let tn = _mm256_load_ps(world.tnear.as_ptr().add(at));
+            let mut take = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(t, tn)) as u32;
+            if g == first / 8 {
+                take &= !0u32 << (first % 8);
+            }
+            if at + 8 > world.len {
+                take &= !(!0u32 << (world.len - at));
+            }
+            if let Some(s) = rays {
+                take &= s.groups[g] as u32;
+            }
+            loaded.groups[g] = 0;
+            if take == 0 {
+                // Only `t` is read of an inactive lane.
+                _mm256_store_ps(q.t.as_mut_ptr().add(at), _mm256_set1_ps(f32::NEG_INFINITY));
+                continue;
+            }
+            let o = [0, 1, 2].map(|a| _mm256_load_ps(world.org[a].as_ptr().add(at)));
+            let d = [0, 1, 2].map(|a| _mm256_load_ps(world.dir[a].as_ptr().add(at)));
+            let (o, d) = match &cols {
+                None => (o, d),
+                Some(c) => {
+                    let mul = |v: &[__m256; 3], a: usize| {
+                        let s = _mm256_add_ps(
+                            _mm256_mul_ps(c[0][a], v[0]),
+                            _mm256_mul_ps(c[1][a], v[1]),
+                        );
+                        _mm256_add_ps(s, _mm256_mul_ps(c[2][a], v[2]))
+                    };
+                    (
+                        [0, 1, 2].map(|a| _mm256_add_ps(mul(&o, a), c[3][a])),
+                        [0, 1, 2].map(|a| mul(&d, a)),
+                    )
+                }
+            };
+            // Finite: x - x is 0 (NaN for infinities and NaNs); a direction not all zero.
+            let mut ok = _mm256_cmp_ps::<_CMP_NEQ_UQ>(d[0], zero);
+            ok = _mm256_or_ps(ok, _mm256_cmp_ps::<_CMP_NEQ_UQ>(d[1], zero));
+            ok = _mm256_or_ps(ok, _mm256_cmp_ps::<_CMP_NEQ_UQ>(d[2], zero));
+            for v in o.iter().chain(&d) {
+                ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_EQ_OQ>(_mm256_sub_ps(*v, *v), zero));
+            }
+            take &= _mm256_movemask_ps(ok) as u32;
+            for a in 0..3 {
+                _mm256_store_ps(q.org[a].as_mut_ptr().add(at), o[a]);
+                _mm256_store_ps(q.dir[a].as_mut_ptr().add(at), d[a]);
+            }
+            _mm256_store_ps(q.tnear.as_mut_ptr().add(at), tn);
+            let on = bits(take);
+            let t = _mm256_blendv_ps(_mm256_set1_ps(f32::NEG_INFINITY), t, on);
+            _mm256_store_ps(q.t.as_mut_ptr().add(at), t);
+            _mm256_store_si256(
+                q.prim.as_mut_ptr().add(at) as *mut __m256i,
+                _mm256_set1_epi32(-1),
+            );
+            loaded.groups[g] = take as u8;
+            if take != 0 && loaded.first == PACKET_MAX {
+                loaded.first = at + take.trailing_zeros() as usize;
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn precompute(
+        q: &mut PacketQuery,
+        first: usize,
+        groups: Option<&[u8; PACKET_MAX / 8]>,
+    ) {
         let (sign, tiny, one) = (
             _mm256_set1_ps(-0.0),
             _mm256_set1_ps(TINY),
             _mm256_set1_ps(1.0),
         );
         for g in first / 8..q.len.div_ceil(8) {
+            if groups.is_some_and(|m| m[g] == 0) {
+                continue;
+            }
             let at = 8 * g;
             let d = [0, 1, 2].map(|a| _mm256_load_ps(q.dir[a].as_ptr().add(at)));
             let abs = d.map(|x| _mm256_andnot_ps(sign, x));

@@ -2,8 +2,6 @@
 //! and packets, through the top level into each instance's object. A [`Tracer`] carries what
 //! a call adds to its rays: the ray mask, against the instances' masks.
 
-use glam::Vec3;
-
 use super::coherent::coherent_packets;
 use super::filter::HitFilter;
 use super::frame::{Frame, FrameInstance, Snapshot, ALL};
@@ -405,46 +403,26 @@ impl<'f> Tracer<'f> {
             if !self.sees(fi) {
                 return;
             }
-            oq.len = q.len;
-            for i in rfirst..q.len {
-                if q.active(i) && rays.is_none_or(|s| s.contains(i)) {
-                    let (o, d) = q.org_dir(i);
-                    let (o, d) = if fi.identity {
-                        (o, d)
-                    } else {
-                        (
-                            fi.to_object.transform_point3(o),
-                            fi.to_object.transform_vector3(d),
-                        )
-                    };
-                    for a in 0..3 {
-                        oq.org[a][i] = o[a];
-                        oq.dir[a][i] = d[a];
-                    }
-                    oq.tnear[i] = q.tnear[i];
-                    // As in `intersect`: ties go to the lowest instance; a ray the transform
-                    // overflowed (`object_ray`) stays out of this instance.
-                    oq.t[i] = if !(o.is_finite() && d.is_finite() && d != Vec3::ZERO) {
-                        f32::NEG_INFINITY
-                    } else if inst_of[i] != u32::MAX && ii < inst_of[i] {
-                        q.t[i].next_up()
-                    } else {
-                        q.t[i]
-                    };
-                } else {
-                    oq.tnear[i] = 0.0;
-                    oq.t[i] = f32::NEG_INFINITY;
-                }
-                oq.prim[i] = NO_PRIM;
+            let moved = (!fi.identity).then_some(&fi.to_object);
+            // A ray the transform overflowed (`object_ray`) stays out of this instance.
+            let loaded = oq.load_moved(q, rfirst, rays, moved);
+            if loaded.first == PACKET_MAX {
+                return;
             }
-            oq.precompute(rfirst);
-            trace(ii as usize, &mut oq, Some(q), rfirst);
-            for i in rfirst..q.len {
+            // As in `intersect`: ties go to the lowest instance.
+            loaded.for_each(|i| {
+                if inst_of[i] != u32::MAX && ii < inst_of[i] {
+                    oq.t[i] = q.t[i].next_up();
+                }
+            });
+            oq.precompute_set(&loaded);
+            trace(ii as usize, &mut oq, Some(q), loaded.first);
+            loaded.for_each(|i| {
                 if oq.prim[i] != NO_PRIM {
                     q.record(i, oq.t[i], oq.u[i], oq.v[i], oq.prim[i]);
                     inst_of[i] = ii;
                 }
-            }
+            });
         };
         if self.frame.instances.len() == 1 {
             through(q, 0, None, 0);
