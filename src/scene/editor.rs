@@ -10,7 +10,8 @@ use glam::{Affine3A, Vec3};
 use rayon::prelude::*;
 
 use super::filter::HitFilter;
-use super::frame::{Frame, FrameInstance, FrameSource, Snapshot, ALL};
+use super::frame::{Frame, FrameSource, Snapshot, ALL};
+use super::frame_instance::FrameInstance;
 use super::instance_list::InstanceList;
 use super::matrix_stack::{check_matrix, MatrixStack};
 use super::object::{NewVersion, ObjectGeom, ObjectSlot};

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use super::frame::FrameInstance;
+use super::frame_instance::FrameInstance;
 use crate::error::{try_vec, Result};
 
 /// Instances per chunk: a changed instance copies 2^8 neighbours (tens of kilobytes), and

@@ -5,6 +5,7 @@ mod coherent;
 mod editor;
 mod filter;
 mod frame;
+mod frame_instance;
 mod instance_list;
 mod matrix_stack;
 mod object;

@@ -4,7 +4,8 @@
 
 use super::coherent::coherent_packets;
 use super::filter::HitFilter;
-use super::frame::{Frame, FrameInstance, Snapshot, ALL};
+use super::frame::{Frame, Snapshot, ALL};
+use super::frame_instance::FrameInstance;
 use crate::accel::{ObjHit, PacketQuery, PooledPacket, RaySet, NO_PRIM, PACKET_MAX};
 use crate::error::{Error, Result};
 use crate::math::{Ray, RayPre};
