@@ -7,6 +7,7 @@
 //! `shadow-packet-soa` (`PacketRays`, the C API's layout); `diffuse-MODE` traces random rays
 //! about the normals of the primary hits instead.
 //! The camera is the one of `bench/embree_vs_rtanim.c`; packets are square tiles of PACKET rays.
+//! `INSTANCES=N` traces N turned copies of the mesh in a cube instead of one.
 
 use std::time::Instant;
 
@@ -45,14 +46,45 @@ fn main() {
         scene.set_grid_options(id, options).expect("grid options");
     }
     scene.end_object().expect("end_object");
-    scene.instantiate(id).expect("instance");
-    let frame = scene.end_frame().expect("frame");
-
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
     for v in &data.vertices {
         lo = lo.min(Vec3::from(*v));
         hi = hi.max(Vec3::from(*v));
     }
+    // `INSTANCES=N`: N turned copies in a cube of side N^(1/3) mesh sizes, for the top level.
+    let copies: usize = std::env::var("INSTANCES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    if copies > 1 {
+        let size = (hi - lo).max_element();
+        let side = (copies as f32).cbrt().ceil() as usize;
+        let mid = (lo + hi) * 0.5;
+        let (mut wlo, mut whi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for i in 0..copies {
+            let cell = Vec3::new(
+                (i % side) as f32,
+                (i / side % side) as f32,
+                (i / side / side) as f32,
+            );
+            let at = cell * size * 0.9;
+            let turn = glam::Quat::from_axis_angle(
+                Vec3::new(0.3, 1.0, 0.1 * (i % 7) as f32).normalize(),
+                0.37 * i as f32,
+            );
+            let m = glam::Affine3A::from_rotation_translation(turn, at)
+                * glam::Affine3A::from_translation(-mid);
+            let inst = scene.instantiate(id).expect("instance");
+            scene.set_transform(inst, m).expect("transform");
+            wlo = wlo.min(at - size * 0.87);
+            whi = whi.max(at + size * 0.87);
+        }
+        (lo, hi) = (wlo, whi);
+    } else {
+        scene.instantiate(id).expect("instance");
+    }
+    let frame = scene.end_frame().expect("frame");
+
     let center = (lo + hi) * 0.5;
     let radius = 0.5 * (hi - lo).length();
     let fwd = Vec3::new(-0.3, -0.8, -1.0).normalize();

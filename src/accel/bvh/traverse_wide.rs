@@ -80,7 +80,7 @@ impl BoxTest for Scalar {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub(crate) use x86::{any_avx2, closest_avx2, Avx2};
+pub(crate) use x86::{any_avx2, any_from_avx2, closest_avx2, closest_from_avx2, Avx2};
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
@@ -200,19 +200,37 @@ mod x86 {
 
     #[target_feature(enable = "avx2")]
     pub unsafe fn closest_avx2(w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) -> bool {
-        if r.parallel != 0 {
-            closest_with::<Avx2, _, true>(w, r, tnear, hit, &mut one_ray::Avx2)
-        } else {
-            closest_with::<Avx2, _, false>(w, r, tnear, hit, &mut one_ray::Avx2)
-        }
+        closest_from_avx2(w, w.root, r, tnear, hit)
     }
 
     #[target_feature(enable = "avx2")]
     pub unsafe fn any_avx2(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+        any_from_avx2(w, w.root, r, tnear, tfar)
+    }
+
+    /// [`closest_avx2`] in the subtree of `root` only (a node of `w`, or `EMPTY`).
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn closest_from_avx2(
+        w: &WideBvh,
+        root: u32,
+        r: &RayPre,
+        tnear: f32,
+        hit: &mut ObjHit,
+    ) -> bool {
         if r.parallel != 0 {
-            any_with::<Avx2, _, true>(w, r, tnear, tfar, &mut one_ray::Avx2)
+            closest_with::<Avx2, _, true>(w, root, r, tnear, hit, &mut one_ray::Avx2)
         } else {
-            any_with::<Avx2, _, false>(w, r, tnear, tfar, &mut one_ray::Avx2)
+            closest_with::<Avx2, _, false>(w, root, r, tnear, hit, &mut one_ray::Avx2)
+        }
+    }
+
+    /// [`any_avx2`] in the subtree of `root` only (a node of `w`, or `EMPTY`).
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn any_from_avx2(w: &WideBvh, root: u32, r: &RayPre, tnear: f32, tfar: f32) -> bool {
+        if r.parallel != 0 {
+            any_with::<Avx2, _, true>(w, root, r, tnear, tfar, &mut one_ray::Avx2)
+        } else {
+            any_with::<Avx2, _, false>(w, root, r, tnear, tfar, &mut one_ray::Avx2)
         }
     }
 
@@ -283,8 +301,10 @@ pub fn closest(isa: Isa, w: &WideBvh, r: &RayPre, tnear: f32, hit: &mut ObjHit) 
         // SAFETY: `Isa::Avx2` is only chosen when the CPU supports AVX2.
         Isa::Avx2 => unsafe { x86::closest_avx2(w, r, tnear, hit) },
         #[cfg(target_arch = "x86_64")]
-        Isa::Sse2 => closest_with::<x86::Sse2, _, true>(w, r, tnear, hit, &mut one_ray::Scalar),
-        _ => closest_with::<Scalar, _, true>(w, r, tnear, hit, &mut one_ray::Scalar),
+        Isa::Sse2 => {
+            closest_with::<x86::Sse2, _, true>(w, w.root, r, tnear, hit, &mut one_ray::Scalar)
+        }
+        _ => closest_with::<Scalar, _, true>(w, w.root, r, tnear, hit, &mut one_ray::Scalar),
     }
 }
 
@@ -295,8 +315,10 @@ pub fn any(isa: Isa, w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32) -> bool {
         // SAFETY: as above.
         Isa::Avx2 => unsafe { x86::any_avx2(w, r, tnear, tfar) },
         #[cfg(target_arch = "x86_64")]
-        Isa::Sse2 => any_with::<x86::Sse2, _, true>(w, r, tnear, tfar, &mut one_ray::Scalar),
-        _ => any_with::<Scalar, _, true>(w, r, tnear, tfar, &mut one_ray::Scalar),
+        Isa::Sse2 => {
+            any_with::<x86::Sse2, _, true>(w, w.root, r, tnear, tfar, &mut one_ray::Scalar)
+        }
+        _ => any_with::<Scalar, _, true>(w, w.root, r, tnear, tfar, &mut one_ray::Scalar),
     }
 }
 
@@ -311,18 +333,18 @@ pub fn closest_filtered(
 ) -> bool {
     let mut k = Filtered { accept };
     #[cfg(target_arch = "x86_64")]
-    return closest_with::<x86::Sse2, _, true>(w, r, tnear, hit, &mut k);
+    return closest_with::<x86::Sse2, _, true>(w, w.root, r, tnear, hit, &mut k);
     #[cfg(not(target_arch = "x86_64"))]
-    return closest_with::<Scalar, _, true>(w, r, tnear, hit, &mut k);
+    return closest_with::<Scalar, _, true>(w, w.root, r, tnear, hit, &mut k);
 }
 
 /// `any` for an object with a hit filter: true once `accept` takes a candidate.
 pub fn any_filtered(w: &WideBvh, r: &RayPre, tnear: f32, tfar: f32, accept: &mut Accept) -> bool {
     let mut k = Filtered { accept };
     #[cfg(target_arch = "x86_64")]
-    return any_with::<x86::Sse2, _, true>(w, r, tnear, tfar, &mut k);
+    return any_with::<x86::Sse2, _, true>(w, w.root, r, tnear, tfar, &mut k);
     #[cfg(not(target_arch = "x86_64"))]
-    return any_with::<Scalar, _, true>(w, r, tnear, tfar, &mut k);
+    return any_with::<Scalar, _, true>(w, w.root, r, tnear, tfar, &mut k);
 }
 
 #[inline(always)]
@@ -497,12 +519,13 @@ unsafe fn walk_any<B: BoxTest, const PAR: bool>(
 #[inline(always)]
 fn closest_with<B: BoxTest, K: Kernel, const PAR: bool>(
     w: &WideBvh,
+    root: u32,
     r: &RayPre,
     tnear: f32,
     hit: &mut ObjHit,
     k: &mut K,
 ) -> bool {
-    if w.root == EMPTY {
+    if root == EMPTY {
         return false;
     }
     let mut found = false;
@@ -515,19 +538,20 @@ fn closest_with<B: BoxTest, K: Kernel, const PAR: bool>(
         }
     };
     // SAFETY: a `WideBvh`'s nodes and root come from its collapse.
-    unsafe { walk_closest::<B, PAR>(&w.nodes, w.root, r, tnear, &mut tfar, leaf) };
+    unsafe { walk_closest::<B, PAR>(&w.nodes, root, r, tnear, &mut tfar, leaf) };
     found
 }
 
 #[inline(always)]
 fn any_with<B: BoxTest, K: Kernel, const PAR: bool>(
     w: &WideBvh,
+    root: u32,
     r: &RayPre,
     tnear: f32,
     tfar: f32,
     k: &mut K,
 ) -> bool {
-    if w.root == EMPTY {
+    if root == EMPTY {
         return false;
     }
     let leaf = |node: u32| {
@@ -535,7 +559,7 @@ fn any_with<B: BoxTest, K: Kernel, const PAR: bool>(
         k.any(w.block(block), count, r, tnear, tfar)
     };
     // SAFETY: as in `closest_with`.
-    unsafe { walk_any::<B, PAR>(&w.nodes, w.root, r, tnear, tfar, leaf) }
+    unsafe { walk_any::<B, PAR>(&w.nodes, root, r, tnear, tfar, leaf) }
 }
 
 /// Closest-hit walk of a wide tree whose leaves are not triangle blocks (the top level's):

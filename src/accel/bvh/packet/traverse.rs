@@ -5,8 +5,9 @@
 use super::boxes::{box8, find_first, find_last, frustum_misses};
 use super::rays::{active, range_ia, Rays};
 use crate::accel::bvh::built::WIDE_STACK;
-use crate::accel::bvh::traverse_wide::{box_ray_of, Avx2, BoxTest};
+use crate::accel::bvh::traverse_wide::{self, box_ray_of, Avx2, BoxTest};
 use crate::accel::bvh::wide::{is_leaf, leaf_range, WideBvh, WideNode, EMPTY, WIDTH};
+use crate::accel::hit::ObjHit;
 use crate::accel::kernels::eight_rays::{block_rays8, translate, Translated};
 use crate::accel::packet::PacketQuery;
 use crate::accel::packet_stats::PacketStats;
@@ -50,7 +51,21 @@ pub(super) fn lane_box(nodes: &[WideNode], parent: u32, lane: u32) -> ([f32; 3],
 /// leaf `e.node` and returns true when the packet is done (occlusion: no ray left active).
 pub(super) trait Leaves {
     unsafe fn visit(&mut self, q: &mut PacketQuery, r: &Rays, e: &Entry) -> bool;
+
+    /// Traces the rays of `e.first..=e.last` through the subtree of `e.node` one by one,
+    /// if this walk does that for a range that narrow (see [`ALONE_SPAN`]); returns
+    /// `Some(done)` then, `None` if the packet goes on.
+    #[inline(always)]
+    unsafe fn alone(&mut self, _q: &mut PacketQuery, _r: &Rays, _e: &Entry) -> Option<bool> {
+        None
+    }
 }
+
+/// A range of at most this many rays finishes a subtree ray by ray (the hybrid traversal of
+/// Benthin et al. 2012, reference 6.2.2's packets that lose coherence): deep in the tree, or
+/// where an instance small on screen split the packet, a few rays cost less alone than the
+/// packet's per-node bookkeeping.
+pub(super) const ALONE_SPAN: usize = 4;
 
 /// The mask of group `g`'s rays that may reach the leaf of `e`: active, in `e.first..=e.last`,
 /// and entering the leaf's lane box (a root leaf has none).
@@ -122,6 +137,33 @@ impl<const ANY: bool, const PAR: bool, const CO: bool> Leaves for Triangles<'_, 
         }
         ANY && hit_any && (r.g0..r.groups).all(|g| active(q, r, g) == 0)
     }
+
+    #[inline(always)]
+    unsafe fn alone(&mut self, q: &mut PacketQuery, r: &Rays, e: &Entry) -> Option<bool> {
+        let (f, last) = (e.first as usize, e.last as usize);
+        if last - f >= ALONE_SPAN {
+            return None;
+        }
+        let mut hit_any = false;
+        for i in f..=last {
+            if r.lanes[i / 8] >> (i % 8) & 1 == 0 || !q.active(i) {
+                continue;
+            }
+            let ray = &q.ray(i);
+            if ANY {
+                if traverse_wide::any_from_avx2(self.w, e.node, ray, q.tnear[i], q.t[i]) {
+                    q.record(i, f32::NEG_INFINITY, 0.0, 0.0, 0);
+                    hit_any = true;
+                }
+            } else {
+                let mut h = ObjHit::miss(q.t[i]);
+                if traverse_wide::closest_from_avx2(self.w, e.node, ray, q.tnear[i], &mut h) {
+                    q.record(i, h.t, h.u, h.v, h.prim);
+                }
+            }
+        }
+        Some(ANY && hit_any && (r.g0..r.groups).all(|g| active(q, r, g) == 0))
+    }
 }
 
 /// The walk of `nodes` from `root` for the rays `first..` of `q` (prepared in `r`), handing
@@ -155,6 +197,12 @@ pub(super) unsafe fn walk<const PAR: bool, L: Leaves>(
         let last = e.last as usize;
         if is_leaf(e.node) {
             if leaves.visit(q, r, &e) {
+                return;
+            }
+            continue;
+        }
+        if let Some(done) = leaves.alone(q, r, &e) {
+            if done {
                 return;
             }
             continue;
