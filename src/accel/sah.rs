@@ -22,8 +22,14 @@ pub const SAH: SahCosts = SahCosts {
     block: 8,
 };
 
-/// The top level: each instance in a leaf is a traversal of its own.
-pub const SAH_INSTANCES: SahCosts = SahCosts { block: 1, ..SAH };
+/// The top level: each instance in a leaf is a traversal of its own, after a transform into
+/// its object's space, worth several node steps; so a leaf holds one instance (its box then
+/// tested by its wide parent, before any transform) unless splitting cannot separate boxes.
+pub const SAH_INSTANCES: SahCosts = SahCosts {
+    block: 1,
+    intersection: 8.0,
+    ..SAH
+};
 
 impl SahCosts {
     /// Cost of a leaf with `n` primitives, weighted by `area / root_area`.
