@@ -199,19 +199,8 @@ impl<F: FnMut(&mut PacketQuery, u32, &RaySet), const PAR: bool> Leaves for Insta
 /// # Safety
 /// The CPU must support AVX2; `nodes` and `root` come from `wide::collapse_nodes` with leaf
 /// references into `slots`.
-pub(crate) unsafe fn instances(
-    nodes: &[WideNode],
-    root: u32,
-    slots: &[u32],
-    q: &mut PacketQuery,
-    any: bool,
-    visit: impl FnMut(&mut PacketQuery, u32, &RaySet),
-) -> bool {
-    instances_avx2(nodes, root, slots, q, any, visit)
-}
-
 #[target_feature(enable = "avx2")]
-unsafe fn instances_avx2(
+pub(crate) unsafe fn instances(
     nodes: &[WideNode],
     root: u32,
     slots: &[u32],
